@@ -1,0 +1,1 @@
+"""Experiments on a model: natural frequencies (and, later, endpoint stiffness)."""

@@ -1,0 +1,89 @@
+"""Figures of Trajectories (matplotlib, Agg backend): the panels of seed 1's Figs. 2–7."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from brachium.trajectory import Trajectory
+
+
+def _muscles(traj: Trajectory) -> list[str]:
+    return [n.removeprefix("force_") for n in traj.output_names if n.startswith("force_")]
+
+
+def _save(fig: plt.Figure, path: Path) -> Path:
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def trajectory_figures(traj: Trajectory, directory: str | Path) -> list[Path]:
+    """Write the standard figures of ``traj`` into ``directory``; return their paths."""
+    out = Path(directory)
+    out.mkdir(parents=True, exist_ok=True)
+    t = traj.t
+    written = []
+    angles = [n for n in traj.state_names if n.startswith("theta_")]
+    if angles:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for n in angles:
+            ax.plot(t, np.degrees(traj[n]), label=n.removeprefix("theta_"))
+        ax.set(xlabel="time [s]", ylabel="joint angle [deg]", title="Joint angles")
+        ax.legend()
+        written.append(_save(fig, out / "joint_angles.png"))
+    if "height" in traj:
+        fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+        for ax, name, label in zip(axes.flat, ("tendon_length", "fibre_length", "mtu_length",
+                                               "height"),
+                                   ("tendon length [m]", "fibre length [m]",
+                                    "MTU length [m]", "height [m]"), strict=True):
+            ax.plot(t, traj[name])
+            ax.set(ylabel=label)
+        for ax in axes[1]:
+            ax.set(xlabel="time [s]")
+        fig.suptitle("Hopper (seed 1 Fig. 2)")
+        written.append(_save(fig, out / "hopper.png"))
+    muscles = _muscles(traj)
+    if muscles:
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for m in muscles:
+            ax.plot(t, traj[f"activation_{m}"], label=m)
+        ax.set(xlabel="time [s]", ylabel="activation [-]", title="Activations", ylim=(-0.05, 1.05))
+        ax.legend(ncol=len(muscles))
+        written.append(_save(fig, out / "activations.png"))
+
+        fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+        for m in muscles:
+            for ax, kind in zip(axes, ("fibre_length", "tendon_length", "mtu_length"),
+                                strict=True):
+                ax.plot(t, traj[f"{kind}_{m}"], label=m)
+        for ax, label in zip(axes, ("fibre length [m]", "tendon length [m]", "MTU length [m]"),
+                             strict=True):
+            ax.set(ylabel=label)
+        axes[0].legend(ncol=len(muscles))
+        axes[-1].set(xlabel="time [s]")
+        written.append(_save(fig, out / "lengths.png"))
+
+        fig, ax = plt.subplots(figsize=(7, 3.5))
+        for m in muscles:
+            ax.plot(t, traj[f"force_{m}"], label=m)
+        ax.set(xlabel="time [s]", ylabel="force [N]", title="Muscle forces")
+        ax.legend(ncol=len(muscles))
+        written.append(_save(fig, out / "forces.png"))
+    if "hand_x" in traj:
+        fig, ax = plt.subplots(figsize=(5, 5))
+        ax.plot(traj["hand_x"], traj["hand_y"], lw=1)
+        ax.plot(traj["hand_x"][0], traj["hand_y"][0], "go", label="start")
+        ax.plot(traj["hand_x"][-1], traj["hand_y"][-1], "rs", label="end")
+        ax.plot(0, 0, "k+", label="shoulder")
+        ax.set(xlabel="x forward [m]", ylabel="y up [m]", title="Hand path", aspect="equal")
+        ax.legend()
+        written.append(_save(fig, out / "hand_path.png"))
+    return written

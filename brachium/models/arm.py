@@ -1,0 +1,149 @@
+"""The planar two-link arm of seed 1 with four muscles (AD, PD, BB, TB)."""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+
+from brachium.errors import check_choice, check_positive
+from brachium.models.actuation import exoskeleton_torque, joint_limit_torque
+from brachium.models.curves import CurveFamily, curve_family
+from brachium.models.geometry import (
+    anterior_deltoid_length,
+    biceps_length_pigeon,
+    posterior_deltoid_length,
+    triceps_length_pigeon,
+)
+from brachium.models.model import Model, ModelBuilder
+from brachium.models.mtu import MuscleTendonUnit
+from brachium.models.muscle import MuscleParameters
+from brachium.models.musculature import add_muscles, moment_arms
+from brachium.models.skeleton import (
+    LAN2008,
+    TABLE_II,
+    Segments,
+    forward_dynamics,
+    hand_jacobian,
+    hand_position,
+    mass_matrix,
+    potential_energy,
+)
+
+#: Vmax = 8.18 l_opt per second (seed 1: 0.45 m/s over 0.055 m of the hopper muscle)
+VMAX_PER_LOPT = 0.45 / 0.055
+
+#: Seed 1 Table I muscles (Fmax N, l_opt m, tendon slack m), order AD, PD, BB, TB.
+ARM_MUSCLES = (
+    MuscleParameters("AD", 1147.99, 0.11, 0.10, VMAX_PER_LOPT * 0.11),
+    MuscleParameters("PD", 265.99, 0.138, 0.04, VMAX_PER_LOPT * 0.138),
+    MuscleParameters("BB", 1063.99, 0.16, 0.2333, VMAX_PER_LOPT * 0.16),
+    MuscleParameters("TB", 2004.65, 0.136, 0.1238, VMAX_PER_LOPT * 0.136),
+)
+PRESETS = {"table2": TABLE_II, "lan2008": LAN2008}
+#: soft joint limits [rad]: shoulder -90°..180°, elbow 0°..160°
+JOINT_LIMITS = ((-math.pi / 2, math.pi), (0.0, 160.0 * math.pi / 180.0))
+DEFAULT_BODY_MASS = 70.0
+
+
+def arm(
+    *,
+    muscles: bool = True,
+    curves: str | CurveFamily = "ko2018",
+    tendon: str = "rigid",
+    activation_dynamics: bool = False,
+    preset: str = "table2",
+    joint_limits: bool | None = None,
+    gravity: float = 9.81,
+    body_mass: float = DEFAULT_BODY_MASS,
+) -> Model:
+    """The planar two-link arm of seed 1 (Tables I–II, eqs. 1–8).
+
+    Args:
+        muscles: False gives the bare two-link arm (joint torques ``tau_shoulder``,
+            ``tau_elbow`` [N m] as controls, no joint limits by default).
+        curves: muscle curve family (``ko2018``, ``degroote2016``, ``noorani2025``).
+        tendon: ``rigid`` or ``compliant``.
+        activation_dynamics: False applies the controls as activations (seed 1's arm cases).
+        preset: ``table2`` (seed 1 Table II) or ``lan2008`` (the arm of seed 1's released code).
+        joint_limits: soft limits at shoulder -90°..180°, elbow 0°..160° (default: on with
+            muscles, off for the bare arm).
+        gravity: gravitational acceleration [m/s²], the default value of parameter ``gravity``.
+        body_mass: body mass [kg] dividing the metabolic power (default 70 kg).
+
+    States ``theta_shoulder``, ``theta_elbow`` [rad], ``omega_shoulder``, ``omega_elbow``
+    [rad/s], then the muscle states. Parameters: ``gravity``, ``hand_force_x/y`` [N], the
+    exoskeleton's ``exo_gain_<j>``, ``exo_ref_<j>``, ``exo_delayed_<j>`` for j in shoulder,
+    elbow, and ``exo_delay_on``.
+    """
+    seg: Segments = PRESETS[check_choice("arm preset", preset, PRESETS)]
+    check_positive("body_mass", body_mass, "kg")
+    if joint_limits is None:
+        joint_limits = muscles
+    family = curve_family(curves)
+    name = "arm" if muscles else "arm_bare"
+    b = ModelBuilder(name)
+    th1 = b.state("theta_shoulder", -math.pi, math.pi, 0.0)
+    th2 = b.state("theta_elbow", -math.pi, math.pi, math.pi / 2)
+    w1 = b.state("omega_shoulder", -30.0, 30.0, 0.0)
+    w2 = b.state("omega_elbow", -30.0, 30.0, 0.0)
+    q, qd = ca.vertcat(th1, th2), ca.vertcat(w1, w2)
+    g = b.parameter("gravity", gravity)
+    force = ca.vertcat(b.parameter("hand_force_x", 0.0), b.parameter("hand_force_y", 0.0))
+    delay_on = b.parameter("exo_delay_on", 0.0)
+    tau_exo = ca.vertcat(
+        exoskeleton_torque(b, "shoulder", th1, delay_on),
+        exoskeleton_torque(b, "elbow", th2, delay_on),
+    )
+    jac = hand_jacobian(seg, q)
+    tau_hand = jac.T @ force
+
+    if muscles:
+        lengths = [
+            anterior_deltoid_length(th1), posterior_deltoid_length(th1),
+            biceps_length_pigeon(th2), triceps_length_pigeon(th2),
+        ]
+        mtus = [MuscleTendonUnit(m, family, tendon) for m in ARM_MUSCLES]
+        arms = [moment_arms(length, q) for length in lengths]  # 1 × 2 each
+        velocities = [-(r @ qd) for r in arms]
+        q0 = ca.DM([0.0, math.pi / 2])
+        initial = [float(ca.substitute(length, q, q0)) for length in lengths]
+        muscle_states = add_muscles(b, mtus, lengths, velocities, initial, activation_dynamics,
+                             body_mass)
+        forces = [st.force for st in muscle_states]
+        tau_muscle = sum((r.T * f for r, f in zip(arms, forces, strict=True)), ca.SX.zeros(2))
+        for mtu, r in zip(mtus, arms, strict=True):
+            b.output(f"moment_arm_{mtu.muscle.name}", ca.sum2(r))
+    else:
+        tau_muscle = ca.vertcat(b.control("tau_shoulder", -100.0, 100.0),
+                                b.control("tau_elbow", -100.0, 100.0))
+    if joint_limits:
+        tau_limit = ca.vertcat(*[joint_limit_torque(th, lo, hi)
+                                 for th, (lo, hi) in zip((th1, th2), JOINT_LIMITS, strict=True)])
+    else:
+        tau_limit = ca.SX.zeros(2)
+
+    tau = tau_muscle + tau_exo + tau_hand + tau_limit
+    qdd = forward_dynamics(seg, q, qd, tau, g)
+    b.set_rhs("theta_shoulder", w1)
+    b.set_rhs("theta_elbow", w2)
+    b.set_rhs("omega_shoulder", qdd[0])
+    b.set_rhs("omega_elbow", qdd[1])
+
+    hand = hand_position(seg, q)
+    hand_v = jac @ qd
+    kinetic = 0.5 * qd.T @ mass_matrix(seg, q) @ qd
+    b.outputs({
+        "hand_x": hand[0], "hand_y": hand[1], "hand_vx": hand_v[0], "hand_vy": hand_v[1],
+        "tau_muscle_shoulder": tau_muscle[0], "tau_muscle_elbow": tau_muscle[1],
+        "tau_exo_shoulder": tau_exo[0], "tau_exo_elbow": tau_exo[1],
+        "tau_hand_shoulder": tau_hand[0], "tau_hand_elbow": tau_hand[1],
+        "tau_limit_shoulder": tau_limit[0], "tau_limit_elbow": tau_limit[1],
+        "energy": kinetic + potential_energy(seg, q, g),
+    })
+    return b.build({
+        "model": "arm", "muscles": muscles, "curves": family.name, "tendon": tendon,
+        "activation_dynamics": activation_dynamics, "preset": preset,
+        "joint_limits": joint_limits, "gravity": gravity, "body_mass": body_mass,
+        "segments": seg.__dict__,
+    })

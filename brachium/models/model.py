@@ -1,0 +1,214 @@
+"""The ``Model``: named states, controls, parameters, bounds, dynamics and outputs.
+
+A model is data plus CasADi functions, built once from symbolic expressions:
+
+- ``dynamics(x, u, p) -> dx/dt`` (explicit ODE);
+- ``implicit(x, xdot, u, p) -> r`` (the same dynamics as a residual, ``r = 0``; for a compliant
+  tendon the muscle rows are De Groote's force-equilibrium residuals);
+- ``output_function(x, u, p) -> y`` (named outputs: hand position, forces, lengths, ...).
+
+Models are assembled with :class:`ModelBuilder`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import ParameterError, unknown_option
+
+
+@dataclass(frozen=True, eq=False)
+class Model:
+    """A symbolic dynamical system with named variables.
+
+    Units are SI with radians. ``x_lb``/``x_ub`` and ``u_lb``/``u_ub`` are the physically
+    meaningful bounds (used by the optimiser and by the NaN guarantees); ``x0`` is the default
+    initial state and ``p_default`` the default parameter vector.
+    """
+
+    name: str
+    states: tuple[str, ...]
+    controls: tuple[str, ...]
+    parameters: tuple[str, ...]
+    outputs: tuple[str, ...]
+    x_lb: np.ndarray
+    x_ub: np.ndarray
+    u_lb: np.ndarray
+    u_ub: np.ndarray
+    x0: np.ndarray
+    p_default: np.ndarray
+    dynamics: ca.Function
+    implicit: ca.Function
+    output_function: ca.Function
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+    @property
+    def nx(self) -> int:
+        """Number of states."""
+        return len(self.states)
+
+    @property
+    def nu(self) -> int:
+        """Number of controls."""
+        return len(self.controls)
+
+    @property
+    def np(self) -> int:
+        """Number of parameters."""
+        return len(self.parameters)
+
+    def _index(self, kind: str, names: tuple[str, ...], name: str) -> int:
+        try:
+            return names.index(name)
+        except ValueError:
+            raise unknown_option(f"{kind} of model {self.name!r}", name, names) from None
+
+    def state_index(self, name: str) -> int:
+        """Position of state ``name`` in x."""
+        return self._index("state", self.states, name)
+
+    def control_index(self, name: str) -> int:
+        """Position of control ``name`` in u."""
+        return self._index("control", self.controls, name)
+
+    def parameter_index(self, name: str) -> int:
+        """Position of parameter ``name`` in p."""
+        return self._index("parameter", self.parameters, name)
+
+    def output_index(self, name: str) -> int:
+        """Position of output ``name`` in y."""
+        return self._index("output", self.outputs, name)
+
+    def state(self, **values: float) -> np.ndarray:
+        """The default initial state with the named entries replaced."""
+        x = self.x0.copy()
+        for name, value in values.items():
+            x[self.state_index(name)] = value
+        return x
+
+    def parameter_vector(self, values: Mapping[str, float] | None = None) -> np.ndarray:
+        """The default parameter vector with the named entries replaced."""
+        p = self.p_default.copy()
+        for name, value in (values or {}).items():
+            p[self.parameter_index(name)] = value
+        return p
+
+    def check_state(self, x: np.ndarray) -> np.ndarray:
+        """Return ``x`` as a float array of the right size, or raise naming the problem."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size != self.nx:
+            raise ParameterError(
+                f"initial state of model {self.name!r} must have {self.nx} entries "
+                f"({', '.join(self.states)}), got {x.size}"
+            )
+        if not np.all(np.isfinite(x)):
+            raise ParameterError(f"initial state must be finite, got {x}")
+        return x
+
+    def __repr__(self) -> str:
+        return (
+            f"Model({self.name!r}, states={list(self.states)}, controls={list(self.controls)}, "
+            f"parameters={len(self.parameters)}, outputs={len(self.outputs)})"
+        )
+
+
+class ModelBuilder:
+    """Collects named symbols, bounds and expressions, then builds a :class:`Model`."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+        self._x: list[tuple[str, ca.SX, float, float, float]] = []
+        self._u: list[tuple[str, ca.SX, float, float]] = []
+        self._p: list[tuple[str, ca.SX, float]] = []
+        self._xdot_sym: dict[str, ca.SX] = {}
+        self._rhs: dict[str, ca.SX] = {}
+        self._residual: dict[str, ca.SX] = {}
+        self._outputs: dict[str, ca.SX] = {}
+
+    def state(self, name: str, lb: float, ub: float, x0: float) -> ca.SX:
+        """Declare a state with its bounds and default initial value."""
+        sym = ca.SX.sym(name)
+        self._x.append((name, sym, lb, ub, x0))
+        self._xdot_sym[name] = ca.SX.sym(f"d{name}")
+        return sym
+
+    def control(self, name: str, lb: float, ub: float) -> ca.SX:
+        """Declare a control with its bounds."""
+        sym = ca.SX.sym(name)
+        self._u.append((name, sym, lb, ub))
+        return sym
+
+    def parameter(self, name: str, default: float) -> ca.SX:
+        """Declare a parameter with its default value."""
+        sym = ca.SX.sym(name)
+        self._p.append((name, sym, default))
+        return sym
+
+    def derivative_symbol(self, name: str) -> ca.SX:
+        """The symbol standing for d(state)/dt in the implicit residual."""
+        return self._xdot_sym[name]
+
+    def set_rhs(self, name: str, expr: ca.SX, residual: ca.SX | None = None) -> None:
+        """Set dx/dt of state ``name``; ``residual`` replaces ``xdot - rhs`` in the implicit
+        form."""
+        self._rhs[name] = expr
+        if residual is not None:
+            self._residual[name] = residual
+
+    def output(self, name: str, expr: ca.SX | float) -> None:
+        """Add a named output expression."""
+        if name in self._outputs:
+            raise ValueError(f"output {name!r} defined twice in model {self.name!r}")
+        self._outputs[name] = expr
+
+    def outputs(self, values: Mapping[str, ca.SX | float]) -> None:
+        """Add several named outputs."""
+        for name, expr in values.items():
+            self.output(name, expr)
+
+    def build(self, options: Mapping[str, Any] | None = None) -> Model:
+        """Create the CasADi functions and the :class:`Model`."""
+        names = [n for n, *_ in self._x]
+        missing = [n for n in names if n not in self._rhs]
+        if missing:
+            raise ValueError(f"model {self.name!r}: no dynamics for states {missing}")
+        x = ca.vertcat(*[s for _, s, *_ in self._x])
+        u = ca.vertcat(*[s for _, s, *_ in self._u])
+        p = ca.vertcat(*[s for _, s, _ in self._p])
+        xdot = ca.vertcat(*[self._xdot_sym[n] for n in names])
+        rhs = ca.vertcat(*[self._rhs[n] for n in names])
+        residual = ca.vertcat(
+            *[self._residual.get(n, self._xdot_sym[n] - self._rhs[n]) for n in names]
+        )
+        out_names = list(self._outputs)
+        y = ca.vertcat(*[ca.SX(self._outputs[n]) for n in out_names])
+        return Model(
+            name=self.name,
+            states=tuple(names),
+            controls=tuple(n for n, *_ in self._u),
+            parameters=tuple(n for n, *_ in self._p),
+            outputs=tuple(out_names),
+            x_lb=np.array([lb for _, _, lb, _, _ in self._x], dtype=float),
+            x_ub=np.array([ub for _, _, _, ub, _ in self._x], dtype=float),
+            u_lb=np.array([lb for _, _, lb, _ in self._u], dtype=float),
+            u_ub=np.array([ub for _, _, _, ub in self._u], dtype=float),
+            x0=np.array([v for *_, v in self._x], dtype=float),
+            p_default=np.array([d for _, _, d in self._p], dtype=float),
+            dynamics=ca.Function(
+                f"{self.name}_dynamics", [x, u, p], [rhs], ["x", "u", "p"], ["xdot"]
+            ),
+            implicit=ca.Function(
+                f"{self.name}_implicit", [x, xdot, u, p], [residual],
+                ["x", "xdot", "u", "p"], ["residual"],
+            ),
+            output_function=ca.Function(
+                f"{self.name}_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"]
+            ),
+            options=dict(options or {}),
+        )
+

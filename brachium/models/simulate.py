@@ -1,0 +1,216 @@
+"""Forward simulation of a :class:`Model` into a :class:`Trajectory`.
+
+Methods:
+
+- ``rk4``: fixed-step classical Runge–Kutta, the step built once in CasADi and rolled out with
+  ``Function.mapaccum`` (one call for the whole run);
+- ``cvodes``: CasADi's adaptive BDF integrator (SUNDIALS CVODES) on the explicit dynamics, the
+  reference;
+- ``idas``: SUNDIALS IDAS on the model's *implicit* residual (``x' = z``, ``0 = r(x, z, u, p)``),
+  an independent check of the implicit muscle–tendon formulation.
+
+Controls are held constant over each step ``[t_k, t_k + dt)`` (sampled at ``t_k``); parameters
+that vary in time are sampled at the step midpoint. An exoskeleton delay ``δ > 0`` makes the
+model depend on its own past: the run then steps in Python, supplying ``θ(t_k + dt/2 - δ)`` by
+linear interpolation of the state history (the state before t = 0 is taken as ``x0``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import ParameterError, check_choice, check_positive
+from brachium.models.excitation import SquareWave, Waveform, as_waveform
+from brachium.models.model import Model
+from brachium.trajectory import Trajectory
+
+METHODS = ("rk4", "cvodes", "idas")
+ParameterSpec = Mapping[str, float | Callable[[np.ndarray], np.ndarray]]
+
+
+def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> ca.Function:
+    """CasADi function ``(x, u, p) -> x_next`` of ``n_substeps`` RK4 steps spanning ``dt`` [s]."""
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", model.np)
+    h = dt / n_substeps
+    xk = x
+    for _ in range(n_substeps):
+        k1 = model.dynamics(xk, u, p)
+        k2 = model.dynamics(xk + h / 2 * k1, u, p)
+        k3 = model.dynamics(xk + h / 2 * k2, u, p)
+        k4 = model.dynamics(xk + h * k3, u, p)
+        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(f"{model.name}_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
+
+
+def _parameter_schedule(model: Model, parameters: ParameterSpec | None, t_mid: np.ndarray
+                        ) -> np.ndarray:
+    """Parameter values (n_steps, np) at the step midpoints."""
+    table = np.tile(model.p_default, (len(t_mid), 1))
+    for name, value in (parameters or {}).items():
+        i = model.parameter_index(name)
+        table[:, i] = np.asarray(value(t_mid), dtype=float) if callable(value) else float(value)
+    if not np.all(np.isfinite(table)):
+        raise ParameterError("parameters must be finite")
+    return table
+
+
+def simulate(
+    model: Model,
+    x0: np.ndarray | Sequence[float] | None = None,
+    excitation: SquareWave | Waveform | np.ndarray | Sequence[float] | str | None = None,
+    duration: float = 1.0,
+    *,
+    dt: float = 1e-3,
+    method: str = "rk4",
+    parameters: ParameterSpec | None = None,
+    exo_delay: float = 0.0,
+    rtol: float = 1e-8,
+    atol: float = 1e-8,
+    metadata: Mapping[str, Any] | None = None,
+) -> Trajectory:
+    """Simulate ``model`` for ``duration`` [s] and return the Trajectory on the ``dt`` grid.
+
+    Args:
+        model: the model.
+        x0: initial state (default ``model.x0``).
+        excitation: controls: a case name (``fig6``, ``hop``...), a :class:`SquareWave`, a
+            callable ``t -> (len(t), nu)``, a constant vector or an (n_steps, nu) array.
+        duration: simulated time [s].
+        dt: output grid and RK4 step [s].
+        method: ``rk4``, ``cvodes`` or ``idas``.
+        parameters: parameter values by name, constants or callables of time [s].
+        exo_delay: exoskeleton delay δ [s] (``rk4`` only); 0 uses the current joint angle.
+        rtol, atol: tolerances of the adaptive integrators.
+        metadata: extra metadata stored in the Trajectory.
+
+    A run whose state turns non-finite (or whose integrator fails) stops there: the Trajectory
+    holds what was computed, ``complete=False``, with the reason in ``metadata["error"]``.
+    """
+    check_choice("simulation method", method, METHODS)
+    duration = check_positive("duration", duration, "s")
+    dt = check_positive("dt", dt, "s")
+    if dt > duration:
+        raise ParameterError(f"dt must not exceed the duration ({duration} s), got {dt} s")
+    if exo_delay < 0:
+        raise ParameterError(f"exo_delay must be >= 0 s, got {exo_delay} s")
+    if exo_delay > 0 and method != "rk4":
+        raise ParameterError(f"exo_delay > 0 needs method='rk4', got method={method!r}")
+    x0 = model.check_state(model.x0 if x0 is None else x0)
+    n_steps = int(round(duration / dt))
+    t = dt * np.arange(n_steps + 1)
+    waveform = as_waveform(excitation, model.nu, dt)
+    u_steps = np.asarray(waveform(t[:-1]), dtype=float)
+    if np.any(u_steps < model.u_lb - 1e-12) or np.any(u_steps > model.u_ub + 1e-12):
+        raise ParameterError(
+            f"excitation outside the control bounds [{model.u_lb.min()}, {model.u_ub.max()}]: "
+            f"range [{u_steps.min()}, {u_steps.max()}]"
+        )
+    p_steps = _parameter_schedule(model, parameters, t[:-1] + dt / 2)
+
+    error = None
+    if exo_delay > 0:
+        x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay)
+    elif method == "rk4":
+        roll = rk4_step(model, dt).mapaccum(n_steps)
+        x = np.vstack([x0, np.asarray(roll(x0, u_steps.T, p_steps.T)).T])
+    else:
+        x, error = _sundials(model, method, x0, u_steps, p_steps, t, rtol, atol)
+
+    bad = ~np.all(np.isfinite(x), axis=1)
+    if bad.any():
+        k = int(np.argmax(bad))
+        x = x[:k]
+        error = error or f"state became non-finite at t = {t[k]:.6g} s"
+    n = len(x)
+    complete = error is None
+    if not complete:
+        warnings.warn(f"simulation incomplete: {error}", RuntimeWarning, stacklevel=2)
+    t = t[:n]
+    u_full = np.vstack([u_steps, u_steps[-1:]])[:n]
+    p_full = np.vstack([p_steps, p_steps[-1:]])[:n]
+    y = np.asarray(model.output_function.map(n)(x.T, u_full.T, p_full.T)).T if n else \
+        np.zeros((0, len(model.outputs)))
+    meta = {
+        "model": model.name, "model_options": dict(model.options), "method": method, "dt": dt,
+        "duration": duration, "exo_delay": exo_delay,
+        "parameters": dict(zip(model.parameters, p_steps[0].tolist(), strict=True)),
+        **dict(metadata or {}),
+    }
+    if error:
+        meta["error"] = error
+    return Trajectory(t, x, u_full, y.reshape(n, len(model.outputs)), model.states,
+                      model.controls, model.outputs, meta, complete)
+
+
+def _rk4_delayed(model: Model, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray,
+                 t: np.ndarray, dt: float, delay: float) -> tuple[np.ndarray, str | None]:
+    """Step by step with θ(t - δ) from the state history (method of steps)."""
+    step = rk4_step(model, dt)
+    joints = [j for j in ("shoulder", "elbow") if f"exo_delayed_{j}" in model.parameters]
+    if not joints:
+        raise ParameterError(f"model {model.name!r} has no exoskeleton to delay")
+    p_idx = [model.parameter_index(f"exo_delayed_{j}") for j in joints]
+    x_idx = [model.state_index(f"theta_{j}") for j in joints]
+    on = model.parameter_index("exo_delay_on")
+    x = np.full((len(t), model.nx), np.nan)
+    x[0] = x0
+    for k in range(len(t) - 1):
+        t_lag = t[k] + dt / 2 - delay
+        p = p_steps[k].copy()
+        p[on] = 1.0
+        for pi, xi in zip(p_idx, x_idx, strict=True):
+            p[pi] = np.interp(t_lag, t[: k + 1], x[: k + 1, xi], left=x0[xi])
+        x[k + 1] = np.asarray(step(x[k], u_steps[k], p)).ravel()
+        if not np.all(np.isfinite(x[k + 1])):
+            return x[: k + 2], f"state became non-finite at t = {t[k + 1]:.6g} s"
+    return x, None
+
+
+def _sundials(model: Model, method: str, x0: np.ndarray, u_steps: np.ndarray,
+              p_steps: np.ndarray, t: np.ndarray, rtol: float, atol: float
+              ) -> tuple[np.ndarray, str | None]:
+    """Adaptive integration on the grid ``t`` with piecewise-constant controls and parameters.
+
+    On failure the run is redone one grid interval at a time to keep every state reached.
+    """
+    x = ca.SX.sym("x", model.nx)
+    up = ca.SX.sym("up", model.nu + model.np)
+    u, p = up[: model.nu], up[model.nu:]
+    opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 100000}
+    if method == "cvodes":
+        dae = {"x": x, "u": up, "ode": model.dynamics(x, u, p)}
+    else:
+        z = ca.SX.sym("z", model.nx)
+        dae = {"x": x, "z": z, "u": up, "ode": z, "alg": model.implicit(x, z, u, p)}
+        opts["calc_ic"] = True
+    controls = np.hstack([u_steps, p_steps]).T
+    dt = float(t[1] - t[0])
+    # One integrator call per grid interval, so the solver restarts at every control change
+    # (a BDF history carried across a jump in the controls makes CVODES fail).
+    one_step = ca.integrator(f"{model.name}_{method}", method, dae, 0.0, dt, opts)
+    z0 = {}
+    if method == "idas":
+        z0["z0"] = np.asarray(model.dynamics(x0, u_steps[0], p_steps[0])).ravel()
+    try:
+        roll = one_step.mapaccum("roll", len(t) - 1, ["x0"] + (["z0"] if z0 else []),
+                                 ["xf"] + (["zf"] if z0 else []))
+        xf = np.asarray(roll(x0=x0, u=controls, **z0)["xf"]).T
+        return np.vstack([x0, xf]), None
+    except RuntimeError as exc:
+        reason = f"{method} failed: {str(exc).strip().splitlines()[-1]}"
+    rows = [x0]
+    for k in range(len(t) - 1):
+        try:
+            if z0:
+                z0["z0"] = np.asarray(model.dynamics(rows[-1], u_steps[k], p_steps[k])).ravel()
+            rows.append(np.asarray(one_step(x0=rows[-1], u=controls[:, k], **z0)["xf"]).ravel())
+        except RuntimeError:
+            break
+    return np.array(rows), reason

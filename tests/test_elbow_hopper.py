@@ -1,0 +1,127 @@
+"""The seed 2 elbow and the seed 1 hopper."""
+
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from brachium import models, simulate
+from brachium.errors import ParameterError, UnknownOptionError
+from brachium.models.elbow import D_BIC, D_TRC, L_ARM
+
+
+def elbow_output(model, name, theta):
+    x = model.state(theta_elbow=theta)
+    y = np.asarray(model.output_function(x, np.zeros(model.nu), model.p_default)).ravel()
+    return y[model.output_index(name)]
+
+
+def test_elbow_moment_arms_closed_form():
+    elbow = models.elbow()
+    for th in np.linspace(0.05, 2.3, 30):
+        lb = math.sqrt(L_ARM**2 + D_BIC**2 + 2 * D_BIC * L_ARM * math.cos(th))
+        lt = math.sqrt(L_ARM**2 + D_TRC**2 - 2 * D_TRC * L_ARM * math.cos(th))
+        # -dL/dθ of the law of cosines, by hand
+        assert elbow_output(elbow, "moment_arm_BIC", th) == pytest.approx(
+            D_BIC * L_ARM * math.sin(th) / lb, abs=1e-12)
+        assert elbow_output(elbow, "moment_arm_TRC", th) == pytest.approx(
+            -D_TRC * L_ARM * math.sin(th) / lt, abs=1e-12)
+
+
+def test_elbow_optimal_fibre_length_angles():
+    elbow = models.elbow()
+    angles = {}
+    for muscle, l_opt in (("BIC", 0.13), ("TRC", 0.19)):
+        angles[muscle] = math.degrees(brentq(
+            lambda th, m=muscle, lo=l_opt: elbow_output(elbow, f"fibre_length_{m}", th) - lo,
+            0.1, 2.5))
+    assert angles["BIC"] == pytest.approx(90, abs=2)
+    assert angles["TRC"] == pytest.approx(100, abs=2)
+
+
+def test_elbow_exoskeleton_spring_frequency_and_delay_instability():
+    """With no muscle activity the forearm on the exoskeleton spring is a harmonic oscillator
+    of frequency sqrt(K/I); a delay δ makes it grow at about ω² δ / 2 per second."""
+    elbow = models.elbow(joint_limits=False)
+    inertia = elbow.options["forearm_inertia_about_elbow"]
+    gain, ref = 2.0, 1.2
+    params = {"exo_gain_elbow": gain, "exo_ref_elbow": ref}
+    x0 = elbow.state(theta_elbow=1.0)
+    plain = simulate(elbow, x0, None, 3.0, dt=1e-4, parameters=params)
+    d = plain["theta_elbow"] - ref
+    up = np.nonzero((d[:-1] < 0) & (d[1:] >= 0))[0]
+    omega = math.sqrt(gain / inertia)
+    assert 1 / np.mean(np.diff(plain.t[up])) == pytest.approx(omega / (2 * math.pi), rel=1e-3)
+    delay = 0.01
+    lagged = simulate(elbow, x0, None, 3.0, dt=1e-4, parameters=params, exo_delay=delay)
+    amp = np.abs(lagged["theta_elbow"] - ref)
+    first, last = amp[: len(amp) // 6].max(), amp[-len(amp) // 6:].max()
+    growth = math.log(last / first) / (lagged.t[-1] * 5 / 6)
+    assert growth == pytest.approx(omega**2 * delay / 2, rel=0.15)
+
+
+def test_hopper_locks_to_stimulation_and_ranges():
+    hopper = models.hopper()
+    traj = simulate(hopper, None, "hop", 6.0)
+    assert traj.complete
+    height = traj["height"][3000:]
+    spectrum = np.abs(np.fft.rfft(height - height.mean()))
+    freqs = np.fft.rfftfreq(len(height), 1e-3)
+    assert freqs[np.argmax(spectrum)] == pytest.approx(2.5, abs=0.2)
+    # locked to the period: successive 0.4 s cycles differ by < 3 % of the hop amplitude
+    k = 400
+    cycle_change = np.max(np.abs(traj["height"][-k:] - traj["height"][-2 * k:-k]))
+    assert cycle_change < 0.03 * np.ptp(traj["height"][-k:])
+    # ranges of the order of seed 1 Fig. 2: centimetres of hop, a tendon near its slack length
+    assert 0.02 < np.ptp(height) < 0.3
+    assert 0.237 <= traj["tendon_length"].min() and traj["tendon_length"].max() < 0.27
+    assert 0.02 < traj["fibre_length"].min() and traj["fibre_length"].max() < 0.1
+
+
+def test_rk4_equals_cvodes():
+    """RK4 converges to CVODES: to 1e-6 on the smooth bare arm at 1 ms; on the hopper, whose
+    explicit tendon clamps make the right-hand side only piecewise smooth, at second order
+    (measured 1.0e-3 at 1 ms, 2.7e-4 at 0.5 ms, 4.6e-5 at 0.25 ms; docs/validation.md)."""
+    bare = models.arm(muscles=False)
+    x0 = bare.state(theta_shoulder=0.4, theta_elbow=1.2)
+    rk4 = simulate(bare, x0, [0.5, -0.2], 2.0)
+    ref = simulate(bare, x0, [0.5, -0.2], 2.0, method="cvodes", rtol=1e-12, atol=1e-12)
+    assert np.max(np.abs(rk4.x - ref.x) / np.max(np.abs(ref.x), axis=0)) < 1e-6
+    hopper = models.hopper(curves="degroote2016")
+    ref = simulate(hopper, None, "hop", 1.0, method="cvodes", rtol=1e-12, atol=1e-12)
+    scale = np.max(np.abs(ref.x), axis=0)
+    errors = []
+    for dt in (1e-3, 2.5e-4):
+        rk4 = simulate(hopper, None, "hop", 1.0, dt=dt)
+        errors.append(np.max(np.abs(rk4.x[:: int(round(1e-3 / dt))] - ref.x) / scale))
+    assert errors[1] < 1e-4
+    assert math.log(errors[0] / errors[1], 4) > 1.8
+
+
+def test_hopper_explicit_equals_implicit_idas():
+    hopper = models.hopper()
+    explicit = simulate(hopper, None, "hop", 0.6, method="cvodes")
+    implicit = simulate(hopper, None, "hop", 0.6, method="idas")
+    assert implicit.complete
+    scale = np.max(np.abs(explicit.x), axis=0)
+    assert np.max(np.abs(explicit.x - implicit.x) / scale) < 1e-4
+
+
+def test_rigid_and_compliant_hoppers_differ_by_tendon_stretch():
+    rigid = simulate(models.hopper(tendon="rigid"), None, "hop", 3.0)
+    compliant = simulate(models.hopper(), None, "hop", 3.0)
+    assert np.ptp(rigid["tendon_length"]) == 0.0
+    assert np.ptp(compliant["tendon_length"]) > 1e-3
+
+
+@pytest.mark.parametrize(("call", "error", "match"), [
+    (lambda: models.hopper(mass=-1.0), ParameterError, "mass must be positive"),
+    (lambda: models.elbow(d_biceps=0.0), ParameterError, "d_biceps must be positive"),
+    (lambda: models.arm(curves="ko2019"), UnknownOptionError, "Did you mean 'ko2018'"),
+    (lambda: models.arm(tendon="elastic"), UnknownOptionError, "compliant, rigid"),
+    (lambda: models.arm(preset="lan"), UnknownOptionError, "lan2008"),
+])
+def test_bad_model_input(call, error, match):
+    with pytest.raises(error, match=match):
+        call()
