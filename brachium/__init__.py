@@ -9,6 +9,7 @@ from __future__ import annotations
 from brachium import models
 from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
 from brachium.models.excitation import SquareWave
+from brachium.models.export import compile_model as compile
 from brachium.models.model import Model
 from brachium.models.simulate import simulate
 from brachium.trajectory import Trajectory
@@ -22,6 +23,7 @@ __all__ = [
     "SquareWave",
     "Trajectory",
     "UnknownOptionError",
+    "compile",
     "models",
     "simulate",
 ]

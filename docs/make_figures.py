@@ -8,12 +8,12 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from brachium import models, simulate  # noqa: E402
-from brachium.analysis.natural_frequencies import natural_frequencies  # noqa: E402
-from brachium.analysis.paths import signed_area  # noqa: E402
+from brachium import models, simulate
+from brachium.analysis.natural_frequencies import natural_frequencies
+from brachium.analysis.paths import signed_area
 
 OUT = Path(__file__).parent / "figures"
 

@@ -36,9 +36,10 @@ def hopper(
         lever: effective mechanical advantage [-].
         gravity: default of parameter ``gravity`` [m/s²].
 
-    States ``height`` [m], ``velocity`` [m/s], then ``a_M`` and ``fT_M``. Initial state as in
-    the Simulink model: x = 0.05 m at rest (with the tendon at the force that the fibre holds
-    statically there).
+    States ``height`` [m], ``velocity`` [m/s], then ``a_M`` and ``fT_M``. Initial state:
+    x = 0.05 m at rest, as in the Simulink model, but with the tendon force in static
+    equilibrium at zero activation (fibre 0.0374 m), not the Simulink model's fibre length of
+    0.05 m, which is not an equilibrium.
     """
     check_positive("mass", mass, "kg")
     check_positive("lever", lever)

@@ -30,6 +30,7 @@ from brachium.models.model import Model
 from brachium.trajectory import Trajectory
 
 METHODS = ("rk4", "cvodes", "idas")
+BACKENDS = ("symbolic", "compiled")
 ParameterSpec = Mapping[str, float | Callable[[np.ndarray], np.ndarray]]
 
 
@@ -73,6 +74,7 @@ def simulate(
     exo_delay: float = 0.0,
     rtol: float = 1e-8,
     atol: float = 1e-8,
+    backend: str = "symbolic",
     metadata: Mapping[str, Any] | None = None,
 ) -> Trajectory:
     """Simulate ``model`` for ``duration`` [s] and return the Trajectory on the ``dt`` grid.
@@ -88,12 +90,17 @@ def simulate(
         parameters: parameter values by name, constants or callables of time [s].
         exo_delay: exoskeleton delay δ [s] (``rk4`` only); 0 uses the current joint angle.
         rtol, atol: tolerances of the adaptive integrators.
+        backend: ``symbolic`` (CasADi's virtual machine) or ``compiled`` (generated C code,
+            :func:`brachium.models.export.compile_rollout`; ``rk4`` only).
         metadata: extra metadata stored in the Trajectory.
 
     A run whose state turns non-finite (or whose integrator fails) stops there: the Trajectory
     holds what was computed, ``complete=False``, with the reason in ``metadata["error"]``.
     """
     check_choice("simulation method", method, METHODS)
+    check_choice("simulation backend", backend, BACKENDS)
+    if backend == "compiled" and method != "rk4":
+        raise ParameterError(f"backend='compiled' needs method='rk4', got method={method!r}")
     duration = check_positive("duration", duration, "s")
     dt = check_positive("dt", dt, "s")
     if dt > duration:
@@ -116,7 +123,12 @@ def simulate(
 
     error = None
     if exo_delay > 0:
-        x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay)
+        x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay, backend)
+    elif backend == "compiled":
+        from brachium.models.export import compile_rollout
+
+        rollout = compile_rollout(model, dt=dt, n_steps=n_steps)
+        x = np.vstack([x0, np.asarray(roll_compiled(rollout, x0, u_steps, p_steps))[1:]])
     elif method == "rk4":
         roll = rk4_step(model, dt).mapaccum(n_steps)
         x = np.vstack([x0, np.asarray(roll(x0, u_steps.T, p_steps.T)).T])
@@ -139,7 +151,7 @@ def simulate(
         np.zeros((0, len(model.outputs)))
     meta = {
         "model": model.name, "model_options": dict(model.options), "method": method, "dt": dt,
-        "duration": duration, "exo_delay": exo_delay,
+        "duration": duration, "exo_delay": exo_delay, "backend": backend,
         "parameters": dict(zip(model.parameters, p_steps[0].tolist(), strict=True)),
         **dict(metadata or {}),
     }
@@ -149,10 +161,24 @@ def simulate(
                       model.controls, model.outputs, meta, complete)
 
 
+def roll_compiled(rollout: Any, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray
+                  ) -> np.ndarray:
+    """Run a compiled rollout; parameters must be constant in time for it."""
+    if not np.all(p_steps == p_steps[0]):
+        raise ParameterError("backend='compiled' needs parameters constant in time")
+    return rollout(x0, u_steps, p_steps[0])
+
+
 def _rk4_delayed(model: Model, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray,
-                 t: np.ndarray, dt: float, delay: float) -> tuple[np.ndarray, str | None]:
+                 t: np.ndarray, dt: float, delay: float, backend: str = "symbolic"
+                 ) -> tuple[np.ndarray, str | None]:
     """Step by step with θ(t - δ) from the state history (method of steps)."""
-    step = rk4_step(model, dt)
+    if backend == "compiled":
+        from brachium.models.export import compile_model
+
+        step = compile_model(model, dt=dt).step
+    else:
+        step = rk4_step(model, dt)
     joints = [j for j in ("shoulder", "elbow") if f"exo_delayed_{j}" in model.parameters]
     if not joints:
         raise ParameterError(f"model {model.name!r} has no exoskeleton to delay")

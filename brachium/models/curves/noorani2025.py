@@ -10,7 +10,8 @@
 - tendon: the paper uses rigid tendons only; for a compliant tendon the De Groote 2016 curve is
   borrowed;
 - activation: the paper applies activation directly; when activation dynamics are switched on,
-  the De Groote 2016 first-order form with OpenSim's default time constants (10 ms / 40 ms).
+  the De Groote 2016 first-order form with the time constants of OpenSim's
+  Millard2012EquilibriumMuscle defaults (10 ms / 40 ms).
 """
 
 from __future__ import annotations

@@ -1,0 +1,276 @@
+"""Simulation speed of the compiled models (brachium.models.export) and MuJoCo, as JSON lines.
+
+Run: ``python benchmarks/simulate.py`` (about a minute). Every line is one JSON object::
+
+    {"benchmark": ..., "median_s" | "value": ..., "unit": ..., "target": ..., "n_repeats": ...}
+
+The process is pinned to one CPU core. Compiled libraries come from the usual cache
+(``$BRACHIUM_CACHE_DIR`` or ``~/.cache/brachium/compiled``); the cold/warm compile times are
+measured in a fresh temporary cache.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import statistics
+import sys
+import tempfile
+import time
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+import brachium.models as bm
+from brachium.models.export import CFLAGS, compile_model, compile_rollout, rk4_step
+from brachium.models.skeleton import TABLE_II
+
+DT = 1e-3
+N_STEPS = 1000  # 1 s
+
+
+def emit(**record: Any) -> None:
+    """Print one JSON line."""
+    print(json.dumps(record), flush=True)
+
+
+def median_time(fn: Callable[[], Any], *, repeats: int, number: int = 1) -> float:
+    """Median over ``repeats`` of the mean wall time [s] of ``number`` calls of ``fn``."""
+    fn()  # warm up
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        times.append((time.perf_counter() - t0) / number)
+    return statistics.median(times)
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count, versions."""
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    import mujoco
+
+    return {
+        "benchmark": "machine", "cpu": cpu, "logical_cpus": os.cpu_count(),
+        "pinned_to_cpu": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+        else None,
+        "platform": platform.platform(), "python": platform.python_version(),
+        "casadi": ca.__version__, "numpy": np.__version__, "mujoco": mujoco.__version__,
+        "cflags": " ".join(CFLAGS),
+    }
+
+
+def excitations(model: bm.Model) -> np.ndarray:
+    """Prescribed controls (N_STEPS, nu), zero-order hold: sinusoids inside the bounds."""
+    t = np.arange(N_STEPS) * DT
+    if model.name == "arm_bare":  # joint torques [N m]
+        return np.column_stack([4.0 * np.sin(2 * math.pi * t), 2.0 * np.cos(2 * math.pi * t)])
+    phase = np.arange(model.nu)[None, :] * math.pi / 2  # activations in [0.1, 0.9]
+    wave = 0.5 + 0.5 * np.sin(2 * math.pi * 1.5 * t[:, None] + phase)
+    return model.u_lb + (model.u_ub - model.u_lb) * (0.1 + 0.8 * wave)
+
+
+# --------------------------------------------------------------------------- MuJoCo
+
+
+def mjcf_bare_arm(seg=TABLE_II) -> str:
+    """The bare two-link arm in MJCF from brachium's own segment parameters.
+
+    x forward, z up (brachium's y), both hinges about -y so that positive angles lift the arm
+    forward from hanging straight down (θ = 0), as in brachium. Inertias about the COM; only
+    the hinge-axis component matters for planar motion. Torque motors (gear 1, unlimited).
+    """
+    return f"""<mujoco model="arm_bare">
+  <option timestep="{DT}" integrator="RK4" gravity="0 0 -9.81">
+    <flag contact="disable"/>
+  </option>
+  <worldbody>
+    <body name="upper_arm" pos="0 0 0">
+      <joint name="shoulder" type="hinge" axis="0 -1 0" damping="{seg.damping}"/>
+      <inertial pos="0 0 {-seg.r1}" mass="{seg.m1}" diaginertia="{seg.i1} {seg.i1} {seg.i1}"/>
+      <body name="forearm" pos="0 0 {-seg.l1}">
+        <joint name="elbow" type="hinge" axis="0 -1 0" damping="{seg.damping}"/>
+        <inertial pos="0 0 {-seg.r2}" mass="{seg.m2}"
+                  diaginertia="{seg.i2} {seg.i2} {seg.i2}"/>
+      </body>
+    </body>
+  </worldbody>
+  <actuator>
+    <motor name="tau_shoulder" joint="shoulder" gear="1"/>
+    <motor name="tau_elbow" joint="elbow" gear="1"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def mujoco_benchmarks(brachium_bare_s: float, X_brachium: np.ndarray, U: np.ndarray) -> None:
+    """1 s of the bare arm in MuJoCo (Python loop of mj_step and mujoco.rollout)."""
+    import mujoco
+    from mujoco import rollout
+
+    m = mujoco.MjModel.from_xml_string(mjcf_bare_arm())
+    d = mujoco.MjData(m)
+    x0 = X_brachium[0]
+
+    def reset() -> None:
+        mujoco.mj_resetData(m, d)
+        d.qpos[:] = x0[:2]
+        d.qvel[:] = x0[2:]
+
+    def loop() -> None:
+        reset()
+        for k in range(N_STEPS):
+            d.ctrl[:] = U[k]
+            mujoco.mj_step(m, d)
+
+    t_loop = median_time(loop, repeats=15)
+    loop()
+    q_loop = np.concatenate([d.qpos, d.qvel])
+    emit(benchmark="mujoco_bare_arm_1s_python_loop", median_s=t_loop, unit="s", target=None,
+         n_repeats=15, note="mj_step in a Python loop, torque motors, RK4, dt 1 ms")
+
+    reset()
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state0, spec)
+    ctrl = U[None, :, :]
+    state_out = np.empty((1, N_STEPS, state0.size))
+    with rollout.Rollout(nthread=0) as roller:
+
+        def run() -> None:
+            roller.rollout(m, d, state0[None, :], ctrl, state=state_out)
+
+        t_roll = median_time(run, repeats=30)
+    emit(benchmark="mujoco_bare_arm_1s_rollout", median_s=t_roll, unit="s", target=None,
+         n_repeats=30, note="mujoco.rollout (C loop, one thread), torque motors")
+    q_roll = state_out[0, -1, 1:1 + m.nq + m.nv]
+    emit(benchmark="brachium_vs_mujoco_bare_arm_1s_ratio", value=brachium_bare_s / t_roll,
+         unit="brachium/mujoco wall time", target=None, n_repeats=30,
+         note="compiled mapaccum rollout vs mujoco.rollout; < 1 means brachium is faster")
+    emit(benchmark="brachium_vs_mujoco_bare_arm_1s_state_difference",
+         value=float(np.max(np.abs(q_roll - X_brachium[-1]))), unit="max |Δx| at t = 1 s",
+         target=1e-6, n_repeats=1,
+         loop_vs_rollout=float(np.max(np.abs(q_loop - q_roll))),
+         note="same model in both engines: agreement checks the MJCF, not the timing")
+    emit(benchmark="mujoco_muscled_arm", value=None, unit=None, target=None, n_repeats=0,
+         note="not built: MuJoCo's <muscle> has its own force-length-velocity curves and "
+              "tendon geometry, so brachium's curves and posture-dependent moment arms "
+              "would not be reproduced; the comparison uses the bare arm, torque motors")
+
+
+# --------------------------------------------------------------------------- main
+
+
+def main() -> None:
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    emit(**machine_info())
+    arm, bare = bm.arm(), bm.arm(muscles=False)
+
+    # compile times in a fresh cache (cold: codegen + cc; warm: codegen + hash + dlopen)
+    old = os.environ.get("BRACHIUM_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["BRACHIUM_CACHE_DIR"] = tmp
+        t0 = time.perf_counter()
+        compile_model(arm, dt=DT)
+        cold = time.perf_counter() - t0
+        warm = median_time(lambda: compile_model(arm, dt=DT), repeats=5)
+    if old is None:
+        del os.environ["BRACHIUM_CACHE_DIR"]
+    else:
+        os.environ["BRACHIUM_CACHE_DIR"] = old
+    emit(benchmark="compile_arm_cold", median_s=cold, unit="s", target=None, n_repeats=1)
+    emit(benchmark="compile_arm_warm_cache", median_s=warm, unit="s", target=None, n_repeats=5)
+
+    # 1 s of simulation, one C call of a mapaccum rollout
+    results = {}
+    for name, model in (("arm", arm), ("arm_bare", bare)):
+        roll = compile_rollout(model, dt=DT, n_steps=N_STEPS)
+        U = excitations(model)
+        X = roll(model.x0, U)
+        assert np.all(np.isfinite(X)), name
+        t = median_time(lambda roll=roll, model=model, U=U: roll(model.x0, U), repeats=101)
+        results[name] = (t, X, U)
+        emit(benchmark=f"{name}_1s_rk4_1ms_rollout", median_s=t, unit="s", target=1e-3,
+             n_repeats=101, note="one C call of a CasADi mapaccum over 1000 RK4 steps")
+
+    # the same 1 s as Python loops (compiled step via ctypes, CasADi's own call)
+    c = compile_model(arm, dt=DT)
+    U = results["arm"][2]
+
+    def loop_compiled() -> np.ndarray:
+        x = arm.x0
+        for k in range(N_STEPS):
+            x = c.step(x, U[k])
+        return x
+
+    x_end = loop_compiled()
+    assert np.allclose(x_end, results["arm"][1][-1], rtol=1e-12, atol=1e-12)
+    t = median_time(loop_compiled, repeats=21)
+    emit(benchmark="arm_1s_rk4_1ms_python_loop_compiled_step", median_s=t, unit="s",
+         target=None, n_repeats=21)
+    x, u, p, x_next = rk4_step(arm, DT)
+    f_casadi = ca.Function("arm_step", [x, u, p], [x_next])
+    pd = arm.p_default
+
+    def loop_casadi() -> None:
+        x = arm.x0
+        for k in range(N_STEPS):
+            x = f_casadi(x, U[k], pd)
+
+    t = median_time(loop_casadi, repeats=5)
+    emit(benchmark="arm_1s_rk4_1ms_python_loop_casadi_call", median_s=t, unit="s",
+         target=None, n_repeats=5)
+
+    # per-call latency of one step
+    x0, u0 = arm.x0, U[0]
+    t = median_time(lambda: c.step(x0, u0), repeats=21, number=20000)
+    emit(benchmark="arm_step_latency_ctypes", median_s=t, unit="s per call", target=5e-6,
+         n_repeats=21, note="CompiledModel.step incl. size checks, copies, lock")
+    kernel = c._step  # the bare C call on the preallocated buffers, for reference
+    t = median_time(kernel, repeats=21, number=20000)
+    emit(benchmark="arm_step_latency_raw_c_call", median_s=t, unit="s per call", target=None,
+         n_repeats=21, note="ctypes call only (compute + ~0.5 µs ctypes)")
+    t = median_time(lambda: f_casadi(x0, u0, pd), repeats=11, number=2000)
+    emit(benchmark="arm_step_latency_casadi_call", median_s=t, unit="s per call", target=None,
+         n_repeats=11, note="casadi.Function.__call__ of the same SX stepper")
+    cb = compile_model(bare, dt=DT)
+    ub = results["arm_bare"][2][0]
+    t = median_time(lambda: cb.step(bare.x0, ub), repeats=21, number=20000)
+    emit(benchmark="arm_bare_step_latency_ctypes", median_s=t, unit="s per call", target=5e-6,
+         n_repeats=21)
+
+    # batched steps per second on one core
+    rng = np.random.default_rng(0)
+    for name, model in (("arm", arm), ("arm_bare", bare)):
+        for n in (1, 64, 256):
+            cm = compile_model(model, dt=DT, batch=n)
+            X = np.tile(model.x0, (n, 1)) + 0.1 * rng.standard_normal((n, model.nx))
+            Ub = model.u_lb + (model.u_ub - model.u_lb) * rng.random((n, model.nu))
+            number = max(10, 20000 // n)
+            t = median_time(lambda cm=cm, X=X, Ub=Ub: cm.step_batch(X, Ub), repeats=11,
+                            number=number)
+            emit(benchmark=f"{name}_batched_rk4_steps_per_s_N{n}", value=n / t,
+                 unit="steps/s", target=1e6 if n == 256 else None, n_repeats=11,
+                 median_s=t, note="step_batch: one C call of Function.map(N), one core")
+
+    # MuJoCo side by side (bare arm, torque motors)
+    t_bare, X_bare, U_bare = results["arm_bare"]
+    mujoco_benchmarks(t_bare, X_bare, U_bare)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,679 @@
+"""Fast numeric export of the symbolic models: CasADi code generation, a C compiler, ctypes.
+
+:func:`compile_model` turns a :class:`~brachium.models.model.Model` into a
+:class:`CompiledModel` with
+
+- ``dynamics(x, u, p) -> dx/dt``;
+- ``step(x, u, p) -> x(t + dt)``: ``n_substeps`` fixed RK4 steps of size ``dt / n_substeps``
+  with ``u`` and ``p`` held constant over the call;
+- ``step_batch(X, U, P)``: the same step for ``N`` independent instances (rows), one C call of
+  a serial CasADi ``Function.map(N)``;
+- ``outputs(x, u, p)``: the named outputs.
+
+How it works:
+
+1. The functions are built from the model's SX expressions and written into one C file by
+   :class:`casadi.CodeGenerator`.
+2. The file is compiled with the system C compiler (``$CC``, ``cc``, ``gcc`` or ``clang``) with
+   :data:`CFLAGS`. The shared library is cached on disk as ``<sha256>.so`` where the hash covers
+   the C source, the compiler and its version, the flags and the CasADi version. The cache
+   directory is ``$BRACHIUM_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/brachium/compiled``
+   (default ``~/.cache/brachium/compiled``). The compiler writes to a unique temporary file in
+   the cache directory which is then renamed over the entry (``os.replace``, atomic on POSIX),
+   so processes compiling the same model at once never see a partial file. An entry that fails
+   to load (not an ELF file, ``dlopen`` error, missing symbols) is deleted and rebuilt.
+3. The library is loaded with :mod:`ctypes` and the generated functions, with the CasADi C API
+   signature ``int f(const casadi_real** arg, casadi_real** res, casadi_int* iw,
+   casadi_real* w, int mem)``, are called directly on preallocated numpy buffers whose
+   addresses sit in pointer arrays built once. The call overhead is ~1.5 µs (plus the
+   computation) instead of the ~25-50 µs of :meth:`casadi.Function.__call__`.
+4. Without a C compiler, ``backend="auto"`` warns and falls back to CasADi's virtual machine
+   (the :class:`casadi.Function` objects themselves): same numbers, slower calls.
+
+Thread safety: a :class:`CompiledModel` owns its input, output and work buffers, so one
+instance must not be called from two threads at once; doing so raises :class:`RuntimeError`
+(a non-blocking lock guards every call). Separate instances (e.g. one per thread, made with
+:meth:`CompiledModel.copy`) and separate processes are independent and safe. ctypes releases
+the GIL during the C call, so separate instances do run in parallel.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import hashlib
+import os
+import re
+import shutil
+import subprocess
+import tempfile
+import threading
+import warnings
+import weakref
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import (
+    BrachiumError,
+    MissingExtraError,
+    ParameterError,
+    SolverError,
+    check_choice,
+    check_positive,
+)
+from brachium.models.model import Model
+from brachium.models.simulate import rk4_step as simulate_rk4
+
+__all__ = [
+    "BACKENDS",
+    "CFLAGS",
+    "CompilationError",
+    "CompiledModel",
+    "CompiledRollout",
+    "cache_dir",
+    "compile_model",
+    "compile_rollout",
+    "rk4_step",
+]
+
+#: Accepted values of the ``backend`` argument.
+BACKENDS = ("auto", "c", "casadi")
+#: Compiler flags. ``-march=native`` is deliberately absent: the cache may live on a home
+#: directory shared by machines with different CPUs, and a library built for one would crash
+#: with SIGILL on another. The flags are part of the cache key.
+CFLAGS = ("-O2", "-shared", "-fPIC")
+#: Name of the generated C file; it prefixes the library's helper symbols.
+_CG_NAME = "brachium_gen"
+_CASADI_INT = ctypes.c_longlong
+_ELF_MAGIC = b"\x7fELF"
+
+
+class CompilationError(BrachiumError, RuntimeError):
+    """The C compiler failed on the generated code."""
+
+
+# --------------------------------------------------------------------------- the disk cache
+
+
+def cache_dir() -> Path:
+    """The directory holding compiled libraries (created on demand).
+
+    ``$BRACHIUM_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/brachium/compiled``, else
+    ``~/.cache/brachium/compiled``. Read on every call, so changing the variable takes effect
+    for the next :func:`compile_model`.
+    """
+    env = os.environ.get("BRACHIUM_CACHE_DIR")
+    if env:
+        return Path(env).expanduser()
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join("~", ".cache")
+    return Path(base).expanduser() / "brachium" / "compiled"
+
+
+def _find_compiler() -> str | None:
+    """Absolute path of the C compiler: ``$CC``, ``cc``, ``gcc`` or ``clang``, or None."""
+    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
+        if name:
+            path = shutil.which(name)
+            if path:
+                return path
+    return None
+
+
+@functools.lru_cache(maxsize=8)
+def _compiler_identity(compiler: str) -> str:
+    """First line of ``<compiler> --version`` (part of the cache key)."""
+    try:
+        out = subprocess.run([compiler, "--version"], capture_output=True, text=True,
+                             timeout=30, check=False).stdout
+    except (OSError, subprocess.SubprocessError):
+        out = ""
+    return f"{os.path.realpath(compiler)}: {out.splitlines()[0] if out else '?'}"
+
+
+def _run_compiler(cmd: list[str]) -> None:
+    """Run the compiler (a separate function so that tests can count the invocations)."""
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise CompilationError(
+            f"C compiler failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr[-4000:]}"
+        )
+
+
+def _generate(functions: Sequence[ca.Function]) -> str:
+    """The C source defining ``functions`` (deterministic for identical functions)."""
+    cg = ca.CodeGenerator(_CG_NAME, {"with_header": False})
+    for f in functions:
+        cg.add(f)
+    return cg.dump()
+
+
+def _load(path: Path, names: Sequence[str]) -> ctypes.CDLL:
+    """Load a cached library and check that it is usable; raise OSError if not."""
+    with open(path, "rb") as fh:
+        if fh.read(4) != _ELF_MAGIC:
+            raise OSError(f"{path} is not an ELF shared object")
+    lib = ctypes.CDLL(str(path))
+    for name in names:  # AttributeError if missing
+        getattr(lib, name)
+        getattr(lib, f"{name}_work")
+    int_size = getattr(lib, f"{_CG_NAME}_casadi_int_size")
+    int_size.restype = ctypes.c_int
+    if int_size() != ctypes.sizeof(_CASADI_INT):
+        raise OSError(f"{path}: casadi_int is not {ctypes.sizeof(_CASADI_INT)} bytes")
+    return lib
+
+
+def _build_library(functions: Sequence[ca.Function], compiler: str) -> tuple[ctypes.CDLL, Path]:
+    """Generate, compile (or reuse from the cache) and load a library of ``functions``."""
+    source = _generate(functions)
+    key = hashlib.sha256("\0".join([
+        source, " ".join(CFLAGS), _compiler_identity(compiler), ca.__version__,
+        ca.CasadiMeta.git_revision(),
+    ]).encode()).hexdigest()
+    directory = cache_dir()
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"{key}.so"
+    names = [f.name() for f in functions]
+    if path.exists():
+        try:
+            return _load(path, names), path
+        except (OSError, AttributeError):
+            path.unlink(missing_ok=True)  # corrupted entry: rebuild below
+    with tempfile.TemporaryDirectory(prefix="brachium-cg-") as tmp:
+        c_file = Path(tmp) / f"{_CG_NAME}.c"
+        c_file.write_text(source)
+        fd, tmp_so = tempfile.mkstemp(prefix=f".{key[:16]}-", suffix=".so.tmp", dir=directory)
+        os.close(fd)
+        try:
+            _run_compiler([compiler, *CFLAGS, str(c_file), "-o", tmp_so, "-lm"])
+            os.replace(tmp_so, path)
+        except BaseException:
+            Path(tmp_so).unlink(missing_ok=True)
+            raise
+    return _load(path, names), path
+
+
+# --------------------------------------------------------------------------- call kernels
+
+
+class _CKernel:
+    """One generated function, called through ctypes on preallocated numpy buffers."""
+
+    def __init__(self, lib: ctypes.CDLL, fn: ca.Function) -> None:
+        name = fn.name()
+        self._lib = lib  # keep the library alive
+        sz = [_CASADI_INT() for _ in range(4)]
+        work = getattr(lib, f"{name}_work")
+        work.restype = ctypes.c_int
+        if work(*[ctypes.byref(s) for s in sz]) != 0:
+            raise SolverError(f"{name}_work failed")
+        sz_arg, sz_res, sz_iw, sz_w = (max(int(s.value), 1) for s in sz)
+        self.inputs = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
+        self._iw = np.zeros(sz_iw, dtype=np.int64)
+        self._w = np.zeros(sz_w)
+        self._arg = (ctypes.c_void_p * max(sz_arg, fn.n_in()))()
+        self._res = (ctypes.c_void_p * max(sz_res, fn.n_out()))()
+        for i, buf in enumerate(self.inputs):
+            self._arg[i] = buf.ctypes.data
+        for i, buf in enumerate(self.outputs):
+            self._res[i] = buf.ctypes.data
+        f = getattr(lib, name)
+        f.restype = ctypes.c_int
+        self._f = f
+        self._name = name
+        mem = 0
+        checkout = getattr(lib, f"{name}_checkout", None)
+        if checkout is not None:
+            checkout.restype = ctypes.c_int
+            mem = int(checkout())
+            release = getattr(lib, f"{name}_release", None)
+            if release is not None:
+                release.argtypes = [ctypes.c_int]
+                weakref.finalize(self, release, mem)
+        # prebuilt ctypes objects without argtypes: the cheapest ctypes call (~0.5 µs)
+        self._a = ctypes.c_void_p(ctypes.addressof(self._arg))
+        self._r = ctypes.c_void_p(ctypes.addressof(self._res))
+        self._iwp = ctypes.c_void_p(self._iw.ctypes.data)
+        self._wp = ctypes.c_void_p(self._w.ctypes.data)
+        self._mem = ctypes.c_int(mem)
+        self.p_default = False  # whether inputs[2] holds the model's default parameters
+
+    def __call__(self) -> None:
+        if self._f(self._a, self._r, self._iwp, self._wp, self._mem):
+            raise SolverError(f"compiled function {self._name} returned an error")
+
+
+class _CasadiKernel:
+    """The same buffer interface, evaluated by CasADi's virtual machine."""
+
+    def __init__(self, fn: ca.Function) -> None:
+        self._fn = fn
+        self._shape_in = [fn.size_in(i) for i in range(fn.n_in())]
+        self.inputs = [np.zeros(fn.numel_in(i)) for i in range(fn.n_in())]
+        self.outputs = [np.zeros(fn.numel_out(i)) for i in range(fn.n_out())]
+        self.p_default = False
+
+    def __call__(self) -> None:
+        args = [ca.DM(b.reshape(s, order="F"))
+                for b, s in zip(self.inputs, self._shape_in, strict=True)]
+        for buf, res in zip(self.outputs, self._fn.call(args), strict=True):
+            buf[:] = np.asarray(ca.densify(res)).reshape(-1, order="F")
+
+
+_Kernel = _CKernel | _CasadiKernel
+
+
+def _resolve_backend(backend: str) -> str | None:
+    """The compiler path for the C backend, or None for the CasADi backend."""
+    check_choice("compile backend", backend, BACKENDS)
+    if backend == "casadi":
+        return None
+    compiler = _find_compiler()
+    if compiler is None:
+        if backend == "c":
+            raise MissingExtraError(
+                "backend='c' needs a C compiler (set $CC or install cc/gcc/clang); "
+                "use backend='casadi' to run on CasADi's virtual machine"
+            )
+        warnings.warn(
+            "brachium.compile: no C compiler found ($CC, cc, gcc, clang); falling back to "
+            "CasADi's virtual machine (backend='casadi'): same results, ~25 µs per call",
+            RuntimeWarning, stacklevel=3,
+        )
+    return compiler
+
+
+def _kernels(functions: Sequence[ca.Function], compiler: str | None,
+             backend: str) -> tuple[list[_Kernel], Path | None, str]:
+    """Kernels for ``functions``: compiled if possible, else on CasADi's virtual machine."""
+    for f in functions:
+        sparse = [i for i in range(f.n_in()) if not f.sparsity_in(i).is_dense()]
+        sparse += [i for i in range(f.n_out()) if not f.sparsity_out(i).is_dense()]
+        if sparse:
+            raise BrachiumError(f"internal: {f.name()} has sparse inputs/outputs")
+    if compiler is not None:
+        try:
+            lib, path = _build_library(functions, compiler)
+        except CompilationError as err:
+            if backend == "c":
+                raise
+            warnings.warn(f"brachium.compile: {err}; falling back to CasADi's virtual machine "
+                          "(backend='casadi')", RuntimeWarning, stacklevel=3)
+        else:
+            return [_CKernel(lib, f) for f in functions], path, "c"
+    return [_CasadiKernel(f) for f in functions], None, "casadi"
+
+
+# --------------------------------------------------------------------------- symbolic builders
+
+
+def _c_name(name: str) -> str:
+    return re.sub(r"\W", "_", name)
+
+
+def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """Symbolic RK4 stepper: ``(x, u, p, x_next)`` SX of ``n_substeps`` steps of ``dt/n`` [s],
+    the expression of :func:`brachium.models.simulate.rk4_step`."""
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", model.np)
+    return x, u, p, ca.densify(simulate_rk4(model, dt, n_substeps)(x, u, p))
+
+
+def _mapped(fn: ca.Function, n: int) -> ca.Function:
+    """Serial ``fn.map(n)`` with its own name (``fn.map(1)`` would be ``fn`` itself)."""
+    return fn.map(f"{fn.name()}_map{n}", "serial", n, [], [])
+
+
+def _check_step_args(dt: float, n_substeps: int) -> tuple[float, int]:
+    dt = check_positive("dt", dt, "s")
+    if isinstance(n_substeps, bool) or int(n_substeps) != n_substeps or n_substeps < 1:
+        raise ParameterError(f"n_substeps must be an integer >= 1, got {n_substeps!r}")
+    return dt, int(n_substeps)
+
+
+def _check_count(name: str, value: int) -> int:
+    if isinstance(value, bool) or int(value) != value or value < 1:
+        raise ParameterError(f"{name} must be an integer >= 1, got {value!r}")
+    return int(value)
+
+
+# --------------------------------------------------------------------------- the compiled model
+
+
+def _fill(buf: np.ndarray, value: Any, what: str, model: Model) -> None:
+    """Copy ``value`` into ``buf`` or raise ParameterError naming the expected size.
+
+    ``what`` is ``"x"``, ``"u"`` or ``"p"`` (``x0`` for rollouts).
+    """
+    if type(value) is np.ndarray and value.shape == buf.shape:  # fast path
+        buf[:] = value
+        return
+    a = np.asarray(value, dtype=float)
+    if a.size != buf.size:
+        names = {"x": model.states, "x0": model.states, "u": model.controls,
+                 "p": model.parameters}[what]
+        raise ParameterError(
+            f"{what} of model {model.name!r} must have {buf.size} entries "
+            f"({', '.join(names)}), got {a.size} (shape {a.shape})"
+        )
+    buf[:] = a.reshape(-1)
+
+
+class CompiledModel:
+    """Numeric dynamics, RK4 stepper and outputs of a model; see :func:`compile_model`.
+
+    All methods return fresh arrays (copies of the internal buffers), safe to keep.
+
+    Attributes:
+        model: the symbolic model.
+        backend: ``"c"`` (compiled library called through ctypes) or ``"casadi"``.
+        library_path: the cached shared library (None for the CasADi backend).
+        dt: step size of :meth:`step` [s].
+        n_substeps: RK4 steps per :meth:`step`, each of ``dt / n_substeps`` [s].
+        output_names: the outputs returned by :meth:`outputs` and, if ``outputs`` was given
+            to :func:`compile_model`, by :meth:`step_outputs` and :meth:`step_batch_outputs`.
+        batch: the number of instances of :meth:`step_batch` fixed at compile time, or None
+            (any N, each new N compiled on first use).
+    """
+
+    def __init__(self, model: Model, *, dt: float, n_substeps: int,
+                 outputs: Sequence[str] | None, batch: int | None, backend: str) -> None:
+        dt, n_substeps = _check_step_args(dt, n_substeps)
+        if batch is not None:
+            batch = _check_count("batch", batch)
+        self._compiler = _resolve_backend(backend)
+        self._requested_backend = backend
+        self.model = model
+        self.dt = dt
+        self.n_substeps = n_substeps
+        self.batch = batch
+        self._step_outputs = outputs is not None
+        if outputs is None:
+            self.output_names: tuple[str, ...] = model.outputs
+        else:
+            if isinstance(outputs, str):
+                outputs = [outputs]
+            self.output_names = tuple(outputs)
+        idx = [model.output_index(n) for n in self.output_names]  # UnknownOptionError
+
+        prefix = f"brachium_{_c_name(model.name)}"
+        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        y_all = model.output_function(x, u, p)
+        y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
+        self._dyn_fn = ca.Function(f"{prefix}_dynamics", [x, u, p],
+                                   [ca.densify(model.dynamics(x, u, p))],
+                                   ["x", "u", "p"], ["xdot"])
+        self._out_fn = ca.Function(f"{prefix}_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"])
+        step_out = [x_next]
+        if self._step_outputs:
+            step_out.append(ca.densify(model.output_function(x_next, u, p)[idx]))
+        self._step_fn = ca.Function(f"{prefix}_step", [x, u, p], step_out, ["x", "u", "p"],
+                                    ["x_next", "y_next"][: len(step_out)])
+        functions = [self._dyn_fn, self._out_fn, self._step_fn]
+        if batch is not None:
+            functions.append(_mapped(self._step_fn, batch))
+        kernels, self.library_path, self.backend = _kernels(functions, self._compiler, backend)
+        self._dyn, self._out, self._step = kernels[:3]
+        self._batch_kernels: dict[int, _Kernel] = {}
+        if batch is not None:
+            self._batch_kernels[batch] = kernels[3]
+        self._lock = threading.Lock()
+        self._p = np.asarray(model.p_default, dtype=float).copy()
+
+    # ----------------------------------------------------------------- helpers
+
+    def __repr__(self) -> str:
+        return (f"CompiledModel({self.model.name!r}, backend={self.backend!r}, dt={self.dt}, "
+                f"n_substeps={self.n_substeps}, outputs={len(self.output_names)}, "
+                f"batch={self.batch})")
+
+    def copy(self) -> CompiledModel:
+        """A new instance with its own buffers (e.g. one per thread); reuses the cache."""
+        return CompiledModel(
+            self.model, dt=self.dt, n_substeps=self.n_substeps,
+            outputs=self.output_names if self._step_outputs else None, batch=self.batch,
+            backend=self.backend,
+        )
+
+    def _call1(self, kernel: _Kernel, x: Any, u: Any, p: Any) -> None:
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledModel called from two threads at once; use one "
+                               "instance per thread (CompiledModel.copy())")
+        try:
+            m = self.model
+            xb, ub, pb = kernel.inputs
+            _fill(xb, x, "x", m)
+            _fill(ub, u, "u", m)
+            if p is None:
+                if not kernel.p_default:
+                    pb[:] = self._p
+                    kernel.p_default = True
+            else:
+                kernel.p_default = False
+                _fill(pb, p, "p", m)
+            kernel()
+        finally:
+            self._lock.release()
+
+    def _batch_kernel(self, n: int) -> _Kernel:
+        kernel = self._batch_kernels.get(n)
+        if kernel is None:
+            if self.batch is not None:
+                raise ParameterError(
+                    f"this CompiledModel was compiled with batch={self.batch}: X must have "
+                    f"{self.batch} rows, got {n}"
+                )
+            compiler = self._compiler if self.backend == "c" else None
+            (kernel,), _, _ = _kernels([_mapped(self._step_fn, n)], compiler,
+                                       self._requested_backend)
+            self._batch_kernels[n] = kernel
+        return kernel
+
+    def _call_batch(self, X: Any, U: Any, P: Any) -> tuple[_Kernel, int]:
+        m = self.model
+        X = np.asarray(X, dtype=float)
+        if X.ndim != 2 or X.shape[1] != m.nx:
+            raise ParameterError(
+                f"X of model {m.name!r} must have shape (N, {m.nx}), got {X.shape}")
+        n = X.shape[0]
+        U = np.asarray(U, dtype=float)
+        if U.shape != (n, m.nu):
+            raise ParameterError(
+                f"U of model {m.name!r} must have shape ({n}, {m.nu}), got {U.shape}")
+        if P is None:
+            P = self._p
+        P = np.asarray(P, dtype=float)
+        if P.shape not in ((m.np,), (n, m.np)):
+            raise ParameterError(f"P of model {m.name!r} must have shape ({m.np},) or "
+                                 f"({n}, {m.np}), got {P.shape}")
+        kernel = self._batch_kernel(n)
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledModel called from two threads at once; use one "
+                               "instance per thread (CompiledModel.copy())")
+        try:
+            xb, ub, pb = kernel.inputs
+            # C-order (N, nx) rows are the columns of CasADi's column-major (nx, N) matrix
+            xb.reshape(n, m.nx)[:] = X
+            ub.reshape(n, m.nu)[:] = U
+            pb.reshape(n, m.np)[:] = P
+            kernel.p_default = False
+            kernel()
+        finally:
+            self._lock.release()
+        return kernel, n
+
+    # ----------------------------------------------------------------- public calls
+
+    def dynamics(self, x: Any, u: Any, p: Any = None) -> np.ndarray:
+        """dx/dt at (x, u, p), shape (nx,) [state units / s]. ``p=None``: the defaults."""
+        self._call1(self._dyn, x, u, p)
+        return self._dyn.outputs[0].copy()
+
+    def outputs(self, x: Any, u: Any, p: Any = None) -> np.ndarray:
+        """The outputs ``output_names`` at (x, u, p), shape (len(output_names),)."""
+        self._call1(self._out, x, u, p)
+        return self._out.outputs[0].copy()
+
+    def step(self, x: Any, u: Any, p: Any = None) -> np.ndarray:
+        """The state ``dt`` [s] later (RK4, ``u`` and ``p`` constant), shape (nx,), a copy.
+
+        Args:
+            x: state, nx entries.
+            u: controls, nu entries, held constant over the step.
+            p: parameters, np entries; None uses ``model.p_default``.
+
+        Raises:
+            ParameterError: a size is wrong.
+        """
+        self._call1(self._step, x, u, p)
+        return self._step.outputs[0].copy()
+
+    def step_outputs(self, x: Any, u: Any, p: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """Like :meth:`step`, also returning the outputs ``output_names`` at the new state.
+
+        Only available when ``outputs`` was given to :func:`compile_model`.
+        """
+        self._require_step_outputs()
+        self._call1(self._step, x, u, p)
+        return self._step.outputs[0].copy(), self._step.outputs[1].copy()
+
+    def step_batch(self, X: Any, U: Any, P: Any = None) -> np.ndarray:
+        """:meth:`step` of N independent instances in one call.
+
+        Args:
+            X: states, shape (N, nx), one row per instance.
+            U: controls, shape (N, nu).
+            P: parameters, shape (N, np), or (np,) shared by all, or None for the defaults.
+
+        Returns:
+            The new states, shape (N, nx) (a copy).
+
+        Raises:
+            ParameterError: a shape is wrong, or N differs from the compile-time ``batch``.
+        """
+        kernel, n = self._call_batch(X, U, P)
+        return kernel.outputs[0].reshape(n, self.model.nx).copy()
+
+    def step_batch_outputs(self, X: Any, U: Any, P: Any = None) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`step_batch` also returning the outputs at the new states, shape (N, ny)."""
+        self._require_step_outputs()
+        kernel, n = self._call_batch(X, U, P)
+        return (kernel.outputs[0].reshape(n, self.model.nx).copy(),
+                kernel.outputs[1].reshape(n, len(self.output_names)).copy())
+
+    def _require_step_outputs(self) -> None:
+        if not self._step_outputs:
+            raise ParameterError(
+                "the stepper was compiled without outputs; pass outputs=[...] to compile_model"
+            )
+
+
+def compile_model(
+    model: Model,
+    *,
+    dt: float,
+    n_substeps: int = 1,
+    outputs: Sequence[str] | None = None,
+    batch: int | None = None,
+    backend: str = "auto",
+) -> CompiledModel:
+    """Compile a model's dynamics, RK4 stepper and outputs to fast numeric functions.
+
+    Args:
+        model: the symbolic model.
+        dt: time advanced by one :meth:`CompiledModel.step` [s].
+        n_substeps: fixed RK4 steps of ``dt / n_substeps`` [s] per call.
+        outputs: names of outputs for :meth:`CompiledModel.outputs`, also returned at the new
+            state by :meth:`CompiledModel.step_outputs`; None: all outputs for ``outputs()``
+            and a stepper without outputs.
+        batch: compile :meth:`CompiledModel.step_batch` for exactly this many instances now;
+            None compiles (or loads from the cache) a mapped stepper for each new N on first
+            use.
+        backend: ``"c"`` (generated C, needs a compiler), ``"casadi"`` (CasADi's virtual
+            machine) or ``"auto"`` (C if a compiler is found, else CasADi with a warning).
+
+    Returns:
+        The :class:`CompiledModel`.
+
+    Raises:
+        UnknownOptionError: unknown backend or output name.
+        ParameterError: bad ``dt``, ``n_substeps`` or ``batch``.
+        MissingExtraError: ``backend="c"`` without a C compiler.
+        CompilationError: ``backend="c"`` and the compiler failed.
+    """
+    return CompiledModel(model, dt=dt, n_substeps=n_substeps, outputs=outputs, batch=batch,
+                         backend=backend)
+
+
+# --------------------------------------------------------------------------- rollouts
+
+
+class CompiledRollout:
+    """``n_steps`` RK4 steps in one C call (a CasADi ``mapaccum``); see :func:`compile_rollout`.
+
+    Calling it: ``rollout(x0, U, p=None) -> X`` with ``x0`` (nx,), ``U`` (n_steps, nu) the
+    controls held over each step, ``p`` (np,) constant; ``X`` (n_steps + 1, nx) the states at
+    ``0, dt, ..., n_steps dt`` (a copy). The same thread-safety rule as :class:`CompiledModel`.
+    """
+
+    def __init__(self, model: Model, *, dt: float, n_steps: int, n_substeps: int,
+                 backend: str) -> None:
+        dt, n_substeps = _check_step_args(dt, n_substeps)
+        n_steps = _check_count("n_steps", n_steps)
+        compiler = _resolve_backend(backend)
+        self.model, self.dt, self.n_steps, self.n_substeps = model, dt, n_steps, n_substeps
+        prefix = f"brachium_{_c_name(model.name)}"
+        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        step = ca.Function(f"{prefix}_rstep", [x, u, p], [x_next])
+        acc = step.mapaccum(f"{prefix}_acc", n_steps)
+        x0 = ca.MX.sym("x0", model.nx)
+        U = ca.MX.sym("U", model.nu, n_steps)
+        pm = ca.MX.sym("p", model.np)
+        X = ca.horzcat(x0, acc(x0, U, ca.repmat(pm, 1, n_steps)))
+        fn = ca.Function(f"{prefix}_rollout{n_steps}", [x0, U, pm], [X], ["x0", "U", "p"], ["X"])
+        (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
+        self._lock = threading.Lock()
+
+    def __call__(self, x0: Any, U: Any, p: Any = None) -> np.ndarray:
+        """States (n_steps + 1, nx) from ``x0`` under controls ``U`` (n_steps, nu)."""
+        m = self.model
+        U = np.asarray(U, dtype=float)
+        if U.shape != (self.n_steps, m.nu):
+            raise ParameterError(f"U of model {m.name!r} must have shape "
+                                 f"({self.n_steps}, {m.nu}), got {U.shape}")
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledRollout called from two threads at once")
+        try:
+            xb, ub, pb = self._kernel.inputs
+            _fill(xb, x0, "x0", m)
+            ub.reshape(self.n_steps, m.nu)[:] = U  # C-order rows = CasADi columns
+            _fill(pb, m.p_default if p is None else p, "p", m)
+            self._kernel()
+            return self._kernel.outputs[0].reshape(self.n_steps + 1, m.nx).copy()
+        finally:
+            self._lock.release()
+
+
+def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 1,
+                    backend: str = "auto") -> CompiledRollout:
+    """Compile ``n_steps`` RK4 steps of ``dt`` [s] into one function (one C call per rollout).
+
+    Args:
+        model: the symbolic model.
+        dt: step size [s].
+        n_steps: number of steps per rollout (the horizon is ``n_steps * dt`` s).
+        n_substeps: RK4 substeps per step.
+        backend: as for :func:`compile_model`.
+
+    Returns:
+        A :class:`CompiledRollout` ``(x0, U, p=None) -> X`` of shape (n_steps + 1, nx).
+    """
+    return CompiledRollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps,
+                           backend=backend)
+

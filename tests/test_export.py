@@ -1,0 +1,310 @@
+"""Compiled export of the symbolic models (brachium.models.export)."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import brachium.models as bm
+from brachium.errors import MissingExtraError, ParameterError, UnknownOptionError
+from brachium.models import export
+from brachium.models.export import compile_model, compile_rollout
+
+DT = 1e-3
+#: a compiler failure falls back with a RuntimeWarning: make that a test failure
+pytestmark = pytest.mark.filterwarnings("error::RuntimeWarning")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _module_cache(tmp_path_factory: pytest.TempPathFactory):
+    """Never touch the user's cache: one cache directory for the whole module."""
+    with pytest.MonkeyPatch.context() as mpatch:
+        mpatch.setenv("BRACHIUM_CACHE_DIR", str(tmp_path_factory.mktemp("cache")))
+        yield
+
+
+@pytest.fixture(scope="module")
+def rigid() -> bm.Model:
+    return bm.arm()
+
+
+@pytest.fixture(scope="module")
+def compliant() -> bm.Model:
+    return bm.arm(tendon="compliant", curves="degroote2016", activation_dynamics=True)
+
+
+@pytest.fixture(scope="module")
+def bare() -> bm.Model:
+    return bm.arm(muscles=False)
+
+
+def reference_step(model: bm.Model, x, u, p, dt: float, n_substeps: int = 1) -> np.ndarray:
+    """RK4 on CasADi's virtual machine, written independently of export.rk4_step."""
+    h = dt / n_substeps
+    f = model.dynamics
+
+    def rhs(z):
+        return np.asarray(f(z, u, p)).reshape(-1)
+
+    x = np.asarray(x, dtype=float)
+    with np.errstate(invalid="ignore", over="ignore"):
+        for _ in range(n_substeps):
+            k1 = rhs(x)
+            k2 = rhs(x + h / 2 * k1)
+            k3 = rhs(x + h / 2 * k2)
+            k4 = rhs(x + h * k3)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return x
+
+
+def random_states(model: bm.Model, rng: np.random.Generator, n: int) -> np.ndarray:
+    """Random states inside the physical bounds (velocities within ±5 rad/s)."""
+    lb, ub = model.x_lb.copy(), model.x_ub.copy()
+    lb[2:4], ub[2:4] = -5.0, 5.0
+    if model.nx > 4:  # compliant tendon: normalised tendon forces in [0, 1.5]
+        ub[5::2] = 1.5
+    return lb + (ub - lb) * rng.random((n, model.nx))
+
+
+def random_controls(model: bm.Model, rng: np.random.Generator, n: int) -> np.ndarray:
+    return model.u_lb + (model.u_ub - model.u_lb) * rng.random((n, model.nu))
+
+
+def assert_close(a, b) -> None:
+    """Equal to 1e-12 (relative, with 1e-12 absolute near zero); NaN where the other is NaN."""
+    np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12, equal_nan=True)
+
+
+@pytest.mark.parametrize("which, n_substeps", [("rigid", 1), ("compliant", 2)])
+def test_step_matches_symbolic(which, n_substeps, request) -> None:
+    model = request.getfixturevalue(which)
+    outputs = ["hand_x", "hand_y", "force_BB", "energy"]
+    c = compile_model(model, dt=DT, n_substeps=n_substeps, outputs=outputs)
+    assert c.backend == "c" and c.library_path is not None and c.library_path.exists()
+    assert (c.dt, c.n_substeps, c.output_names) == (DT, n_substeps, tuple(outputs))
+    rng = np.random.default_rng(1)
+    idx = [model.output_index(n) for n in outputs]
+    p = model.p_default.copy()
+    p[model.parameter_index("hand_force_x")] = 3.0
+    n_finite = 0
+    for x, u in zip(random_states(model, rng, 12), random_controls(model, rng, 12), strict=True):
+        ref = reference_step(model, x, u, p, DT, n_substeps)
+        # the stiff compliant tendon can blow up RK4 from far-from-equilibrium random states:
+        # then both give NaN in the same places
+        n_finite += bool(np.all(np.isfinite(ref)))
+        assert_close(c.step(x, u, p), ref)
+        x_next, y_next = c.step_outputs(x, u, p)
+        assert_close(x_next, ref)
+        y_ref = np.asarray(model.output_function(ref, u, p)).reshape(-1)[idx]
+        assert_close(y_next, y_ref)
+        assert_close(c.dynamics(x, u, p), np.asarray(model.dynamics(x, u, p)).reshape(-1))
+        y = np.asarray(model.output_function(x, u, p)).reshape(-1)[idx]
+        assert_close(c.outputs(x, u, p), y)
+    assert n_finite >= 8
+    # p=None means the model's defaults
+    x, u = model.x0, np.full(model.nu, 0.3)
+    assert_close(c.step(x, u), reference_step(model, x, u, model.p_default, DT, n_substeps))
+
+
+def test_batch_equals_loop(rigid) -> None:
+    rng = np.random.default_rng(2)
+    n = 16
+    c = compile_model(rigid, dt=DT, outputs=["hand_x"], batch=n)
+    X, U = random_states(rigid, rng, n), random_controls(rigid, rng, n)
+    P = np.tile(rigid.p_default, (n, 1))
+    P[:, rigid.parameter_index("gravity")] = rng.uniform(0.0, 20.0, n)
+    loop = np.array([c.step(x, u, p) for x, u, p in zip(X, U, P, strict=True)])
+    assert_close(c.step_batch(X, U, P), loop)
+    Xn, Y = c.step_batch_outputs(X, U, P)
+    assert_close(Xn, loop)
+    assert_close(Y[:, 0], [c.outputs(x, u, p)[0] for x, u, p in zip(loop, U, P, strict=True)])
+    # shared P of shape (np,) and the default P
+    shared = np.array([c.step(x, u) for x, u in zip(X, U, strict=True)])
+    assert_close(c.step_batch(X, U, rigid.p_default), shared)
+    assert_close(c.step_batch(X, U), shared)
+    with pytest.raises(ParameterError, match="batch=16"):
+        c.step_batch(X[:3], U[:3])
+
+
+def test_batch_any_n_compiled_on_demand(bare) -> None:
+    rng = np.random.default_rng(3)
+    c = compile_model(bare, dt=DT, n_substeps=3)
+    for n in (1, 5):
+        X, U = random_states(bare, rng, n), random_controls(bare, rng, n)
+        loop = np.array([c.step(x, u) for x, u in zip(X, U, strict=True)])
+        assert_close(c.step_batch(X, U), loop)
+        fixed = compile_model(bare, dt=DT, n_substeps=3, batch=n)  # map in the same library
+        assert fixed.backend == "c"
+        assert_close(fixed.step_batch(X, U), loop)
+
+
+def test_casadi_fallback_same_numbers(rigid, monkeypatch) -> None:
+    rng = np.random.default_rng(4)
+    X, U = random_states(rigid, rng, 4), random_controls(rigid, rng, 4)
+    fast = compile_model(rigid, dt=DT, outputs=["hand_y"])
+    fast_batch = fast.step_batch(X, U)  # compiles the mapped stepper while cc still works
+    monkeypatch.setenv("PATH", "")
+    monkeypatch.delenv("CC", raising=False)
+    with pytest.warns(RuntimeWarning, match="falling back to CasADi's virtual machine"):
+        slow = compile_model(rigid, dt=DT, outputs=["hand_y"])
+    assert slow.backend == "casadi" and slow.library_path is None
+    for x, u in zip(X, U, strict=True):
+        assert_close(slow.step(x, u), fast.step(x, u))
+        assert_close(slow.step_outputs(x, u)[1], fast.step_outputs(x, u)[1])
+        assert_close(slow.dynamics(x, u), fast.dynamics(x, u))
+        assert_close(slow.outputs(x, u), fast.outputs(x, u))
+    assert_close(slow.step_batch(X, U), fast_batch)
+    with pytest.raises(MissingExtraError, match="needs a C compiler"):
+        compile_model(rigid, dt=DT, backend="c")
+    explicit = compile_model(rigid, dt=DT, backend="casadi")  # no warning: asked for
+    assert explicit.backend == "casadi"
+
+
+def test_rollout_equals_steps(rigid) -> None:
+    n_steps = 50
+    roll = compile_rollout(rigid, dt=DT, n_steps=n_steps, n_substeps=2)
+    c = compile_model(rigid, dt=DT, n_substeps=2)
+    rng = np.random.default_rng(5)
+    U = random_controls(rigid, rng, n_steps)
+    X = roll(rigid.x0, U)
+    assert X.shape == (n_steps + 1, rigid.nx)
+    x = rigid.x0.copy()
+    assert_close(X[0], x)
+    for k in range(n_steps):
+        x = c.step(x, U[k])
+        assert_close(X[k + 1], x)
+    with pytest.raises(ParameterError, match=rf"\({n_steps}, 4\)"):
+        roll(rigid.x0, U[:-1])
+
+
+def _count_compiles(monkeypatch) -> list[list[str]]:
+    calls: list[list[str]] = []
+    real = export._run_compiler
+
+    def counting(cmd: list[str]) -> None:
+        calls.append(cmd)
+        real(cmd)
+
+    monkeypatch.setattr(export, "_run_compiler", counting)
+    return calls
+
+
+def test_cache_reused(bare, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("BRACHIUM_CACHE_DIR", str(tmp_path))
+    calls = _count_compiles(monkeypatch)
+    first = compile_model(bare, dt=DT)
+    assert len(calls) == 1
+    assert first.library_path.parent == tmp_path
+    mtime = first.library_path.stat().st_mtime_ns
+    second = compile_model(bare, dt=DT)
+    assert len(calls) == 1, "the second compile_model must reuse the cached library"
+    assert second.library_path == first.library_path
+    assert second.library_path.stat().st_mtime_ns == mtime
+    assert [p.name for p in tmp_path.iterdir()] == [first.library_path.name]  # no temp left
+    x, u = bare.x0, np.array([1.0, -2.0])
+    assert_close(second.step(x, u), first.step(x, u))
+    compile_model(bare, dt=2 * DT)  # another dt is another library
+    assert len(calls) == 2
+
+
+def test_corrupted_entry_rebuilt(bare, tmp_path, monkeypatch) -> None:
+    monkeypatch.setenv("BRACHIUM_CACHE_DIR", str(tmp_path))
+    calls = _count_compiles(monkeypatch)
+    good = compile_model(bare, dt=DT)
+    path = good.library_path
+    # replace (never overwrite in place: this process has the library mapped) with garbage
+    path.unlink()
+    path.write_bytes(os.urandom(4096))
+    rebuilt = compile_model(bare, dt=DT)
+    assert len(calls) == 2
+    assert path.read_bytes()[:4] == b"\x7fELF"
+    x, u = bare.x0, np.array([0.5, 0.5])
+    assert_close(rebuilt.step(x, u), reference_step(bare, x, u, bare.p_default, DT))
+
+
+def _child(cache: str, barrier, queue, corrupt: bool) -> None:
+    """Spawned process: compile the bare arm and report one step (or the error)."""
+    os.environ["BRACHIUM_CACHE_DIR"] = cache
+    try:
+        if corrupt:  # an ELF-looking but truncated entry: only dlopen can tell
+            for so in Path(cache).glob("*.so"):
+                so.write_bytes(so.read_bytes()[:200])
+        model = bm.arm(muscles=False)
+        if barrier is not None:
+            barrier.wait(timeout=60)
+        c = compile_model(model, dt=DT)
+        queue.put((c.backend, c.step(model.x0, [1.0, -2.0]).tolist()))
+    except BaseException as err:  # report, don't hang the parent
+        queue.put(("error", repr(err)))
+
+
+def test_processes(bare, tmp_path) -> None:
+    """Two processes compiling at once both succeed; a truncated entry is rebuilt."""
+    ctx = mp.get_context("spawn")
+    barrier, queue = ctx.Barrier(2), ctx.Queue()
+    procs = [ctx.Process(target=_child, args=(str(tmp_path), barrier, queue, False))
+             for _ in range(2)]
+    for proc in procs:
+        proc.start()
+    results = [queue.get(timeout=120) for _ in procs]
+    for proc in procs:
+        proc.join(timeout=60)
+    ref = reference_step(bare, bare.x0, [1.0, -2.0], bare.p_default, DT)
+    for backend, x in results:
+        assert backend == "c", x
+        assert_close(x, ref)
+    assert len(list(tmp_path.glob("*.so"))) == 1
+    assert not [p for p in tmp_path.iterdir() if p.suffix != ".so"]  # no temporaries left
+
+    proc = ctx.Process(target=_child, args=(str(tmp_path), None, queue, True))
+    proc.start()
+    backend, x = queue.get(timeout=120)
+    proc.join(timeout=60)
+    assert backend == "c", x
+    assert_close(x, ref)
+    assert next(tmp_path.glob("*.so")).stat().st_size > 200
+
+
+def test_bad_sizes(rigid) -> None:
+    c = compile_model(rigid, dt=DT, outputs=["hand_x"])
+    x, u = rigid.x0, np.zeros(4)
+    with pytest.raises(ParameterError, match="x of model 'arm' must have 4 entries"):
+        c.step(x[:3], u)
+    with pytest.raises(ParameterError, match="u of model 'arm' must have 4 entries"):
+        c.step(x, np.zeros(5))
+    with pytest.raises(ParameterError, match="p of model 'arm' must have 10 entries"):
+        c.dynamics(x, u, [9.81])
+    with pytest.raises(ParameterError, match=r"shape \(N, 4\)"):
+        c.step_batch(np.zeros((3, 5)), np.zeros((3, 4)))
+    with pytest.raises(ParameterError, match=r"shape \(3, 4\)"):
+        c.step_batch(np.zeros((3, 4)), np.zeros((2, 4)))
+    with pytest.raises(ParameterError, match=r"\(10,\) or \(3, 10\)"):
+        c.step_batch(np.zeros((3, 4)), np.zeros((3, 4)), np.zeros((2, 10)))
+    with pytest.raises(ParameterError, match="dt must be positive"):
+        compile_model(rigid, dt=0.0)
+    with pytest.raises(ParameterError, match="n_substeps"):
+        compile_model(rigid, dt=DT, n_substeps=0)
+    with pytest.raises(ParameterError, match="without outputs"):
+        compile_model(rigid, dt=DT).step_outputs(x, u)
+    # lists are accepted
+    assert_close(c.step(list(x), [0.0] * 4), c.step(x, u))
+
+
+def test_unknown_options(rigid) -> None:
+    with pytest.raises(UnknownOptionError, match="Did you mean 'casadi'"):
+        compile_model(rigid, dt=DT, backend="casadii")
+    with pytest.raises(UnknownOptionError, match="hand_x"):
+        compile_model(rigid, dt=DT, outputs=["hand_z"])
+
+
+def test_symbolic_step_is_casadi_function(rigid) -> None:
+    """export.rk4_step gives SX usable in a casadi.Function (for OCP transcription)."""
+    x, u, p, x_next = export.rk4_step(rigid, DT, 1)
+    f = ca.Function("f", [x, u, p], [x_next])
+    ref = reference_step(rigid, rigid.x0, np.full(4, 0.2), rigid.p_default, DT)
+    assert_close(np.asarray(f(rigid.x0, np.full(4, 0.2), rigid.p_default)).reshape(-1), ref)
