@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/brachium simulate --model arm --case fig6 --duration 2 --out runs/demo
+	$(BIN)/optimise-trajectory --out runs/demo
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -m "not slow" -q
@@ -28,6 +28,7 @@ lint: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/simulate.py
+	$(BIN)/python benchmarks/ocp.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache

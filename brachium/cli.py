@@ -159,6 +159,17 @@ def build_parser() -> argparse.ArgumentParser:
     nf.add_argument("--initial-angles-deg", default="0,90",
                     help="locked angles and start of the large swing [deg] (default 0,90)")
     nf.set_defaults(func=cmd_natural_frequencies)
+
+    from brachium.analysis.stiffness import add_parser as add_stiffness
+    from brachium.ocp.cli import add_arguments as add_optimise
+    from brachium.ocp.cli import run as run_optimise
+
+    opt = sub.add_parser("optimise", help="trajectory optimisation by direct collocation",
+                         description="Solve an optimal-control task with Ipopt; writes "
+                         "summary.json, trajectory.npz/.json and figures/ into --out.")
+    add_optimise(opt)
+    opt.set_defaults(func=run_optimise)
+    add_stiffness(sub)
     return parser
 
 
@@ -171,6 +182,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except BrachiumError as exc:
         print(f"brachium: error: {exc}", file=sys.stderr)
         return 2
+
+
+def optimise_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``optimise-trajectory`` (the same as ``brachium optimise``)."""
+    return main(["optimise", *(sys.argv[1:] if argv is None else argv)])
 
 
 if __name__ == "__main__":

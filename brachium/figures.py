@@ -24,8 +24,12 @@ def _save(fig: plt.Figure, path: Path) -> Path:
     return path
 
 
-def trajectory_figures(traj: Trajectory, directory: str | Path) -> list[Path]:
-    """Write the standard figures of ``traj`` into ``directory``; return their paths."""
+def trajectory_figures(traj: Trajectory, directory: str | Path,
+                       reference: np.ndarray | None = None) -> list[Path]:
+    """Write the standard figures of ``traj`` into ``directory``; return their paths.
+
+    ``reference`` (len(traj), 2) is a hand path [m] drawn under the hand path.
+    """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
     t = traj.t
@@ -79,7 +83,9 @@ def trajectory_figures(traj: Trajectory, directory: str | Path) -> list[Path]:
         written.append(_save(fig, out / "forces.png"))
     if "hand_x" in traj:
         fig, ax = plt.subplots(figsize=(5, 5))
-        ax.plot(traj["hand_x"], traj["hand_y"], lw=1)
+        if reference is not None:
+            ax.plot(reference[:, 0], reference[:, 1], "k--", lw=1, label="reference")
+        ax.plot(traj["hand_x"], traj["hand_y"], lw=1, label="hand")
         ax.plot(traj["hand_x"][0], traj["hand_y"][0], "go", label="start")
         ax.plot(traj["hand_x"][-1], traj["hand_y"][-1], "rs", label="end")
         ax.plot(0, 0, "k+", label="shoulder")

@@ -1,0 +1,68 @@
+"""The result of a trajectory optimisation: a Trajectory plus the solver's statistics."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+from brachium.trajectory import Trajectory
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """Ipopt settings.
+
+    Attributes:
+        tol: Ipopt's convergence tolerance.
+        max_iter: iteration limit.
+        hessian: ``exact`` or ``limited-memory``.
+        linear_solver: Ipopt's linear solver (``mumps`` is bundled with CasADi).
+        print_progress: one line per iteration (objective, infeasibility) to stderr.
+    """
+
+    tol: float = 1e-8
+    max_iter: int = 1000
+    hessian: str = "exact"
+    linear_solver: str = "mumps"
+    print_progress: bool = False
+
+
+@dataclass(frozen=True, eq=False)
+class Solution:
+    """A solved (or failed) problem.
+
+    ``trajectory`` holds the optimum or, if ``success`` is False, the last iterate, with
+    ``trajectory.complete`` False in that case.
+    """
+
+    trajectory: Trajectory
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    objective: float
+    cost_terms: dict[str, float]
+    max_constraint_violation: float
+    dynamic_consistency_error: float
+    metrics: dict[str, float] = field(default_factory=dict)
+    scheme: str = ""
+    intervals: int = 0
+    history: list[tuple[int, float, float]] = field(default_factory=list)
+
+    def summary(self) -> dict[str, Any]:
+        """The machine-readable figures (no arrays)."""
+        data = asdict(self)
+        data.pop("trajectory")
+        data.pop("history")
+        data["final_time_s"] = float(self.trajectory.t[-1])
+        return data
+
+    def save(self, directory: str | Path) -> None:
+        """Write ``trajectory.npz``/``.json`` and ``solution.json`` into ``directory``."""
+        out = Path(directory)
+        out.mkdir(parents=True, exist_ok=True)
+        self.trajectory.save(out / "trajectory")
+        (out / "solution.json").write_text(json.dumps(self.summary(), indent=2))

@@ -1,0 +1,81 @@
+"""The transcription interface: how a continuous problem becomes NLP variables and defects.
+
+A transcription lays out state and control points on the normalised time [0, 1] (its
+:class:`Grid`), writes the dynamics defects between them, and integrates a running cost. Time
+enters only through the interval length ``h`` (an expression when the final time is free).
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import check_range
+
+MX = ca.SX  # the NLP is built in SX: fast to build and to evaluate at these sizes
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Where a scheme places its variables, in normalised time τ = t / T.
+
+    ``tau_x``: the state points (the first is t = 0, the last t = T); ``tau_u``: the control
+    points; ``nodes``: indices into ``tau_x`` of the mesh nodes (interval ends).
+    """
+
+    tau_x: np.ndarray
+    tau_u: np.ndarray
+    nodes: np.ndarray
+
+
+class Transcription(ABC):
+    """A direct transcription with ``intervals`` mesh intervals of equal length."""
+
+    name: str
+    #: order of accuracy of the state trajectory the scheme declares (tests measure it)
+    order: int
+
+    def __init__(self, intervals: int = 50) -> None:
+        self.intervals = int(check_range("intervals", intervals, 1, 100000))
+
+    @abstractmethod
+    def grid(self) -> Grid:
+        """The layout of state and control points."""
+
+    @abstractmethod
+    def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
+        """Dynamics defects (nx rows) that must vanish; ``f(x, u, p) -> xdot``."""
+
+    @abstractmethod
+    def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,
+                 h: MX, f: ca.Function) -> MX:
+        """∫ L(t, x, u, p) dt over [0, T] by the scheme's quadrature."""
+
+    def control_rate(self, U: MX, t_u: MX) -> MX:
+        """∫ |du/dt|² dt from consecutive control samples (finite differences)."""
+        if U.shape[1] < 2:
+            return MX(0)
+        du = U[:, 1:] - U[:, :-1]
+        dt = t_u[:, 1:] - t_u[:, :-1]
+        return ca.sum2(ca.sum1(du**2) / dt)
+
+    def control_interpolant(self, U: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """The scheme's own control interpolant (nu, len(tau)) at normalised times ``tau``,
+        from the control samples U (nu, len(tau_u)). Default: piecewise linear."""
+        grid = self.grid()
+        return np.vstack([np.interp(tau, grid.tau_u, row) for row in U])
+
+    def controls_at_states(self, U: np.ndarray) -> np.ndarray:
+        """Control values (nu, len(tau_x)) at the state points, for the output Trajectory."""
+        return self.control_interpolant(U, self.grid().tau_x)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}(intervals={self.intervals})"
+
+
+def mapped(fn: ca.Function, n: int) -> ca.Function:
+    """``fn.map(n)`` (serial)."""
+    return fn.map(n)

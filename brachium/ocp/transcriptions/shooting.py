@@ -1,0 +1,76 @@
+"""Multiple shooting with fixed-step RK4 substeps (Bock & Plitt 1984): fourth order."""
+
+from __future__ import annotations
+
+from typing import final
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import check_range
+from brachium.ocp.transcriptions.base import MX, Grid, Transcription
+
+
+@final
+class MultipleShooting(Transcription):
+    """States at the nodes, controls piecewise constant per interval; each interval integrated
+    with ``substeps`` RK4 steps; the running cost integrated alongside the states."""
+
+    name = "multiple-shooting"
+    order = 4
+
+    def __init__(self, intervals: int = 50, substeps: int = 4) -> None:
+        super().__init__(intervals)
+        self.substeps = int(check_range("substeps", substeps, 1, 1000))
+
+    def grid(self) -> Grid:
+        n = self.intervals
+        tau = np.linspace(0.0, 1.0, n + 1)
+        return Grid(tau, tau[:-1], np.arange(n + 1))
+
+    def _integrator(self, f: ca.Function, L: ca.Function | None) -> ca.Function:
+        """RK4 over one interval of the state and (optionally) the running cost."""
+        x = ca.SX.sym("x", f.size1_in(0))
+        u = ca.SX.sym("u", f.size1_in(1))
+        p = ca.SX.sym("p", f.size1_in(2))
+        t0 = ca.SX.sym("t0")
+        h = ca.SX.sym("h")
+        m = self.substeps
+        dt = h / m
+
+        def rhs(t: ca.SX, z: ca.SX) -> ca.SX:
+            xdot = f(z[:-1], u, p)
+            ldot = L(t, z[:-1], u, p) if L is not None else 0
+            return ca.vertcat(xdot, ldot)
+
+        z = ca.vertcat(x, 0)
+        t = t0
+        for _ in range(m):
+            k1 = rhs(t, z)
+            k2 = rhs(t + dt / 2, z + dt / 2 * k1)
+            k3 = rhs(t + dt / 2, z + dt / 2 * k2)
+            k4 = rhs(t + dt, z + dt * k3)
+            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            t = t + dt
+        return ca.Function("interval", [x, u, p, t0, h], [z[:-1], z[-1]])
+
+    def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
+        n = self.intervals
+        t0 = ca.SX.zeros(1, n)
+        x_end, _ = self._integrator(f, None).map(n)(X[:, :-1], U, P_u, t0, ca.repmat(h, 1, n))
+        return X[:, 1:] - x_end
+
+    def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,
+                 h: MX, f: ca.Function) -> MX:
+        n = self.intervals
+        _, q = self._integrator(f, L).map(n)(X[:, :-1], U, P_u, t_u, ca.repmat(h, 1, n))
+        return ca.sum2(q)
+
+    def control_interpolant(self, U: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Piecewise constant over each interval."""
+        k = np.clip(np.floor(np.asarray(tau) * self.intervals).astype(int), 0,
+                    self.intervals - 1)
+        return U[:, k]
+
+    def __repr__(self) -> str:
+        return f"MultipleShooting(intervals={self.intervals}, substeps={self.substeps})"
