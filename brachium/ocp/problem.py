@@ -182,8 +182,18 @@ def _trajectory(task: Task, scheme: Transcription, X: np.ndarray, U: np.ndarray,
     grid = scheme.grid()
     t = grid.tau_x * T
     U = np.clip(U, model.u_lb[:, None], model.u_ub[:, None])  # Ipopt relaxes bounds by ~1e-8
-    u = scheme.controls_at_states(U).T
+    u = np.clip(scheme.controls_at_states(U).T, model.u_lb, model.u_ub)
     p = task.parameter_values(t)
+    if task.exo_delay > 0:  # the same θ(t - δ) the optimiser used, for the outputs
+        p[:, model.parameter_index("exo_delay_on")] = 1.0
+        for joint in ("shoulder", "elbow"):
+            if f"exo_delayed_{joint}" in model.parameters and f"theta_{joint}" in model.states:
+                theta = X[model.state_index(f"theta_{joint}")]
+                lag = t - task.exo_delay
+                if task.periodic:
+                    lag = np.where(lag < 0, lag + T, lag)
+                p[:, model.parameter_index(f"exo_delayed_{joint}")] = np.interp(
+                    lag, t, theta, left=theta[0])
     y = np.asarray(model.output_function.map(len(t))(X, u.T, p.T)).T
     meta = {"model": model.name, "model_options": dict(model.options),
             "task": dict(task.metadata), "scheme": repr(scheme), "status": status,

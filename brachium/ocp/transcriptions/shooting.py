@@ -1,4 +1,7 @@
-"""Multiple shooting with fixed-step RK4 substeps (Bock & Plitt 1984): fourth order."""
+"""Multiple shooting with fixed-step RK4 substeps (Bock & Plitt 1984).
+
+The states are integrated at fourth order, but piecewise-constant controls approximate a
+smooth optimal control at first order in u, which makes the optimum second order in h."""
 
 from __future__ import annotations
 
@@ -17,7 +20,7 @@ class MultipleShooting(Transcription):
     with ``substeps`` RK4 steps; the running cost integrated alongside the states."""
 
     name = "multiple-shooting"
-    order = 4
+    order = 2
 
     def __init__(self, intervals: int = 50, substeps: int = 4) -> None:
         super().__init__(intervals)

@@ -1,0 +1,171 @@
+"""Trajectory optimisation: every transcription against closed-form optima, measured orders,
+and the circle and reach tasks."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+from ocp_problems import double_integrator_task, lqr_task
+
+from brachium import ocp
+from brachium.cli import main
+from brachium.errors import ParameterError, UnknownOptionError
+from brachium.ocp.task import with_exoskeleton
+
+SCHEMES = ["trapezoidal", "hermite-simpson", "radau-1", "radau-2", "radau-3",
+           "multiple-shooting"]
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_every_scheme_converges_at_its_declared_order(scheme):
+    task, exact = lqr_task()
+    errors = [abs(ocp.solve(task, ocp.transcription(scheme, n)).objective - exact)
+              for n in (4, 8, 16)]
+    declared = ocp.transcription(scheme, 4).order
+    measured = math.log2(errors[1] / errors[2])
+    assert measured == pytest.approx(declared, abs=0.2)
+    assert errors[2] < 0.02
+
+
+@pytest.mark.parametrize("scheme", SCHEMES)
+def test_minimum_energy_double_integrator(scheme):
+    task, exact = double_integrator_task()
+    sol = ocp.solve(task, ocp.transcription(scheme, 16))
+    assert sol.success
+    # u = 6 - 12 t is a polynomial: schemes that interpolate it exactly hit J = 12
+    exact_schemes = ("hermite-simpson", "radau-2", "radau-3")
+    tol = 1e-8 if scheme in exact_schemes else 12 * 0.06
+    assert sol.objective == pytest.approx(exact, abs=tol)
+    if scheme in exact_schemes:
+        traj = sol.trajectory
+        assert np.max(np.abs(traj.u[:, 0] - (6 - 12 * traj.t))) < 1e-7
+        assert sol.dynamic_consistency_error < 1e-5
+
+
+def test_cost_terms_shared_with_trajectory_evaluation():
+    task = ocp.reach()
+    sol = ocp.solve(task, ocp.transcription("trapezoidal", 60))
+    p = task.parameter_values(sol.trajectory.t[:1])[0]
+    effort = next(t for t in task.terms if t.name == "effort")
+    # the trapezoidal scheme's quadrature is the Trajectory's trapezoidal rule
+    assert effort.evaluate(sol.trajectory, p) == pytest.approx(sol.cost_terms["effort"],
+                                                                rel=1e-9)
+
+
+@pytest.fixture(scope="module")
+def reach_solutions():
+    return {s: ocp.solve(ocp.reach(), ocp.transcription(s, 100))
+            for s in ("hermite-simpson", "radau", "trapezoidal", "multiple-shooting")}
+
+
+def test_reach_constraints_and_agreement(reach_solutions):
+    hs = reach_solutions["hermite-simpson"]
+    for sol in reach_solutions.values():
+        assert sol.success
+        assert sol.max_constraint_violation < 1e-6
+        assert sol.metrics["final_angle_error_deg"] < 1e-4
+        assert abs(sol.trajectory["omega_elbow"][-1]) < 1e-6
+        assert sol.objective == pytest.approx(hs.objective, rel=0.02)
+    assert reach_solutions["radau"].objective == pytest.approx(hs.objective, rel=0.01)
+    assert hs.dynamic_consistency_error < 1e-3
+    assert reach_solutions["radau"].dynamic_consistency_error < 1e-3
+
+
+@pytest.fixture(scope="module")
+def circle_solution():
+    return ocp.solve(ocp.circle(), ocp.transcription("hermite-simpson", 100))
+
+
+def test_default_circle_tracks_within_a_millimetre(circle_solution):
+    sol = circle_solution
+    assert sol.success
+    assert sol.metrics["rms_tracking_error_m"] < 1e-3
+    assert sol.dynamic_consistency_error < 1e-3
+    x = sol.trajectory.x
+    assert np.max(np.abs(x[-1] - x[0])) < 1e-8  # periodic
+    assert np.all(sol.trajectory.u >= 0) and np.all(sol.trajectory.u <= 1)
+
+
+def test_circle_costs_agree_across_schemes(circle_solution):
+    radau = ocp.solve(ocp.circle(), ocp.transcription("radau", 100))
+    assert radau.success
+    assert radau.objective == pytest.approx(circle_solution.objective, rel=0.01)
+
+
+def test_warm_start_takes_fewer_iterations():
+    task = ocp.reach()
+    coarse = ocp.solve(task, ocp.transcription("hermite-simpson", 40))
+    cold = ocp.solve(task, ocp.transcription("hermite-simpson", 120))
+    warm = ocp.solve(task, ocp.transcription("hermite-simpson", 120), guess=coarse.trajectory)
+    assert warm.success and cold.success
+    assert warm.iterations < cold.iterations
+    assert warm.objective == pytest.approx(cold.objective, rel=1e-4)
+
+
+def test_exoskeleton_torque_law_on_the_grid():
+    gain, target = 0.5, math.radians(110)
+    exo = ocp.solve(with_exoskeleton(ocp.reach(), "elbow", gain),
+                    ocp.transcription("trapezoidal", 100))
+    assert exo.success
+    traj = exo.trajectory
+    assert np.allclose(traj["tau_exo_elbow"], gain * (target - traj["theta_elbow"]), atol=1e-12)
+    delayed = with_exoskeleton(ocp.reach(), "elbow", gain, delay=0.02)
+    sol = ocp.solve(delayed, ocp.transcription("hermite-simpson", 50))  # spacing 5 ms
+    assert sol.success and sol.dynamic_consistency_error < 1e-2
+    traj = sol.trajectory
+    lagged = np.interp(traj.t - 0.02, traj.t, traj["theta_elbow"])  # before 0: the start
+    assert np.allclose(traj["tau_exo_elbow"], gain * (target - lagged), atol=1e-12)
+    assert np.max(np.abs(traj["tau_exo_elbow"] - gain * (target - traj["theta_elbow"]))) > 0.05
+    with pytest.raises(ParameterError, match="multiple of the grid spacing"):
+        ocp.solve(with_exoskeleton(ocp.reach(), "elbow", 0.5, delay=0.0123),
+                  ocp.transcription("trapezoidal", 100))
+    with pytest.raises(NotImplementedError, match="equally spaced"):
+        ocp.solve(delayed, ocp.transcription("radau", 50))
+
+
+def test_bad_tasks_rejected_before_solving():
+    with pytest.raises(ParameterError, match="arm reaches from"):
+        ocp.circle(centre=(0.5, -0.5))  # the released code's circle, out of Table II's reach
+    with pytest.raises(ParameterError, match="target_deg must lie in"):
+        ocp.reach(target_deg=170)
+    with pytest.raises(UnknownOptionError, match="Did you mean 'hermite-simpson'"):
+        ocp.transcription("hermite", 10)
+    with pytest.raises(ParameterError, match="degree"):
+        ocp.transcription("radau-12", 10)
+
+
+def test_lan2008_circle_is_reachable():
+    task = ocp.circle(preset="lan2008")
+    assert task.duration == 0.5
+    assert task.metadata["centre_m"] == [0.5, -0.5]
+
+
+def test_cli_optimise_reach(tmp_path):
+    out = tmp_path / "reach"
+    code = main(["optimise", "reach", "--target-deg", "100", "--duration", "0.4", "--nodes",
+                 "40", "--quiet", "--out", str(out)])
+    assert code == 0
+    summary = json.loads((out / "summary.json").read_text())
+    for key in ("task", "model", "scheme", "nodes", "status", "success", "iterations",
+                "solve_time_s", "objective", "cost_terms", "final_angle_error_deg", "effort",
+                "metabolic_cost_w_per_kg", "max_fibre_strain", "dynamic_consistency_error"):
+        assert key in summary
+    assert summary["success"] and summary["final_angle_error_deg"] < 1e-4
+    assert (out / "figures" / "joint_angles.png").exists()
+
+
+def test_cli_failed_solve_exit_1_keeps_last_iterate(tmp_path):
+    out = tmp_path / "fail"
+    assert main(["optimise", "reach", "--nodes", "30", "--max-iter", "2", "--quiet",
+                 "--no-figures", "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["success"] and summary["status"] == "Maximum_Iterations_Exceeded"
+    meta = json.loads((out / "trajectory.json").read_text())
+    assert meta["complete"] is False
+
+
+def test_cli_unreachable_circle_exit_2(tmp_path, capsys):
+    assert main(["optimise", "circle", "--centre", "0.6,-0.6", "--quiet", "--out",
+                 str(tmp_path)]) == 2
+    assert "arm reaches from" in capsys.readouterr().err
