@@ -1,4 +1,4 @@
-"""A small NLP builder over CasADi SX: scaled variables, constraints, Ipopt with progress."""
+"""A small NLP builder over CasADi MX: scaled variables, constraints, Ipopt with progress."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ def bound_scale(lb: np.ndarray, ub: np.ndarray) -> np.ndarray:
 @dataclass
 class _Block:
     name: str
-    sym: ca.SX
+    sym: ca.MX
     scale: np.ndarray  # (rows, 1)
     lb: np.ndarray
     ub: np.ndarray
@@ -37,12 +37,12 @@ class NLP:
 
     def __init__(self) -> None:
         self._blocks: list[_Block] = []
-        self._g: list[ca.SX] = []
+        self._g: list[ca.MX] = []
         self._lbg: list[np.ndarray] = []
         self._ubg: list[np.ndarray] = []
 
     def variable(self, name: str, rows: int, cols: int, lb: np.ndarray, ub: np.ndarray,
-                 init: np.ndarray, scale: np.ndarray | None = None) -> ca.SX:
+                 init: np.ndarray, scale: np.ndarray | None = None) -> ca.MX:
         """A (rows, cols) variable, returned unscaled; bounds and guess broadcast to its shape.
 
         The optimiser sees ``value / scale`` (scale per row, default from the bounds).
@@ -56,11 +56,11 @@ class NLP:
         if scale is None:
             scale = bound_scale(lb.min(axis=1), ub.max(axis=1))
         scale = np.asarray(scale, dtype=float).reshape(-1, 1)
-        sym = ca.SX.sym(name, rows, cols)
+        sym = ca.MX.sym(name, rows, cols)
         self._blocks.append(_Block(name, sym, scale, lb, ub, np.clip(init, lb, ub)))
         return ca.repmat(ca.DM(scale), 1, cols) * sym
 
-    def constrain(self, expr: ca.SX, lb: float | np.ndarray = 0.0,
+    def constrain(self, expr: ca.MX, lb: float | np.ndarray = 0.0,
                   ub: float | np.ndarray = 0.0) -> None:
         """Add ``lb <= expr <= ub`` (expr flattened column-major)."""
         flat = ca.vec(expr)
@@ -72,7 +72,7 @@ class NLP:
         self._ubg.append(np.broadcast_to(np.asarray(ub, dtype=float).ravel(order="F"), (n,)))
 
     @property
-    def w(self) -> ca.SX:
+    def w(self) -> ca.MX:
         """All scaled decision variables, stacked."""
         return ca.vertcat(*[ca.vec(b.sym) for b in self._blocks])
 
@@ -101,15 +101,15 @@ class NLP:
                 return
         raise KeyError(name)
 
-    def solve(self, objective: ca.SX, ipopt: Mapping[str, Any],
+    def solve(self, objective: ca.MX, ipopt: Mapping[str, Any], expand: bool = False,
               progress: TextIO | None = None) -> NLPResult:
         """Solve with Ipopt (exact Hessian unless told otherwise, MUMPS)."""
-        g = ca.vertcat(*self._g) if self._g else ca.SX(0, 1)
+        g = ca.vertcat(*self._g) if self._g else ca.MX(0, 1)
         lbg = np.concatenate(self._lbg) if self._lbg else np.zeros(0)
         ubg = np.concatenate(self._ubg) if self._ubg else np.zeros(0)
         w = self.w
         opts: dict[str, Any] = {
-            "print_time": False, "error_on_fail": False,
+            "expand": expand, "print_time": False, "error_on_fail": False,
             "ipopt": {"print_level": 0, "sb": "yes", "linear_solver": "mumps",
                       "mu_strategy": "adaptive", **dict(ipopt)},
         }

@@ -57,7 +57,7 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
     if task.free_time:
         T = nlp.variable("T", 1, 1, task.time_bounds[0], task.time_bounds[1], task.duration)
     else:
-        T = ca.SX(task.duration)
+        T = ca.MX(task.duration)
     t_x = T * ca.DM(grid.tau_x).T
     t_u = T * ca.DM(grid.tau_u).T
     h = T / scheme.intervals
@@ -97,9 +97,9 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
         i = model.state_index(name)
         nlp.constrain((X[i, -1] - X[i, 0]) / x_scale[i])
 
-    values: dict[str, ca.SX] = {}
+    values: dict[str, ca.MX] = {}
     for term in task.terms:
-        value = ca.SX(0)
+        value = ca.MX(0)
         if term.integrand is not None:
             value += scheme.integral(term.integrand, t_x, t_u, X, U, P_x, P_u, h, f)
         if term.terminal is not None:
@@ -115,7 +115,7 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
     ipopt = {"tol": options.tol, "max_iter": options.max_iter,
              "hessian_approximation": HESSIANS[options.hessian],
              "linear_solver": options.linear_solver}
-    result = nlp.solve(objective, ipopt,
+    result = nlp.solve(objective, ipopt, expand=options.expand,
                        progress=sys.stderr if options.print_progress else None)
 
     blocks = nlp.unscaled(result.w)
@@ -135,8 +135,8 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
     )
 
 
-def _delayed_parameters(task: Task, scheme: Transcription, X: ca.SX, P_x: ca.SX, P_u: ca.SX,
-                        periodic: bool) -> tuple[ca.SX, ca.SX]:
+def _delayed_parameters(task: Task, scheme: Transcription, X: ca.MX, P_x: ca.MX, P_u: ca.MX,
+                        periodic: bool) -> tuple[ca.MX, ca.MX]:
     """Fill ``exo_delayed_<joint>`` with θ(t - δ) on the grid: the state ``m`` points earlier,
     where δ = m × the spacing of the state points (before t = 0: the initial state, or the end
     of the cycle for a periodic task)."""
@@ -157,7 +157,7 @@ def _delayed_parameters(task: Task, scheme: Transcription, X: ca.SX, P_x: ca.SX,
             f"({scheme.name}, {scheme.intervals} intervals), got {task.exo_delay} s"
         )
     m = round(m)
-    P_x, P_u = ca.SX(P_x), ca.SX(P_u)
+    P_x, P_u = ca.MX(P_x), ca.MX(P_u)
     P_x[model.parameter_index("exo_delay_on"), :] = 1
     P_u[model.parameter_index("exo_delay_on"), :] = 1
     for joint in ("shoulder", "elbow"):

@@ -20,6 +20,8 @@ class SolverOptions:
         hessian: ``exact`` or ``limited-memory``.
         linear_solver: Ipopt's linear solver (``mumps`` is bundled with CasADi).
         print_progress: one line per iteration (objective, infeasibility) to stderr.
+        expand: expand the MX graph to SX before solving: each iteration is faster, building
+            the solver (its symbolic Hessian) much slower; pays off only for many solves.
     """
 
     tol: float = 1e-8
@@ -27,6 +29,7 @@ class SolverOptions:
     hessian: str = "exact"
     linear_solver: str = "mumps"
     print_progress: bool = False
+    expand: bool = False
 
 
 @dataclass(frozen=True, eq=False)

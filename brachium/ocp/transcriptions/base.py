@@ -15,7 +15,7 @@ import numpy as np
 
 from brachium.errors import check_range
 
-MX = ca.SX  # the NLP is built in SX: fast to build and to evaluate at these sizes
+MX = ca.MX  # mapped SX functions inside an MX graph: the NLP and its Hessian build fast
 
 
 @dataclass(frozen=True)

@@ -59,7 +59,7 @@ class MultipleShooting(Transcription):
 
     def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
         n = self.intervals
-        t0 = ca.SX.zeros(1, n)
+        t0 = ca.MX.zeros(1, n)
         x_end, _ = self._integrator(f, None).map(n)(X[:, :-1], U, P_u, t0, ca.repmat(h, 1, n))
         return X[:, 1:] - x_end
 

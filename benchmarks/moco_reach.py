@@ -1,0 +1,181 @@
+"""OpenSim Moco side of the reach benchmark, run in its own process.
+
+OpenSim bundles its own CasADi, which crashes when imported next to brachium's; this script
+imports opensim only (never brachium or casadi). Usage:
+
+    python moco_reach.py params.json [result.json]
+
+``params.json`` holds the elbow (forearm mass [kg], COM distance from the elbow [m], inertia
+about the COM [kg m²], upper-arm length [m], gravity [m/s²]), the muscles (name, f_max [N],
+l_opt [m], l_slack [m], v_max [m/s], insertion d [m], flexor flag), the task (theta0,
+theta1 [rad], duration [s], theta bounds [rad], omega bound [rad/s]) and the solver settings
+(mesh intervals, transcription, tolerance, Hessian, repeats, midpoint control interpolation,
+activation smoothing). Every variant in ``variants`` is solved ``repeats`` times (once if a
+solve takes longer than ``single_run_above_s``). One JSON object per variant is printed; all of
+them are also written to ``result.json`` if given.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import sys
+import time
+from typing import Any
+
+
+def build_model(cfg: dict[str, Any]):
+    """The elbow of brachium.models.elbow in OpenSim: a pin joint at the ground origin, the
+    forearm hanging along -y at θ = 0, straight-line biceps/triceps paths from the upper arm
+    (``l_arm`` along +y) to the forearm (``d`` below the elbow for the flexor, ``d`` above it,
+    behind the joint, for the extensor)."""
+    import opensim as osim
+
+    model = osim.Model()
+    model.setName("elbow_reach")
+    model.setGravity(osim.Vec3(0, -cfg["gravity"], 0))
+    izz = cfg["forearm_inertia"]
+    forearm = osim.Body("forearm", cfg["forearm_mass"], osim.Vec3(0, -cfg["forearm_com"], 0),
+                        osim.Inertia(izz, izz, izz))
+    model.addBody(forearm)
+    joint = osim.PinJoint("elbow", model.getGround(), osim.Vec3(0), osim.Vec3(0),
+                          forearm, osim.Vec3(0), osim.Vec3(0))
+    coord = joint.updCoordinate()
+    coord.setName("theta_elbow")
+    coord.setRangeMin(cfg["theta_bounds"][0])
+    coord.setRangeMax(cfg["theta_bounds"][1])
+    model.addJoint(joint)
+    for mc in cfg["muscles"]:
+        mus = osim.DeGrooteFregly2016Muscle()
+        mus.setName(mc["name"])
+        mus.set_max_isometric_force(mc["f_max"])
+        mus.set_optimal_fiber_length(mc["l_opt"])
+        mus.set_tendon_slack_length(mc["l_slack"])
+        mus.set_max_contraction_velocity(mc["v_max"] / mc["l_opt"])  # in l_opt per second
+        mus.set_pennation_angle_at_optimal(0.0)
+        mus.set_fiber_damping(0.0)
+        mus.set_active_force_width_scale(1.0)
+        mus.set_passive_fiber_strain_at_one_norm_force(0.6)
+        mus.set_ignore_tendon_compliance(True)
+        mus.set_ignore_activation_dynamics(False)
+        mus.set_activation_time_constant(cfg["tau_act"])
+        mus.set_deactivation_time_constant(cfg["tau_deact"])
+        mus.set_activation_dynamics_smoothing(cfg["activation_smoothing"])
+        mus.set_default_activation(0.01)  # must be > 0; the initial bound sets a(0) = 0
+        mus.set_min_control(0.0)
+        mus.set_max_control(1.0)
+        mus.addNewPathPoint("origin", model.getGround(), osim.Vec3(0, cfg["upper_arm_length"], 0))
+        d = -mc["d"] if mc["flexor"] else mc["d"]
+        mus.addNewPathPoint("insertion", forearm, osim.Vec3(0, d, 0))
+        model.addForce(mus)
+    model.finalizeConnections()
+    return model
+
+
+def build_study(cfg: dict[str, Any], variant: dict[str, Any]):
+    """The MocoStudy: 45° at rest, muscles relaxed -> 110° at rest in ``duration``,
+    minimise ∫ Σ e² dt (MocoControlGoal, not divided by duration, displacement or mass)."""
+    import opensim as osim
+
+    study = osim.MocoStudy()
+    study.setName("elbow_reach")
+    problem = study.updProblem()
+    problem.setModel(build_model(cfg))
+    problem.setTimeBounds(0.0, cfg["duration"])
+    th_lo, th_hi = cfg["theta_bounds"]
+    w_max = cfg["omega_bound"]
+    problem.setStateInfo("/jointset/elbow/theta_elbow/value", [th_lo, th_hi], cfg["theta0"],
+                         cfg["theta1"])
+    problem.setStateInfo("/jointset/elbow/theta_elbow/speed", [-w_max, w_max], 0.0, 0.0)
+    for mc in cfg["muscles"]:
+        problem.setStateInfo(f"/forceset/{mc['name']}/activation", [0.0, 1.0], 0.0)
+        problem.setControlInfo(f"/forceset/{mc['name']}", [0.0, 1.0])
+    goal = osim.MocoControlGoal("effort", 1.0)
+    goal.setExponent(2)
+    goal.setDivideByDuration(False)
+    goal.setDivideByDisplacement(False)
+    problem.addGoal(goal)
+
+    solver = study.initCasADiSolver()
+    solver.set_num_mesh_intervals(cfg["intervals"])
+    solver.set_transcription_scheme(cfg["transcription"])
+    solver.set_optim_solver("ipopt")
+    if cfg.get("tolerance") is not None:
+        solver.set_optim_convergence_tolerance(cfg["tolerance"])
+    solver.set_optim_hessian_approximation(variant["hessian"])
+    solver.set_interpolate_control_mesh_interior_points(variant["interpolate_midpoint_controls"])
+    solver.set_optim_max_iterations(cfg.get("max_iter", 3000))
+    solver.set_verbosity(0)
+    solver.set_optim_ipopt_print_level(0)
+    if variant.get("parallel") is not None:
+        solver.set_parallel(variant["parallel"])
+    return study
+
+
+def solve_once(cfg: dict[str, Any], variant: dict[str, Any]) -> dict[str, Any]:
+    """Build and solve once; wall times of the whole ``study.solve()`` and of Ipopt."""
+    t0 = time.perf_counter()
+    study = build_study(cfg, variant)
+    t1 = time.perf_counter()
+    solution = study.solve()
+    t2 = time.perf_counter()
+    solution.unseal()  # a failed solution is sealed; read it anyway
+    theta = solution.getStateMat("/jointset/elbow/theta_elbow/value")
+    time_vec = solution.getTimeMat()
+    controls = {mc["name"]: [float(v) for v in solution.getControlMat(f"/forceset/{mc['name']}")]
+                for mc in cfg["muscles"]}
+    return {
+        "success": bool(solution.success()), "status": solution.getStatus(),
+        "iterations": int(solution.getNumIterations()), "objective": solution.getObjective(),
+        "wall_time_s": t2 - t1, "build_time_s": t1 - t0,
+        "solver_duration_s": float(solution.getSolverDuration()),
+        "final_theta_rad": float(theta[-1]), "n_time_points": len(time_vec),
+        "peak_excitation": {k: max(v) for k, v in controls.items()},
+    }
+
+
+def run_variant(cfg: dict[str, Any], variant: dict[str, Any]) -> dict[str, Any]:
+    """Median over ``repeats`` solves (a single one if it takes > ``single_run_above_s``)."""
+    runs = [solve_once(cfg, variant)]
+    if runs[0]["wall_time_s"] <= cfg.get("single_run_above_s", 60.0):
+        runs += [solve_once(cfg, variant) for _ in range(cfg.get("repeats", 3) - 1)]
+    last = runs[-1]
+    return {
+        "benchmark": "moco_reach", "variant": variant["name"], "hessian": variant["hessian"],
+        "interpolate_midpoint_controls": variant["interpolate_midpoint_controls"],
+        "parallel": variant.get("parallel"), "intervals": cfg["intervals"],
+        "transcription": cfg["transcription"],
+        "optim_convergence_tolerance": cfg.get("tolerance"),
+        "activation_dynamics_smoothing": cfg["activation_smoothing"],
+        "n_repeats": len(runs),
+        "solve_time_s": statistics.median(r["wall_time_s"] for r in runs),
+        "solver_duration_s": statistics.median(r["solver_duration_s"] for r in runs),
+        "build_time_s": statistics.median(r["build_time_s"] for r in runs),
+        **{k: last[k] for k in ("success", "status", "iterations", "objective",
+                                "final_theta_rad", "n_time_points", "peak_excitation")},
+    }
+
+
+def main(argv: list[str]) -> int:
+    cfg = json.loads(open(argv[1]).read())
+    import opensim as osim
+
+    osim.Logger.setLevelString("error")
+    results = []
+    for variant in cfg["variants"]:
+        try:
+            record = run_variant(cfg, variant)
+        except Exception as exc:  # a failed Moco run is data for the report
+            record = {"benchmark": "moco_reach", "variant": variant["name"], "success": False,
+                      "error": f"{type(exc).__name__}: {exc}"}
+        record["opensim"] = osim.GetVersionAndDate()
+        print(json.dumps(record), flush=True)
+        results.append(record)
+        if len(argv) > 2:
+            with open(argv[2], "w") as fh:
+                json.dump(results, fh)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main(sys.argv))
