@@ -11,7 +11,7 @@ from typing import final
 
 import casadi as ca
 
-from brachium.models.curves.base import CurveFamily, Sym, smooth_max
+from brachium.models.curves.base import CurveFamily, Sym
 from brachium.models.muscle import MuscleParameters
 
 # active force–length exp(-|(l^b - 1)/s|^a)
@@ -43,7 +43,9 @@ class Ko2018(CurveFamily):
     fv_range = (0.0, 1.8 + 0.8 / FV_ECC_K)
 
     def active_force_length(self, l: Sym) -> Sym:
-        l_safe = smooth_max(l, 1e-2, 1e-3)
+        # floor at l = 0.01 (where fl is e^-18) so that l^b stays real; a hard max is enough
+        # there and costs no exp/log in the hot path
+        l_safe = ca.fmax(l, 1e-2)
         return ca.exp(-ca.fabs((l_safe**FL_B - 1.0) / FL_S) ** FL_A)
 
     def force_velocity(self, v: Sym) -> Sym:
