@@ -41,6 +41,8 @@ def _build_model(args: argparse.Namespace) -> Any:
 
 
 def _initial_state(model: Any, args: argparse.Namespace) -> np.ndarray:
+    from brachium.models.musculature import equilibrate_tendons
+
     x0 = model.x0.copy()
     if args.initial_angles_deg:
         angles = _floats(args.initial_angles_deg, "--initial-angles-deg")
@@ -52,6 +54,7 @@ def _initial_state(model: Any, args: argparse.Namespace) -> np.ndarray:
             )
         for name, value in zip(names, angles, strict=True):
             x0[model.state_index(name)] = math.radians(value)
+        x0 = equilibrate_tendons(model, x0)
     return x0
 
 

@@ -125,3 +125,14 @@ def test_rigid_and_compliant_hoppers_differ_by_tendon_stretch():
 def test_bad_model_input(call, error, match):
     with pytest.raises(error, match=match):
         call()
+
+
+def test_equilibrate_tendons_gives_isometric_rest():
+    from brachium.models.musculature import equilibrate_tendons
+
+    arm = models.arm(tendon="compliant", curves="degroote2016", activation_dynamics=True)
+    x = equilibrate_tendons(arm, arm.state(theta_shoulder=0.6, theta_elbow=1.2))
+    xdot = np.asarray(arm.dynamics(x, np.zeros(arm.nu), arm.p_default)).ravel()
+    tendon_rows = [i for i, n in enumerate(arm.states) if n.startswith("fT_")]
+    assert np.max(np.abs(xdot[tendon_rows])) < 1e-8
+    assert np.all(x[tendon_rows] > 0)

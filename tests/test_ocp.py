@@ -169,3 +169,17 @@ def test_cli_unreachable_circle_exit_2(tmp_path, capsys):
     assert main(["optimise", "circle", "--centre", "0.6,-0.6", "--quiet", "--out",
                  str(tmp_path)]) == 2
     assert "arm reaches from" in capsys.readouterr().err
+
+
+def test_compliant_tendon_explicit_equals_implicit():
+    from brachium import models
+
+    elbow = models.elbow(curves="degroote2016", tendon="compliant", activation_dynamics=True)
+    task = ocp.reach(elbow)
+    explicit = ocp.solve(task, ocp.transcription("hermite-simpson", 60))
+    implicit = ocp.solve(task, ocp.transcription("hermite-simpson", 60), dynamics="implicit")
+    assert explicit.success and implicit.success
+    assert implicit.objective == pytest.approx(explicit.objective, rel=1e-3)
+    assert implicit.dynamic_consistency_error < 1e-3
+    with pytest.raises(ParameterError, match="collocation scheme"):
+        ocp.solve(task, ocp.transcription("multiple-shooting", 10), dynamics="implicit")

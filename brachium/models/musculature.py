@@ -5,10 +5,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import casadi as ca
+import numpy as np
+from scipy.optimize import brentq
 
 from brachium.models.curves.base import Sym
 from brachium.models.metabolics import alexander_power, umberger_power
-from brachium.models.model import ModelBuilder
+from brachium.models.model import Model, ModelBuilder
 from brachium.models.mtu import MuscleState, MuscleTendonUnit
 
 #: bounds of the normalised tendon-force state [-]
@@ -82,3 +84,35 @@ def add_muscles(
 def moment_arms(length: Sym, q: Sym) -> Sym:
     """Moment arms ``-dL/dq`` [m] of an MTU length expression with respect to joint angles."""
     return -ca.jacobian(length, q)
+
+
+def equilibrate_tendons(model: Model, x: np.ndarray, u: np.ndarray | None = None,
+                        p: np.ndarray | None = None) -> np.ndarray:
+    """``x`` with every tendon-force state ``fT_<m>`` set to isometric equilibrium.
+
+    Each fT solves its row of the model's implicit residual with zero derivative (the fibre
+    force equals the tendon force, fibre velocity zero), by Brent's method on [0, 5]; the other
+    states are kept. Use it for a consistent start of a compliant-tendon model at a posture
+    other than its default. ``u`` defaults to zero controls, ``p`` to the default parameters.
+    """
+    x = np.asarray(x, dtype=float).copy()
+    u = np.zeros(model.nu) if u is None else np.asarray(u, dtype=float)
+    p = model.p_default if p is None else np.asarray(p, dtype=float)
+    zero = np.zeros(model.nx)
+    for i, name in enumerate(model.states):
+        if not name.startswith("fT_"):
+            continue
+
+        def residual(value: float, i: int = i) -> float:
+            trial = x.copy()
+            trial[i] = value
+            return float(np.asarray(model.implicit(trial, zero, u, p)).ravel()[i])
+
+        lo, hi = residual(0.0), residual(TENDON_FORCE_BOUNDS[1])
+        if lo >= 0:
+            x[i] = 0.0
+        elif hi <= 0:
+            x[i] = TENDON_FORCE_BOUNDS[1]
+        else:
+            x[i] = brentq(residual, 0.0, TENDON_FORCE_BOUNDS[1], xtol=1e-14)
+    return x

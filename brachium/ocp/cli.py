@@ -33,6 +33,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--nodes", type=int, default=100, help="mesh intervals (default 100)")
     p.add_argument("--degree", type=int, default=3, help="Radau degree (default 3)")
     p.add_argument("--substeps", type=int, default=4, help="RK4 substeps, multiple shooting")
+    p.add_argument("--dynamics", default="explicit",
+                   help="explicit (default) or implicit (residual form; De Groote's for a "
+                   "compliant tendon)")
     p.add_argument("--curves", help="muscle curve family of the model")
     p.add_argument("--tendon", help="rigid or compliant")
     p.add_argument("--preset", default="table2", help="arm preset: table2 or lan2008")
@@ -118,6 +121,7 @@ def summary(task: Any, solution: Any, scheme: Any) -> dict[str, Any]:
     out: dict[str, Any] = {
         "task": task.name, "model": task.model.name, "model_options": dict(task.model.options),
         "task_options": dict(task.metadata), "scheme": scheme.name, "scheme_detail": repr(scheme),
+        "dynamics": solution.trajectory.metadata.get("dynamics"),
         "nodes": scheme.intervals, "status": solution.status, "success": solution.success,
         "iterations": solution.iterations, "solve_time_s": solution.solve_time_s,
         "build_time_s": solution.build_time_s, "objective": solution.objective,
@@ -152,7 +156,7 @@ def run(args: argparse.Namespace) -> int:
     options = SolverOptions(tol=args.tol, max_iter=args.max_iter, hessian=args.hessian,
                             print_progress=not args.quiet)
     print(f"optimise {task.name}: {task.model.name}, {scheme!r}", file=sys.stderr)
-    solution = solve(task, scheme, guess=guess, options=options)
+    solution = solve(task, scheme, guess=guess, options=options, dynamics=args.dynamics)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     solution.trajectory.save(out / "trajectory")

@@ -32,8 +32,11 @@ def interpolate_guess(previous: Trajectory, task: Task, t: np.ndarray,
     return x, u
 
 
+DYNAMICS = ("explicit", "implicit")
+
+
 def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
-          options: SolverOptions | None = None) -> Solution:
+          options: SolverOptions | None = None, dynamics: str = "explicit") -> Solution:
     """Solve ``task`` transcribed by ``scheme`` with Ipopt.
 
     Args:
@@ -42,12 +45,20 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
         guess: a previous Trajectory to warm-start from (interpolated to the new mesh), or None
             for the task's own guess.
         options: solver settings.
+        dynamics: ``explicit`` collocates ``x' = f(x, u, p)``; ``implicit`` adds the state
+            derivatives as variables at the collocation points and imposes the model's implicit
+            residual ``r(x, x', u, p) = 0`` (for a compliant tendon, De Groote et al. 2016's
+            force-equilibrium form, with no division by activation × force–length).
 
     A failed solve is data: the returned Solution holds the last iterate, ``success`` False and
     Ipopt's status; raising is the caller's choice.
     """
     options = options or SolverOptions()
     check_choice("hessian", options.hessian, HESSIANS)
+    check_choice("dynamics", dynamics, DYNAMICS)
+    if dynamics == "implicit" and not scheme.supports_implicit:
+        raise ParameterError(f"scheme {scheme.name!r} integrates explicitly; implicit dynamics "
+                             "need a collocation scheme (trapezoidal, hermite-simpson, radau)")
     model = task.model
     grid = scheme.grid()
     nx, nu = model.nx, model.nu
@@ -91,7 +102,20 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
         P_x, P_u = _delayed_parameters(task, scheme, X, P_x, P_u, bool(task.periodic))
     f = model.dynamics
     scale = ca.DM(x_scale)
-    defects = scheme.defects(f, X, U, P_x, P_u, h)
+    if dynamics == "implicit":
+        xd, ud, pd = scheme.derivative_inputs(X, U, P_x, P_u)
+        n_d = xd.shape[1]
+        xd0, ud0, pd0 = (np.asarray(v) for v in scheme.derivative_inputs(
+            x_init.T, u_init.T, task.parameter_values(t_guess_x).T,
+            task.parameter_values(t_guess_u).T))
+        z_init = np.asarray(f.map(n_d)(xd0, ud0, pd0))
+        z_scale = np.maximum(np.max(np.abs(z_init), axis=1), x_scale / task.duration)
+        Z = nlp.variable("Z", nx, n_d, -np.inf, np.inf, z_init, z_scale)
+        residual = model.implicit.map(n_d)(xd, Z, ud, pd)
+        nlp.constrain(residual / ca.repmat(ca.DM(z_scale), 1, n_d))
+        defects = scheme.collocation_defects(Z, X, h)
+    else:
+        defects = scheme.defects(f, X, U, P_x, P_u, h)
     nlp.constrain(defects / ca.repmat(scale, 1, defects.shape[1]))
     for name in task.periodic:
         i = model.state_index(name)
@@ -123,7 +147,7 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
     term_values = dict(zip(values, np.asarray(term_fn(result.w)).ravel().tolist(), strict=True))
     T_opt = float(blocks["T"][0, 0]) if task.free_time else task.duration
     traj = _trajectory(task, scheme, blocks["X"], blocks["U"], T_opt, result.success,
-                       result.status)
+                       result.status, dynamics)
     consistency = dynamic_consistency(task, scheme, traj, blocks["U"], T_opt, x_scale)
     return Solution(
         trajectory=traj, success=result.success, status=result.status,
@@ -177,7 +201,7 @@ def _delayed_parameters(task: Task, scheme: Transcription, X: ca.MX, P_x: ca.MX,
 
 
 def _trajectory(task: Task, scheme: Transcription, X: np.ndarray, U: np.ndarray, T: float,
-                success: bool, status: str) -> Trajectory:
+                success: bool, status: str, dynamics: str) -> Trajectory:
     model = task.model
     grid = scheme.grid()
     t = grid.tau_x * T
@@ -197,6 +221,7 @@ def _trajectory(task: Task, scheme: Transcription, X: np.ndarray, U: np.ndarray,
     y = np.asarray(model.output_function.map(len(t))(X, u.T, p.T)).T
     meta = {"model": model.name, "model_options": dict(model.options),
             "task": dict(task.metadata), "scheme": repr(scheme), "status": status,
+            "dynamics": dynamics,
             "source": "brachium.ocp.solve"}
     return Trajectory(t, X.T.copy(), u, y.reshape(len(t), len(model.outputs)), model.states,
                       model.controls, model.outputs, meta, complete=success)

@@ -20,6 +20,7 @@ from brachium.models.arm import PRESETS as PRESETS_BY_NAME
 from brachium.models.arm import arm as arm_model
 from brachium.models.elbow import elbow as elbow_model
 from brachium.models.model import Model
+from brachium.models.musculature import equilibrate_tendons
 from brachium.ocp import costs
 from brachium.trajectory import Trajectory
 
@@ -303,8 +304,10 @@ def reach(
     if not 0 <= hold < duration:
         raise ParameterError(f"hold must lie in [0, duration={duration}) s, got {hold} s")
     th0, th1 = math.radians(initial_deg), math.radians(target_deg)
-    initial = {name: 0.0 for name in model.states}
-    initial["theta_elbow"] = th0
+    start = model.state(**{n: 0.0 for n in model.states if n != "theta_elbow"},
+                        theta_elbow=th0)
+    start = equilibrate_tendons(model, start)  # a compliant tendon starts in equilibrium
+    initial = dict(zip(model.states, start.tolist(), strict=True))
     final = {"theta_elbow": th1, "omega_elbow": 0.0}
     terms = [costs.effort(model, effort_weight, effort_kind)]
     if smoothness_weight > 0:

@@ -45,9 +45,22 @@ class Transcription(ABC):
     def grid(self) -> Grid:
         """The layout of state and control points."""
 
-    @abstractmethod
+    #: False for schemes that integrate the dynamics themselves (no implicit form)
+    supports_implicit: bool = True
+
+    def derivative_inputs(self, X: MX, U: MX, P_x: MX, P_u: MX) -> tuple[MX, MX, MX]:
+        """The (x, u, p) columns at which the scheme needs the state derivative. Default: every
+        state point, whose controls and parameters are ``U`` and ``P_x``."""
+        return X, U, P_x
+
+    def collocation_defects(self, F: MX, X: MX, h: MX) -> MX:
+        """Defects from the state derivatives ``F`` at :meth:`derivative_inputs`' columns."""
+        raise NotImplementedError(f"{self.name} has no collocation form")
+
     def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
         """Dynamics defects (nx rows) that must vanish; ``f(x, u, p) -> xdot``."""
+        xd, ud, pd = self.derivative_inputs(X, U, P_x, P_u)
+        return self.collocation_defects(f.map(xd.shape[1])(xd, ud, pd), X, h)
 
     @abstractmethod
     def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,

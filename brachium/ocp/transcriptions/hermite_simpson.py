@@ -24,8 +24,7 @@ class HermiteSimpson(Transcription):
         tau = np.linspace(0.0, 1.0, 2 * self.intervals + 1)
         return Grid(tau, tau, np.arange(0, 2 * self.intervals + 1, 2))
 
-    def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
-        F = f.map(X.shape[1])(X, U, P_x)
+    def collocation_defects(self, F: MX, X: MX, h: MX) -> MX:
         n = 2 * self.intervals
         xk, xm, xk1 = X[:, 0:n:2], X[:, 1:n:2], X[:, 2:n + 1:2]
         fk, fm, fk1 = F[:, 0:n:2], F[:, 1:n:2], F[:, 2:n + 1:2]

@@ -74,9 +74,11 @@ class Radau(Transcription):
         n, d = self.intervals, self.degree
         return M[:, start:start + (n - 1) * d + 1:d]
 
-    def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
+    def derivative_inputs(self, X: MX, U: MX, P_x: MX, P_u: MX) -> tuple[MX, MX, MX]:
+        return X[:, 1:], U, P_u
+
+    def collocation_defects(self, F: MX, X: MX, h: MX) -> MX:
         d = self.degree
-        F = f.map(U.shape[1])(X[:, 1:], U, P_u)
         out = []
         for j in range(d):
             slope = sum(self._C[r, j] * self._columns(X, r) for r in range(d + 1))

@@ -21,6 +21,7 @@ class MultipleShooting(Transcription):
 
     name = "multiple-shooting"
     order = 2
+    supports_implicit = False
 
     def __init__(self, intervals: int = 50, substeps: int = 4) -> None:
         super().__init__(intervals)

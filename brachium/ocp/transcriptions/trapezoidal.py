@@ -22,8 +22,7 @@ class Trapezoidal(Transcription):
         tau = np.linspace(0.0, 1.0, self.intervals + 1)
         return Grid(tau, tau, np.arange(self.intervals + 1))
 
-    def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
-        F = f.map(X.shape[1])(X, U, P_x)
+    def collocation_defects(self, F: MX, X: MX, h: MX) -> MX:
         return X[:, 1:] - X[:, :-1] - h / 2 * (F[:, :-1] + F[:, 1:])
 
     def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,

@@ -1,0 +1,229 @@
+"""Trajectory-optimisation speed (brachium.ocp) and a comparison with OpenSim Moco, as JSON lines.
+
+Run: ``python benchmarks/ocp.py`` (about five minutes; ``--quick``: 100 intervals only;
+``--no-moco``: skip the Moco comparison). Every line is one JSON object; the first describes
+the machine. The process is pinned to one CPU core, and so is the Moco subprocess it starts.
+
+For each task (``reach``, ``circle``), scheme and number of mesh intervals the line holds the
+median solve time (Ipopt only) and build time (NLP construction, ``nlpsol``) over 3 runs, or
+1 run where one build + solve takes more than 5 s, with Ipopt's iterations, the objective, the
+task metric and the dynamic consistency (CVODES re-simulation of the optimal controls).
+
+The Moco comparison solves the reach (effort only, ``smoothness_weight=0``) with Hermite–Simpson
+and 100 intervals in both tools; Moco runs in a subprocess (``benchmarks/moco_reach.py``),
+because OpenSim's bundled CasADi crashes next to brachium's.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from brachium import ocp
+from brachium.models.curves import degroote2016
+from brachium.models.elbow import D_BIC, D_TRC, ELBOW_MUSCLES, L_ARM
+from brachium.models.skeleton import TABLE_II
+
+SCHEMES = ("trapezoidal", "hermite-simpson", "radau", "multiple-shooting")
+INTERVALS = (50, 100, 200)
+#: wall-time targets [s] of one solve (Ipopt only), by (task, scheme or None = any, intervals)
+TARGETS = {("reach", None, 100): 0.3, ("circle", "hermite-simpson", 100): 2.0}
+SINGLE_RUN_ABOVE_S = 5.0  # build + solve; above this one run instead of the median of 3
+#: left out by default: about 3 minutes of SX expansion in nlpsol alone (use --all)
+SLOW = {("circle", "multiple-shooting", 200)}
+MOCO_SCRIPT = Path(__file__).with_name("moco_reach.py")
+MOCO_TIMEOUT_S = 600.0
+
+
+def emit(**record: Any) -> None:
+    """Print one JSON line."""
+    print(json.dumps(record), flush=True)
+
+
+def machine_info() -> dict[str, Any]:
+    """CPU model, core count, versions."""
+    cpu = platform.processor() or "?"
+    try:
+        with open("/proc/cpuinfo") as fh:
+            for line in fh:
+                if line.startswith("model name"):
+                    cpu = line.split(":", 1)[1].strip()
+                    break
+    except OSError:
+        pass
+    return {
+        "benchmark": "machine", "cpu": cpu, "logical_cpus": os.cpu_count(),
+        "pinned_to_cpu": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
+        else None,
+        "platform": platform.platform(), "python": platform.python_version(),
+        "casadi": ca.__version__, "numpy": np.__version__,
+        "ipopt": "bundled with casadi, MUMPS", "hessian": "exact",
+    }
+
+
+def target_of(task: str, scheme: str, intervals: int) -> float | None:
+    return TARGETS.get((task, scheme, intervals), TARGETS.get((task, None, intervals)))
+
+
+def solve_repeated(make_task, scheme: str, intervals: int) -> tuple[ocp.Solution, list[dict]]:
+    """Solve 3 times (once if build + solve exceeds SINGLE_RUN_ABOVE_S); the last Solution and
+    the per-run times."""
+    runs = []
+    while True:
+        task = make_task()
+        t0 = time.perf_counter()
+        sol = ocp.solve(task, ocp.transcription(scheme, intervals))
+        wall = time.perf_counter() - t0
+        runs.append({"solve": sol.solve_time_s, "build": sol.build_time_s, "wall": wall})
+        if len(runs) == 3 or sol.solve_time_s + sol.build_time_s > SINGLE_RUN_ABOVE_S:
+            return sol, runs
+
+
+def record_of(sol: ocp.Solution, runs: list[dict], **extra: Any) -> dict[str, Any]:
+    solve = statistics.median(r["solve"] for r in runs)
+    return {
+        **extra, "solve_time_s": solve,
+        "build_time_s": statistics.median(r["build"] for r in runs),
+        "wall_time_s": statistics.median(r["wall"] for r in runs),
+        "n_repeats": len(runs), "success": sol.success, "status": sol.status,
+        "iterations": sol.iterations, "objective": sol.objective, "cost_terms": sol.cost_terms,
+        "metrics": sol.metrics, "dynamic_consistency_error": sol.dynamic_consistency_error,
+        "max_constraint_violation": sol.max_constraint_violation,
+    }
+
+
+def schemes_benchmark(intervals: tuple[int, ...], include_slow: bool) -> None:
+    for task_name, make_task in (("reach", ocp.reach), ("circle", ocp.circle)):
+        for scheme in SCHEMES:
+            for n in intervals:
+                target = target_of(task_name, scheme, n)
+                base = {"benchmark": "ocp", "task": task_name, "scheme": scheme, "intervals": n}
+                if (task_name, scheme, n) in SLOW and not include_slow:
+                    emit(**base, skipped=True, note="left out to keep the run under 5 min: "
+                         "the SX build alone takes minutes (pass --all)")
+                    continue
+                sol, runs = solve_repeated(make_task, scheme, n)
+                rec = record_of(sol, runs, **base)
+                rec["target_s"] = target
+                if target is not None:
+                    rec["meets_target"] = rec["solve_time_s"] < target
+                    rec["meets_target_incl_build"] = (rec["solve_time_s"]
+                                                      + rec["build_time_s"]) < target
+                emit(**rec)
+
+
+def moco_parameters(variants: list[dict[str, Any]]) -> dict[str, Any]:
+    """The brachium elbow and reach task, in numbers for moco_reach.py."""
+    task = ocp.reach(smoothness_weight=0.0)
+    model = task.model
+    i = model.state_index("theta_elbow")
+    j = model.state_index("omega_elbow")
+    muscles = []
+    for m, d, flexor in zip(ELBOW_MUSCLES, (D_BIC, D_TRC), (True, False), strict=True):
+        muscles.append({"name": m.name, "f_max": m.f_max, "l_opt": m.l_opt,
+                        "l_slack": m.l_slack, "v_max": m.v_max, "d": d, "flexor": flexor})
+    return {
+        "gravity": float(model.options.get("gravity", 0.0)),
+        "forearm_mass": TABLE_II.m2, "forearm_com": TABLE_II.r2,
+        "forearm_inertia": TABLE_II.i2, "upper_arm_length": L_ARM,
+        "tau_act": degroote2016.TAU_ACT, "tau_deact": degroote2016.TAU_DEACT,
+        "activation_smoothing": degroote2016.ACT_B, "muscles": muscles,
+        "theta0": task.initial_state["theta_elbow"], "theta1": task.final_state["theta_elbow"],
+        "duration": task.duration,
+        "theta_bounds": [float(model.x_lb[i]), float(model.x_ub[i])],
+        "omega_bound": float(model.x_ub[j]),
+        "intervals": 100, "transcription": "hermite-simpson", "tolerance": 1e-8,
+        "repeats": 3, "single_run_above_s": 60.0, "variants": variants,
+    }
+
+
+def run_moco(params: dict[str, Any]) -> list[dict[str, Any]]:
+    """Run moco_reach.py; its JSON lines, or one record saying why there are none."""
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = Path(tmp) / "params.json"
+        out = Path(tmp) / "result.json"
+        cfg.write_text(json.dumps(params))
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run([sys.executable, str(MOCO_SCRIPT), str(cfg), str(out)],
+                                  capture_output=True, text=True, timeout=MOCO_TIMEOUT_S,
+                                  cwd=tmp)
+        except subprocess.TimeoutExpired:
+            partial = json.loads(out.read_text()) if out.exists() else []
+            return [*partial, {"benchmark": "moco_reach", "success": False,
+                               "error": f"Moco took more than {MOCO_TIMEOUT_S:.0f} s; stopped"}]
+        records = [json.loads(line) for line in proc.stdout.splitlines()
+                   if line.startswith("{")]
+        if proc.returncode != 0 and not records:
+            tail = (proc.stderr or proc.stdout).strip().splitlines()[-3:]
+            records = [{"benchmark": "moco_reach", "success": False,
+                        "error": f"exit code {proc.returncode} after "
+                                 f"{time.perf_counter() - t0:.1f} s: {' | '.join(tail)}"}]
+        return records
+
+
+def moco_benchmark(all_variants: bool) -> None:
+    """brachium and Moco on the same reach: Hermite–Simpson, 100 intervals, effort only."""
+    sol, runs = solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson", 100)
+    ours = record_of(sol, runs, benchmark="brachium_reach_effort_only",
+                     scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
+    u = sol.trajectory.u
+    ours["peak_excitation"] = dict(zip(sol.trajectory.control_names,
+                                       np.max(u, axis=0).tolist(), strict=True))
+    emit(**ours)
+    variants = [{"name": "moco-defaults", "hessian": "limited-memory",
+                 "interpolate_midpoint_controls": True}]
+    if all_variants:
+        variants.append({"name": "free-midpoint-controls", "hessian": "limited-memory",
+                         "interpolate_midpoint_controls": False})
+    for rec in run_moco(moco_parameters(variants)):
+        emit(**rec)
+        if rec.get("solve_time_s") is None:
+            continue
+        emit(benchmark="moco_vs_brachium_reach", variant=rec.get("variant"),
+             ratio_solve=rec["solve_time_s"] / ours["solve_time_s"],
+             ratio_incl_build=(rec["solve_time_s"] + rec["build_time_s"])
+             / (ours["solve_time_s"] + ours["build_time_s"]),
+             moco_objective=rec.get("objective"), brachium_objective=ours["objective"],
+             objective_relative_difference=(rec["objective"] - ours["objective"])
+             / ours["objective"] if rec.get("objective") is not None else None,
+             moco_iterations=rec.get("iterations"), brachium_iterations=ours["iterations"],
+             unit="Moco / brachium wall time", target=10.0,
+             meets_target=rec["solve_time_s"] / ours["solve_time_s"] >= 10.0,
+             final_angle_deg={"moco": math.degrees(rec["final_theta_rad"]),
+                              "brachium": math.degrees(sol.trajectory["theta_elbow"][-1])}
+             if rec.get("final_theta_rad") is not None else None)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="100 intervals only")
+    parser.add_argument("--all", action="store_true",
+                        help="include the slow cases (circle, multiple shooting, 200)")
+    parser.add_argument("--no-moco", action="store_true", help="skip the Moco comparison")
+    parser.add_argument("--moco-variants", choices=("default", "all"), default="default",
+                        help="'all' adds Moco with free midpoint controls (about 1 min more)")
+    args = parser.parse_args(argv)
+    if hasattr(os, "sched_setaffinity"):
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
+    emit(**machine_info())
+    schemes_benchmark((100,) if args.quick else INTERVALS, args.all)
+    if not args.no_moco:
+        moco_benchmark(args.moco_variants == "all")
+
+
+if __name__ == "__main__":
+    main()
