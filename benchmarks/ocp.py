@@ -42,8 +42,8 @@ INTERVALS = (50, 100, 200)
 #: wall-time targets [s] of one solve (Ipopt only), by (task, scheme or None = any, intervals)
 TARGETS = {("reach", None, 100): 0.3, ("circle", "hermite-simpson", 100): 2.0}
 SINGLE_RUN_ABOVE_S = 5.0  # build + solve; above this one run instead of the median of 3
-#: left out by default: about 3 minutes of SX expansion in nlpsol alone (use --all)
-SLOW = {("circle", "multiple-shooting", 200)}
+#: cases left out unless --all (none at present: with the MX graph every case fits)
+SLOW: set[tuple[str, str, int]] = set()
 MOCO_SCRIPT = Path(__file__).with_name("moco_reach.py")
 MOCO_TIMEOUT_S = 600.0
 
@@ -71,7 +71,21 @@ def machine_info() -> dict[str, Any]:
         "platform": platform.platform(), "python": platform.python_version(),
         "casadi": ca.__version__, "numpy": np.__version__,
         "ipopt": "bundled with casadi, MUMPS", "hessian": "exact",
+        "solver_options": repr(ocp.SolverOptions()), "git_commit": git_commit(),
     }
+
+
+def git_commit() -> str | None:
+    """HEAD of the repository holding this file, ``+dirty`` if brachium/ has changes."""
+    root = Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
+                              capture_output=True, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "brachium"], cwd=root,
+                               text=True, capture_output=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return head + ("+dirty" if dirty else "")
 
 
 def target_of(task: str, scheme: str, intervals: int) -> float | None:
@@ -112,8 +126,7 @@ def schemes_benchmark(intervals: tuple[int, ...], include_slow: bool) -> None:
                 target = target_of(task_name, scheme, n)
                 base = {"benchmark": "ocp", "task": task_name, "scheme": scheme, "intervals": n}
                 if (task_name, scheme, n) in SLOW and not include_slow:
-                    emit(**base, skipped=True, note="left out to keep the run under 5 min: "
-                         "the SX build alone takes minutes (pass --all)")
+                    emit(**base, skipped=True, note="left out to keep the run short (--all)")
                     continue
                 sol, runs = solve_repeated(make_task, scheme, n)
                 rec = record_of(sol, runs, **base)

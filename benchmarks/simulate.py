@@ -27,7 +27,7 @@ import numpy as np
 
 import brachium.models as bm
 from brachium.models.export import CFLAGS, compile_model, compile_rollout, rk4_step
-from brachium.models.skeleton import TABLE_II
+from brachium.models.mjcf import arm_mjcf
 
 DT = 1e-3
 N_STEPS = 1000  # 1 s
@@ -86,42 +86,12 @@ def excitations(model: bm.Model) -> np.ndarray:
 # --------------------------------------------------------------------------- MuJoCo
 
 
-def mjcf_bare_arm(seg=TABLE_II) -> str:
-    """The bare two-link arm in MJCF from brachium's own segment parameters.
-
-    x forward, z up (brachium's y), both hinges about -y so that positive angles lift the arm
-    forward from hanging straight down (θ = 0), as in brachium. Inertias about the COM; only
-    the hinge-axis component matters for planar motion. Torque motors (gear 1, unlimited).
-    """
-    return f"""<mujoco model="arm_bare">
-  <option timestep="{DT}" integrator="RK4" gravity="0 0 -9.81">
-    <flag contact="disable"/>
-  </option>
-  <worldbody>
-    <body name="upper_arm" pos="0 0 0">
-      <joint name="shoulder" type="hinge" axis="0 -1 0" damping="{seg.damping}"/>
-      <inertial pos="0 0 {-seg.r1}" mass="{seg.m1}" diaginertia="{seg.i1} {seg.i1} {seg.i1}"/>
-      <body name="forearm" pos="0 0 {-seg.l1}">
-        <joint name="elbow" type="hinge" axis="0 -1 0" damping="{seg.damping}"/>
-        <inertial pos="0 0 {-seg.r2}" mass="{seg.m2}"
-                  diaginertia="{seg.i2} {seg.i2} {seg.i2}"/>
-      </body>
-    </body>
-  </worldbody>
-  <actuator>
-    <motor name="tau_shoulder" joint="shoulder" gear="1"/>
-    <motor name="tau_elbow" joint="elbow" gear="1"/>
-  </actuator>
-</mujoco>
-"""
-
-
 def mujoco_benchmarks(brachium_bare_s: float, X_brachium: np.ndarray, U: np.ndarray) -> None:
     """1 s of the bare arm in MuJoCo (Python loop of mj_step and mujoco.rollout)."""
     import mujoco
     from mujoco import rollout
 
-    m = mujoco.MjModel.from_xml_string(mjcf_bare_arm())
+    m = mujoco.MjModel.from_xml_string(arm_mjcf(timestep=DT))
     d = mujoco.MjData(m)
     x0 = X_brachium[0]
 

@@ -339,9 +339,8 @@ def directions_unit(n: int = 8) -> np.ndarray:
 # analytic stiffness
 
 
-def analytic_stiffness(model: Model, held: HeldPosture) -> dict[str, np.ndarray]:
-    """Quasi-static endpoint stiffness ``K_x`` [N/m] and joint stiffness ``K_q`` [N m/rad] of
-    the linearised equilibrium (zero hand force); also the hand Jacobian ``J`` [m/rad]."""
+def _linearise(model: Model, held: HeldPosture) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """At the held posture: A = ∂f/∂x, B = ∂f/∂(hand force), H = ∂(hand position)/∂x."""
     lay = _layout(model)
     x = ca.SX.sym("x", model.nx)
     p = ca.SX.sym("p", model.np)
@@ -350,6 +349,14 @@ def analytic_stiffness(model: Model, held: HeldPosture) -> dict[str, np.ndarray]
     jac = ca.Function("linearised", [x, p], [ca.jacobian(f, x), ca.jacobian(f, p)[:, lay.force],
                                       ca.jacobian(hand, x)])
     A, B, H = (np.asarray(v) for v in jac(held.x, held.p))
+    return A, B, H
+
+
+def analytic_stiffness(model: Model, held: HeldPosture) -> dict[str, np.ndarray]:
+    """Quasi-static endpoint stiffness ``K_x`` [N/m] and joint stiffness ``K_q`` [N m/rad] of
+    the linearised equilibrium (zero hand force); also the hand Jacobian ``J`` [m/rad]."""
+    lay = _layout(model)
+    A, B, H = _linearise(model, held)
     dxdF = -np.linalg.solve(A, B)
     C = H @ dxdF  # hand compliance [m/N]
     K = np.linalg.inv(C)
@@ -362,14 +369,7 @@ def linear_dynamic_stiffness(model: Model, held: HeldPosture, duration: float,
                              directions: int = 8) -> np.ndarray:
     """``K`` that the *linearised* dynamics give for the protocol: displacement at
     ``duration`` of ``ẋ = A x + B F`` from rest, fitted like the simulated ones [N/m]."""
-    lay = _layout(model)
-    x = ca.SX.sym("x", model.nx)
-    p = ca.SX.sym("p", model.np)
-    f = model.dynamics(x, held.u, p)
-    hand = model.output_function(x, held.u, p)[lay.hand]
-    jac = ca.Function("linearised", [x, p], [ca.jacobian(f, x), ca.jacobian(f, p)[:, lay.force],
-                                      ca.jacobian(hand, x)])
-    A, B, H = (np.asarray(v) for v in jac(held.x, held.p))
+    A, B, H = _linearise(model, held)
     n = model.nx
     aug = np.zeros((n + 2, n + 2))
     aug[:n, :n], aug[:n, n:] = A, B

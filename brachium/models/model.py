@@ -181,7 +181,7 @@ class ModelBuilder:
         u = ca.vertcat(*[s for _, s, *_ in self._u])
         p = ca.vertcat(*[s for _, s, _ in self._p])
         xdot = ca.vertcat(*[self._xdot_sym[n] for n in names])
-        rhs = ca.vertcat(*[self._rhs[n] for n in names])
+        rhs = ca.cse(ca.vertcat(*[self._rhs[n] for n in names]))  # merge repeated subterms
         residual = ca.vertcat(
             *[self._residual.get(n, self._xdot_sym[n] - self._rhs[n]) for n in names]
         )
