@@ -74,7 +74,7 @@ def convergence() -> dict:
             x0 = model.state(theta_shoulder=0.4, theta_elbow=1.2)
         ref = simulate(model, x0, exc, 1.0, method="cvodes", rtol=1e-12, atol=1e-12)
         scale = np.max(np.abs(ref.x), axis=0)
-        dts = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4]
+        dts = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5, 3.125e-5]
         errs = []
         for dt in dts:
             traj = simulate(model, x0, exc, 1.0, dt=dt)

@@ -80,24 +80,31 @@ def test_hopper_locks_to_stimulation_and_ranges():
 
 
 def test_rk4_equals_cvodes():
-    """RK4 converges to CVODES: to 1e-6 on the smooth bare arm at 1 ms; on the hopper, whose
-    explicit tendon clamps make the right-hand side only piecewise smooth, at second order
-    (measured 1.0e-3 at 1 ms, 2.7e-4 at 0.5 ms, 4.6e-5 at 0.25 ms; docs/validation.md)."""
+    """RK4 converges to CVODES (tolerances 1e-12/1e-13), to 1e-6 relative:
+
+    - the smooth bare arm at 1 ms steps;
+    - the hopper with the smooth De Groote curves at 62.5 µs, converging at fourth order once
+      the step resolves the fast tendon-force mode of the explicit compliant form (time
+      constants of a few ms: 1.0e-3 at 1 ms, 4.9e-6 at 125 µs, 3.8e-7 at 62.5 µs);
+    - the hopper with seed 1's curves at 31.25 µs (their force–velocity kink at v = 0 slows
+      convergence: 3.3e-5 at 125 µs, 5.3e-6 at 62.5 µs, 5.8e-7 at 31.25 µs).
+    """
     bare = models.arm(muscles=False)
     x0 = bare.state(theta_shoulder=0.4, theta_elbow=1.2)
     rk4 = simulate(bare, x0, [0.5, -0.2], 2.0)
     ref = simulate(bare, x0, [0.5, -0.2], 2.0, method="cvodes", rtol=1e-12, atol=1e-12)
     assert np.max(np.abs(rk4.x - ref.x) / np.max(np.abs(ref.x), axis=0)) < 1e-6
-    hopper = models.hopper(curves="degroote2016")
-    ref = simulate(hopper, None, "hop", 1.0, method="cvodes", rtol=1e-12, atol=1e-12)
-    scale = np.max(np.abs(ref.x), axis=0)
-    errors = []
-    for dt in (1e-3, 2.5e-4):
-        rk4 = simulate(hopper, None, "hop", 1.0, dt=dt)
-        errors.append(np.max(np.abs(rk4.x[:: int(round(1e-3 / dt))] - ref.x) / scale))
-    assert errors[1] < 1e-4
-    assert math.log(errors[0] / errors[1], 4) > 1.8
-
+    for curves, dts in (("degroote2016", (1.25e-4, 6.25e-5)), ("ko2018", (3.125e-5,))):
+        hopper = models.hopper(curves=curves)
+        ref = simulate(hopper, None, "hop", 1.0, method="cvodes", rtol=1e-13, atol=1e-13)
+        scale = np.max(np.abs(ref.x), axis=0)
+        errors = []
+        for dt in dts:
+            rk4 = simulate(hopper, None, "hop", 1.0, dt=dt)
+            errors.append(np.max(np.abs(rk4.x[:: round(1e-3 / dt)] - ref.x) / scale))
+        assert errors[-1] < 1e-6
+        if len(errors) == 2:
+            assert math.log2(errors[0] / errors[1]) > 3.5
 
 def test_hopper_explicit_equals_implicit_idas():
     hopper = models.hopper()
