@@ -166,9 +166,11 @@ def run(args: argparse.Namespace) -> int:
         ref = task.reference(solution.trajectory.t) if task.reference is not None else None
         trajectory_figures(solution.trajectory, out / "figures", reference=ref)
     state = "converged" if solution.success else f"NOT CONVERGED ({solution.status})"
-    metric = ", ".join(f"{k} {v:.3g}" for k, v in solution.metrics.items())
-    print(f"{state} in {solution.iterations} iterations, {solution.solve_time_s:.2f} s "
-          f"(+{solution.build_time_s:.2f} s to build); objective {solution.objective:.6g}; "
-          f"{metric}; dynamic consistency {solution.dynamic_consistency_error:.2e}")
+    parts = [f"{state} in {solution.iterations} iterations, {solution.solve_time_s:.2f} s "
+             f"(+{solution.build_time_s:.2f} s to build)",
+             f"objective {solution.objective:.6g}",
+             *(f"{k} {v:.3g}" for k, v in solution.metrics.items()),
+             f"dynamic consistency {solution.dynamic_consistency_error:.2e}"]
+    print("; ".join(parts))
     print(f"wrote {out / 'summary.json'}")
     return 0 if solution.success else 1

@@ -92,6 +92,10 @@ class Task:
             err = np.hypot(traj["hand_x"] - ref[:, 0], traj["hand_y"] - ref[:, 1])
             out["rms_tracking_error_m"] = float(np.sqrt(np.mean(err**2)))
             out["max_tracking_error_m"] = float(np.max(err))
+        end = self.metadata.get("end_m")
+        if end is not None and "hand_x" in traj:
+            out["final_hand_error_m"] = float(np.hypot(traj["hand_x"][-1] - end[0],
+                                                       traj["hand_y"][-1] - end[1]))
         target = self.metadata.get("target_rad")
         if target is not None:
             out["final_angle_error_deg"] = math.degrees(abs(traj["theta_elbow"][-1] - target))
