@@ -114,23 +114,28 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
         residual = model.implicit.map(n_d)(xd, Z, ud, pd)
         nlp.constrain(residual / ca.repmat(ca.DM(z_scale), 1, n_d))
         defects = scheme.collocation_defects(Z, X, h)
-    else:
-        defects = scheme.defects(f, X, U, P_x, P_u, h)
-    nlp.constrain(defects / ca.repmat(scale, 1, defects.shape[1]))
     for name in task.periodic:
         i = model.state_index(name)
         nlp.constrain((X[i, -1] - X[i, 0]) / x_scale[i])
 
+    running = [term.integrand for term in task.terms if term.integrand is not None]
+    if dynamics == "implicit":
+        integrals = [scheme.integral(L, t_x, t_u, X, U, P_x, P_u, h, f) for L in running]
+    else:
+        defects, integrals = scheme.defects_and_integrals(f, running, t_x, t_u, X, U, P_x,
+                                                          P_u, h)
+    integral_of = dict(zip([id(L) for L in running], integrals, strict=True))
     values: dict[str, ca.MX] = {}
     for term in task.terms:
         value = ca.MX(0)
         if term.integrand is not None:
-            value += scheme.integral(term.integrand, t_x, t_u, X, U, P_x, P_u, h, f)
+            value += integral_of[id(term.integrand)]
         if term.terminal is not None:
             value += term.terminal(X[:, -1], P_x[:, -1])
         if term.control_rate:
             value += scheme.control_rate(U, t_u)
         values[term.name] = value
+    nlp.constrain(defects / ca.repmat(scale, 1, defects.shape[1]))
     objective = sum(term.weight * values[term.name] for term in task.terms)
     if task.free_time:
         values["final_time"] = T

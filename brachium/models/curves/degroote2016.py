@@ -42,7 +42,9 @@ def tendon_length_degroote(f: Sym, muscle: MuscleParameters) -> Sym:
 
 
 def activation_rate_tanh(u: Sym, a: Sym, tau_act: float, tau_deact: float) -> Sym:
-    """De Groote 2016 eq. (1)-(2): first-order activation, smoothed switch ``tanh(b (u - a))``."""
+    """De Groote 2016 eq. (1)-(2): first-order activation, smoothed switch ``tanh(b (u - a))``
+    with the paper's b = 10 (OpenSim's ``activation_dynamics_smoothing`` defaults to 0.1, a
+    much softer switch; set it to 10 there to compare)."""
     switch = 0.5 * ca.tanh(ACT_B * (u - a))
     rate_act = (switch + 0.5) / (tau_act * (0.5 + 1.5 * a))
     rate_deact = (0.5 + 1.5 * a) * (0.5 - switch) / tau_deact

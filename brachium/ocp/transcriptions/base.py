@@ -67,6 +67,14 @@ class Transcription(ABC):
                  h: MX, f: ca.Function) -> MX:
         """∫ L(t, x, u, p) dt over [0, T] by the scheme's quadrature."""
 
+    def defects_and_integrals(self, f: ca.Function, integrands: list[ca.Function], t_x: MX,
+                              t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX, h: MX
+                              ) -> tuple[MX, list[MX]]:
+        """The defects and every running cost at once (schemes that integrate the dynamics
+        themselves share one integration between them)."""
+        return (self.defects(f, X, U, P_x, P_u, h),
+                [self.integral(L, t_x, t_u, X, U, P_x, P_u, h, f) for L in integrands])
+
     def control_rate(self, U: MX, t_u: MX) -> MX:
         """∫ |du/dt|² dt from consecutive control samples (finite differences)."""
         if U.shape[1] < 2:

@@ -32,22 +32,21 @@ class MultipleShooting(Transcription):
         tau = np.linspace(0.0, 1.0, n + 1)
         return Grid(tau, tau[:-1], np.arange(n + 1))
 
-    def _integrator(self, f: ca.Function, L: ca.Function | None) -> ca.Function:
-        """RK4 over one interval of the state and (optionally) the running cost."""
+    def _integrator(self, f: ca.Function, integrands: list[ca.Function]) -> ca.Function:
+        """RK4 over one interval of the state and of each running cost, in one pass."""
         x = ca.SX.sym("x", f.size1_in(0))
         u = ca.SX.sym("u", f.size1_in(1))
         p = ca.SX.sym("p", f.size1_in(2))
         t0 = ca.SX.sym("t0")
         h = ca.SX.sym("h")
-        m = self.substeps
+        nx, m = x.shape[0], self.substeps
         dt = h / m
 
         def rhs(t: ca.SX, z: ca.SX) -> ca.SX:
-            xdot = f(z[:-1], u, p)
-            ldot = L(t, z[:-1], u, p) if L is not None else 0
-            return ca.vertcat(xdot, ldot)
+            xz = z[:nx]
+            return ca.vertcat(f(xz, u, p), *[L(t, xz, u, p) for L in integrands])
 
-        z = ca.vertcat(x, 0)
+        z = ca.vertcat(x, ca.SX.zeros(len(integrands)))
         t = t0
         for _ in range(m):
             k1 = rhs(t, z)
@@ -56,19 +55,25 @@ class MultipleShooting(Transcription):
             k4 = rhs(t + dt, z + dt * k3)
             z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
             t = t + dt
-        return ca.Function("interval", [x, u, p, t0, h], [z[:-1], z[-1]])
+        return ca.Function("interval", [x, u, p, t0, h], [z[:nx], z[nx:]])
+
+    def defects_and_integrals(self, f: ca.Function, integrands: list[ca.Function], t_x: MX,
+                              t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX, h: MX
+                              ) -> tuple[MX, list[MX]]:
+        n = self.intervals
+        x_end, q = self._integrator(f, integrands).map(n)(X[:, :-1], U, P_u, t_u,
+                                                          ca.repmat(h, 1, n))
+        return X[:, 1:] - x_end, [ca.sum2(q[i, :]) for i in range(len(integrands))]
 
     def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
         n = self.intervals
         t0 = ca.MX.zeros(1, n)
-        x_end, _ = self._integrator(f, None).map(n)(X[:, :-1], U, P_u, t0, ca.repmat(h, 1, n))
+        x_end, _ = self._integrator(f, []).map(n)(X[:, :-1], U, P_u, t0, ca.repmat(h, 1, n))
         return X[:, 1:] - x_end
 
     def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,
                  h: MX, f: ca.Function) -> MX:
-        n = self.intervals
-        _, q = self._integrator(f, L).map(n)(X[:, :-1], U, P_u, t_u, ca.repmat(h, 1, n))
-        return ca.sum2(q)
+        return self.defects_and_integrals(f, [L], t_x, t_u, X, U, P_x, P_u, h)[1][0]
 
     def control_interpolant(self, U: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Piecewise constant over each interval."""
