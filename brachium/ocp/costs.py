@@ -9,7 +9,7 @@ same expression. :meth:`CostTerm.evaluate` integrates it over a :class:`Trajecto
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import casadi as ca
@@ -122,8 +122,3 @@ def final_state(model: Model, targets: dict[str, float], weight: float) -> CostT
 def smoothness(weight: float) -> CostTerm:
     """``∫ |du/dt|² dt`` of the controls (penalises chattering excitations)."""
     return CostTerm("smoothness", weight, control_rate=True)
-
-
-def total_weighted(terms: Sequence[CostTerm], values: dict[str, float]) -> float:
-    """Σ weight × value."""
-    return sum(term.weight * values[term.name] for term in terms)

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import sys
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -199,8 +198,3 @@ class _Progress(ca.Callback):
             print(f"{k:5d} {f:14.6e} {inf:14.3e}", file=self.stream)
             self.stream.flush()
         return [ca.DM(0)]
-
-
-def stderr_progress() -> TextIO:
-    """The stream progress lines go to by default."""
-    return sys.stderr

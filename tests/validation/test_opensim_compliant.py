@@ -175,18 +175,23 @@ def test_compliant_matches_opensim(tmp_path):
     print(f"eps=0 unclamped, whole run: {exact}")
     print(f"eps=0.05, whole run: {with_eps}")
     print(f"height range {np.ptp(osim['height']):.4g} m, force range {f_range:.4g} N")
-    # exact up to the first fibre-velocity clamp (integrator tolerances)
-    assert early["height"][1] < 1e-7
+    # without the clamp brachium's explicit tendon is OpenSim's: agreement to the integrators'
+    # tolerances (CVODES 1e-10, Runge-Kutta-Merson 1e-9) over the whole run
+    assert exact["height"][1] < 1e-7 and exact["fibre_length"][1] < 1e-7
+    assert exact["tendon_force"][1] < 1e-2
+    assert exact["activation"][1] < 1e-7
+    # with brachium's clamp, exact up to the first sample beyond v_max
+    assert early["height"][1] < 1e-7 and early["fibre_length"][1] < 1e-7
     assert early["tendon_force"][1] < 1e-2
-    assert early["fibre_length"][1] < 1e-7
-    assert whole["activation"][1] < 1e-6
-    # whole run: brachium clamps fv into [0, 1.8] where OpenSim lets the fibre exceed v_max
-    assert whole["height"][1] < 3e-3 and whole["height"][0] < 1.5e-3
-    assert whole["fibre_length"][1] < 3e-3 and whole["fibre_length"][0] < 1.5e-3
+    # then brachium holds the fibre at -v_max (fv = 0) where OpenSim lets it shorten faster
+    # (measured: height RMS 0.86 mm, max 2.4 mm; force RMS 35 N = 1.5 % of range, max 138 N)
+    assert whole["height"][0] < 1.5e-3 and whole["height"][1] < 3e-3
+    assert whole["fibre_length"][0] < 1.5e-3 and whole["fibre_length"][1] < 3e-3
     assert whole["tendon_force"][0] < 0.02 * f_range
-    # brachium's default ε = 0.05 (about 5 times a fl at the activation floor): a different model
+    # brachium's default ε = 0.05, five times a fl at the activation floor, is a different
+    # model at low activation (measured: height RMS 11 mm, max 20 mm)
     assert with_eps["height"][1] < 3e-2
-    assert with_eps["height"][0] > whole["height"][0]
+    assert with_eps["height"][0] > 5 * whole["height"][0]
 
 
 def _head(traj, n: int):

@@ -95,8 +95,3 @@ class Transcription(ABC):
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}(intervals={self.intervals})"
-
-
-def mapped(fn: ca.Function, n: int) -> ca.Function:
-    """``fn.map(n)`` (serial)."""
-    return fn.map(n)
