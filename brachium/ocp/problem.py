@@ -25,7 +25,10 @@ def interpolate_guess(previous: Trajectory, task: Task, t: np.ndarray,
     the task's duration, values linearly interpolated)."""
     model = task.model
     if tuple(previous.state_names) != model.states:
-        raise ValueError("the warm start trajectory has other states than the task's model")
+        raise ParameterError(
+            f"the warm start has states {list(previous.state_names)}, the task's model "
+            f"{list(model.states)}"
+        )
     s = previous.t / previous.t[-1] * (t[-1] if len(t) else task.duration)
     x = np.column_stack([np.interp(t, s, previous.x[:, i]) for i in range(model.nx)])
     u = np.column_stack([np.interp(t_u, s, previous.u[:, i]) for i in range(model.nu)])
