@@ -33,7 +33,7 @@ import pytest
 import brachium.models.mtu as mtu_module
 from brachium.models.curves import degroote2016 as dg
 from brachium.models.excitation import case
-from brachium.models.hopper import HOPPER_MUSCLE, MTU_LENGTH_AT_ZERO, hopper
+from brachium.models.hopper import HOPPER_MUSCLE, LEVER, MTU_LENGTH_AT_ZERO, hopper
 from brachium.models.musculature import equilibrate_tendons
 from brachium.models.simulate import simulate
 
@@ -46,7 +46,7 @@ DT = 1e-3
 #: by a fl)
 A_MIN = 0.01
 #: initial height [m]: MTU length 0.2755 m, the paper's hopper (lever 0.33) at x = 0.05 m
-X0 = MTU_LENGTH_AT_ZERO - (MTU_LENGTH_AT_ZERO - 0.33 * 0.05)
+X0 = LEVER * 0.05
 #: fv'(0) of the De Groote curve; OpenSim damping ε fv'(0) is brachium's ε (fv − 1) to first order
 FV_SLOPE0 = dg.FV_D1 * dg.FV_D2 / math.sqrt(1.0 + dg.FV_D3**2)
 FIGURE = Path(__file__).resolve().parents[2] / "docs" / "figures" / "engine_opensim_compliant.png"
