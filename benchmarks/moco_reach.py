@@ -21,7 +21,11 @@ import json
 import statistics
 import sys
 import time
+from pathlib import Path
 from typing import Any
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests" / "validation"))
+from opensim_support import add_elbow_muscle, add_forearm
 
 
 def build_model(cfg: dict[str, Any]):
@@ -34,40 +38,14 @@ def build_model(cfg: dict[str, Any]):
     model = osim.Model()
     model.setName("elbow_reach")
     model.setGravity(osim.Vec3(0, -cfg["gravity"], 0))
-    izz = cfg["forearm_inertia"]
-    forearm = osim.Body("forearm", cfg["forearm_mass"], osim.Vec3(0, -cfg["forearm_com"], 0),
-                        osim.Inertia(izz, izz, izz))
-    model.addBody(forearm)
-    joint = osim.PinJoint("elbow", model.getGround(), osim.Vec3(0), osim.Vec3(0),
-                          forearm, osim.Vec3(0), osim.Vec3(0))
-    coord = joint.updCoordinate()
-    coord.setName("theta_elbow")
-    coord.setRangeMin(cfg["theta_bounds"][0])
-    coord.setRangeMax(cfg["theta_bounds"][1])
-    model.addJoint(joint)
+    forearm = add_forearm(osim, model, cfg, tuple(cfg["theta_bounds"]))
     for mc in cfg["muscles"]:
-        mus = osim.DeGrooteFregly2016Muscle()
-        mus.setName(mc["name"])
-        mus.set_max_isometric_force(mc["f_max"])
-        mus.set_optimal_fiber_length(mc["l_opt"])
-        mus.set_tendon_slack_length(mc["l_slack"])
-        mus.set_max_contraction_velocity(mc["v_max"] / mc["l_opt"])  # in l_opt per second
-        mus.set_pennation_angle_at_optimal(0.0)
-        mus.set_fiber_damping(0.0)
-        mus.set_active_force_width_scale(1.0)
-        mus.set_passive_fiber_strain_at_one_norm_force(0.6)
-        mus.set_ignore_tendon_compliance(True)
+        mus = add_elbow_muscle(osim, model, forearm, mc, cfg["upper_arm_length"])
         mus.set_ignore_activation_dynamics(False)
         mus.set_activation_time_constant(cfg["tau_act"])
         mus.set_deactivation_time_constant(cfg["tau_deact"])
         mus.set_activation_dynamics_smoothing(cfg["activation_smoothing"])
         mus.set_default_activation(0.01)  # must be > 0; the initial bound sets a(0) = 0
-        mus.set_min_control(0.0)
-        mus.set_max_control(1.0)
-        mus.addNewPathPoint("origin", model.getGround(), osim.Vec3(0, cfg["upper_arm_length"], 0))
-        d = -mc["d"] if mc["flexor"] else mc["d"]
-        mus.addNewPathPoint("insertion", forearm, osim.Vec3(0, d, 0))
-        model.addForce(mus)
     model.finalizeConnections()
     return model
 

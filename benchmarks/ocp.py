@@ -20,7 +20,6 @@ import argparse
 import json
 import math
 import os
-import platform
 import statistics
 import subprocess
 import sys
@@ -31,6 +30,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from benchmark_common import emit
+from benchmark_common import machine_info as common_machine_info
 
 from brachium import ocp
 from brachium.models.curves import degroote2016
@@ -48,31 +49,12 @@ MOCO_SCRIPT = Path(__file__).with_name("moco_reach.py")
 MOCO_TIMEOUT_S = 600.0
 
 
-def emit(**record: Any) -> None:
-    """Print one JSON line."""
-    print(json.dumps(record), flush=True)
-
 
 def machine_info() -> dict[str, Any]:
     """CPU model, core count, versions."""
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    return {
-        "benchmark": "machine", "cpu": cpu, "logical_cpus": os.cpu_count(),
-        "pinned_to_cpu": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-        else None,
-        "platform": platform.platform(), "python": platform.python_version(),
-        "casadi": ca.__version__, "numpy": np.__version__,
-        "ipopt": "bundled with casadi, MUMPS", "hessian": "exact",
-        "solver_options": repr(ocp.SolverOptions()), "git_commit": git_commit(),
-    }
+    return common_machine_info(
+        casadi=ca.__version__, numpy=np.__version__, ipopt="bundled with casadi, MUMPS",
+        hessian="exact", solver_options=repr(ocp.SolverOptions()), git_commit=git_commit())
 
 
 def git_commit() -> str | None:

@@ -11,10 +11,8 @@ measured in a fresh temporary cache.
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import platform
 import statistics
 import sys
 import tempfile
@@ -24,6 +22,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+from benchmark_common import emit
+from benchmark_common import machine_info as common_machine_info
 
 import brachium.models as bm
 from brachium.models.export import CFLAGS, compile_model, compile_rollout, rk4_step
@@ -32,10 +32,6 @@ from brachium.models.mjcf import arm_mjcf
 DT = 1e-3
 N_STEPS = 1000  # 1 s
 
-
-def emit(**record: Any) -> None:
-    """Print one JSON line."""
-    print(json.dumps(record), flush=True)
 
 
 def median_time(fn: Callable[[], Any], *, repeats: int, number: int = 1) -> float:
@@ -52,25 +48,10 @@ def median_time(fn: Callable[[], Any], *, repeats: int, number: int = 1) -> floa
 
 def machine_info() -> dict[str, Any]:
     """CPU model, core count, versions."""
-    cpu = platform.processor() or "?"
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
     import mujoco
 
-    return {
-        "benchmark": "machine", "cpu": cpu, "logical_cpus": os.cpu_count(),
-        "pinned_to_cpu": sorted(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity")
-        else None,
-        "platform": platform.platform(), "python": platform.python_version(),
-        "casadi": ca.__version__, "numpy": np.__version__, "mujoco": mujoco.__version__,
-        "cflags": " ".join(CFLAGS),
-    }
+    return common_machine_info(casadi=ca.__version__, numpy=np.__version__,
+                               mujoco=mujoco.__version__, cflags=" ".join(CFLAGS))
 
 
 def excitations(model: bm.Model) -> np.ndarray:

@@ -17,6 +17,7 @@ import json
 import sys
 
 import numpy as np
+from opensim_support import add_elbow_muscle, add_forearm, integrate_recording
 
 
 def build(cfg: dict):
@@ -25,43 +26,12 @@ def build(cfg: dict):
     model = osim.Model()
     model.setName("elbow_validation")
     model.setGravity(osim.Vec3(0, -cfg["gravity"], 0))
-    inertia = cfg["forearm_inertia"]
-    forearm = osim.Body("forearm", cfg["forearm_mass"],
-                        osim.Vec3(0, -cfg["forearm_com"], 0),
-                        osim.Inertia(inertia, inertia, inertia))
-    model.addBody(forearm)
-    # pin about +z at the elbow (ground origin): θ = 0 forearm hanging down, θ > 0 flexes (+x)
-    joint = osim.PinJoint("elbow", model.getGround(), osim.Vec3(0), osim.Vec3(0),
-                          forearm, osim.Vec3(0), osim.Vec3(0))
-    coord = joint.updCoordinate()
-    coord.setName("theta_elbow")
-    coord.setRangeMin(-10.0)
-    coord.setRangeMax(10.0)
-    model.addJoint(joint)
+    forearm = add_forearm(osim, model, cfg, (-10.0, 10.0))
     controller = osim.PrescribedController()
     controller.setName("activations")
-    l_arm = cfg["upper_arm_length"]
     for mc in cfg["muscles"]:
-        mus = osim.DeGrooteFregly2016Muscle()
-        mus.setName(mc["name"])
-        mus.set_max_isometric_force(mc["f_max"])
-        mus.set_optimal_fiber_length(mc["l_opt"])
-        mus.set_tendon_slack_length(mc["l_slack"])
-        mus.set_max_contraction_velocity(mc["v_max"] / mc["l_opt"])
-        mus.set_pennation_angle_at_optimal(0.0)
-        mus.set_fiber_damping(0.0)
-        mus.set_active_force_width_scale(1.0)
-        mus.set_passive_fiber_strain_at_one_norm_force(0.6)
-        mus.set_ignore_tendon_compliance(True)
+        mus = add_elbow_muscle(osim, model, forearm, mc, cfg["upper_arm_length"])
         mus.set_ignore_activation_dynamics(True)
-        mus.set_min_control(0.0)
-        mus.set_max_control(1.0)
-        # origin on the upper arm, l_arm above the elbow; insertion d below (flexor, ahead of
-        # the joint line when flexed) or above (extensor, the olecranon) on the forearm axis
-        mus.addNewPathPoint("origin", model.getGround(), osim.Vec3(0, l_arm, 0))
-        d = mc["d"] if not mc["flexor"] else -mc["d"]
-        mus.addNewPathPoint("insertion", forearm, osim.Vec3(0, d, 0))
-        model.addForce(mus)
         controller.addActuator(mus)
         act = mc["activation"]
         controller.prescribeControlForActuator(
@@ -103,10 +73,7 @@ def run(cfg: dict) -> dict[str, np.ndarray]:
             out[f"force_{nm}"].append(mus.getActuation(s))
             out[f"fibre_length_{nm}"].append(mus.getFiberLength(s))
 
-    record(state)
-    for k in range(1, n + 1):
-        state = manager.integrate(k * cfg["report_dt"])
-        record(state)
+    integrate_recording(manager, state, n, cfg["report_dt"], record)
     return {k: np.asarray(v) for k, v in out.items()}
 
 

@@ -24,6 +24,7 @@ import math
 import sys
 
 import numpy as np
+from opensim_support import integrate_recording
 
 
 def build(cfg: dict):
@@ -131,10 +132,7 @@ def run(cfg: dict) -> dict[str, np.ndarray]:
         out["mtu_length"].append(mus.getLength(s))
         out["excitation"].append(mus.getControl(s))
 
-    record(state)
-    for k in range(1, n + 1):
-        state = manager.integrate(k * cfg["report_dt"])
-        record(state)
+    integrate_recording(manager, state, n, cfg["report_dt"], record)
     return {k: np.asarray(v) for k, v in out.items()}
 
 

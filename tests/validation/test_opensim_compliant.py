@@ -36,6 +36,7 @@ from brachium.models.excitation import case
 from brachium.models.hopper import HOPPER_MUSCLE, LEVER, MTU_LENGTH_AT_ZERO, hopper
 from brachium.models.musculature import equilibrate_tendons
 from brachium.models.simulate import simulate
+from validation.opensim_support import opensim_available
 
 SCRIPT = Path(__file__).with_name("opensim_mass.py")
 GRAVITY = 9.81
@@ -52,16 +53,7 @@ FV_SLOPE0 = dg.FV_D1 * dg.FV_D2 / math.sqrt(1.0 + dg.FV_D3**2)
 FIGURE = Path(__file__).resolve().parents[2] / "docs" / "figures" / "engine_opensim_compliant.png"
 
 
-def _opensim_available() -> bool:
-    try:
-        r = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True,
-                           timeout=120, cwd=tempfile.gettempdir())
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return r.returncode == 0
-
-
-pytestmark = pytest.mark.skipif(not _opensim_available(),
+pytestmark = pytest.mark.skipif(not opensim_available(),
                                 reason="opensim not importable in a subprocess")
 
 

@@ -10,7 +10,6 @@ import json
 import math
 import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ import pytest
 from brachium.models.elbow import D_BIC, D_TRC, ELBOW_MUSCLES, L_ARM, elbow
 from brachium.models.simulate import simulate
 from brachium.models.skeleton import TABLE_II
+from validation.opensim_support import opensim_available
 
 SCRIPT = Path(__file__).with_name("opensim_elbow.py")
 GRAVITY = 9.81
@@ -32,16 +32,7 @@ ACTIVATIONS = (
 )
 
 
-def _opensim_available() -> bool:
-    try:
-        r = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True,
-                           timeout=120, cwd=tempfile.gettempdir())
-    except (OSError, subprocess.TimeoutExpired):
-        return False
-    return r.returncode == 0
-
-
-pytestmark = pytest.mark.skipif(not _opensim_available(),
+pytestmark = pytest.mark.skipif(not opensim_available(),
                                 reason="opensim not importable in a subprocess")
 
 
