@@ -17,7 +17,12 @@ import json
 import sys
 
 import numpy as np
-from opensim_support import add_elbow_muscle, add_forearm, integrate_recording
+from opensim_support import (
+    add_elbow_muscle,
+    add_forearm,
+    integrate_recording,
+    start_manager,
+)
 
 
 def build(cfg: dict):
@@ -51,11 +56,7 @@ def run(cfg: dict) -> dict[str, np.ndarray]:
     coord.setValue(state, cfg["theta0"])
     coord.setSpeedValue(state, 0.0)
     model.realizeVelocity(state)
-    manager = osim.Manager(model)
-    manager.setIntegratorMethod(osim.Manager.IntegratorMethod_RungeKuttaMerson)
-    manager.setIntegratorAccuracy(cfg.get("accuracy", 1e-9))
-    state.setTime(0.0)
-    manager.initialize(state)
+    manager = start_manager(osim, model, state, cfg.get("accuracy", 1e-9))
     n = int(round(cfg["duration"] / cfg["report_dt"]))
     names = [mc["name"] for mc in cfg["muscles"]]
     muscles = [model.getMuscles().get(nm) for nm in names]

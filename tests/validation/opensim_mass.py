@@ -24,7 +24,7 @@ import math
 import sys
 
 import numpy as np
-from opensim_support import integrate_recording
+from opensim_support import integrate_recording, start_manager
 
 
 def build(cfg: dict):
@@ -109,11 +109,7 @@ def run(cfg: dict) -> dict[str, np.ndarray]:
     coord.setSpeedValue(state, 0.0)
     mus.setActivation(state, cfg["a0"])
     model.equilibrateMuscles(state)
-    manager = osim.Manager(model)
-    manager.setIntegratorMethod(osim.Manager.IntegratorMethod_RungeKuttaMerson)
-    manager.setIntegratorAccuracy(cfg.get("accuracy", 1e-9))
-    state.setTime(0.0)
-    manager.initialize(state)
+    manager = start_manager(osim, model, state, cfg.get("accuracy", 1e-9))
     n = int(round(cfg["duration"] / cfg["report_dt"]))
     keys = ("t", "height", "velocity", "activation", "tendon_force", "fibre_length",
             "fibre_velocity", "tendon_length", "mtu_length", "excitation")

@@ -70,6 +70,16 @@ def add_elbow_muscle(osim: Any, model: Any, forearm: Any, mc: dict[str, Any],
     return mus
 
 
+def start_manager(osim: Any, model: Any, state: Any, accuracy: float) -> Any:
+    """A Runge–Kutta–Merson ``Manager`` at ``accuracy``, initialised at ``state`` with t = 0."""
+    manager = osim.Manager(model)
+    manager.setIntegratorMethod(osim.Manager.IntegratorMethod_RungeKuttaMerson)
+    manager.setIntegratorAccuracy(accuracy)
+    state.setTime(0.0)
+    manager.initialize(state)
+    return manager
+
+
 def integrate_recording(manager: Any, state: Any, n: int, report_dt: float,
                         record: Callable[[Any], None]) -> None:
     """Record ``state``, then integrate ``n`` report intervals, recording after each."""
