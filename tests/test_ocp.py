@@ -183,3 +183,13 @@ def test_compliant_tendon_explicit_equals_implicit():
     assert implicit.dynamic_consistency_error < 1e-3
     with pytest.raises(ParameterError, match="collocation scheme"):
         ocp.solve(task, ocp.transcription("multiple-shooting", 10), dynamics="implicit")
+
+
+def test_every_initial_guess_reaches_the_same_optimum():
+    task = ocp.reach()
+    scheme = ocp.transcription("hermite-simpson", 50)
+    objectives = {g: ocp.solve(task, scheme, guess=g).objective
+                  for g in ("task", "bounds", "simulation")}
+    assert max(objectives.values()) == pytest.approx(min(objectives.values()), rel=1e-4)
+    with pytest.raises(UnknownOptionError, match="initial guess"):
+        ocp.solve(task, scheme, guess="zeros")

@@ -61,6 +61,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--exo-gain", type=float, default=0.0, help="[N m/rad]")
     p.add_argument("--exo-delay", type=float, default=0.0, help="[s]")
     p.add_argument("--warm-start", help="directory of a previous solution")
+    p.add_argument("--guess", default="task",
+                   help="initial guess without --warm-start: task (default: inverse kinematics "
+                   "of the path / a smooth step), bounds, simulation")
+    p.add_argument("--metabolic-weight", type=float, default=0.0,
+                   help="weight of the metabolic energy term (J/kg), default 0")
     p.add_argument("--max-iter", type=int, default=1000)
     p.add_argument("--tol", type=float, default=1e-8)
     p.add_argument("--hessian", default="exact", help="exact or limited-memory")
@@ -71,8 +76,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def build_task(args: argparse.Namespace) -> Any:
     """The Task described by the command-line options."""
+    from dataclasses import replace
+
     from brachium import models
     from brachium.errors import check_choice
+    from brachium.ocp import costs
     from brachium.ocp.task import TASKS, circle, point_to_point, reach, with_exoskeleton
 
     check_choice("task", args.task, TASKS)
@@ -107,6 +115,9 @@ def build_task(args: argparse.Namespace) -> Any:
             task = point_to_point(arm, duration=args.duration or 0.6,
                                   effort_weight=args.effort_weight, effort_kind=args.effort,
                                   **kwargs)
+    if args.metabolic_weight:
+        task = replace(task, terms=(*task.terms,
+                                    costs.metabolic(task.model, args.metabolic_weight)))
     if args.exo_joint:
         task = with_exoskeleton(task, args.exo_joint, args.exo_gain, args.exo_delay)
     elif args.exo_gain or args.exo_delay:
@@ -147,7 +158,7 @@ def run(args: argparse.Namespace) -> int:
 
     task = build_task(args)
     scheme = transcription(args.scheme, args.nodes, args.degree, args.substeps)
-    guess = None
+    guess: Any = args.guess
     if args.warm_start:
         path = Path(args.warm_start) / "trajectory"
         if not path.with_suffix(".json").exists():

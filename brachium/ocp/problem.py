@@ -38,15 +38,52 @@ def interpolate_guess(previous: Trajectory, task: Task, t: np.ndarray,
 DYNAMICS = ("explicit", "implicit")
 
 
-def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
+GUESSES = ("task", "bounds", "simulation")
+
+
+def initial_guess(task: Task, kind: str, t_x: np.ndarray, t_u: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """States at ``t_x`` and controls at ``t_u`` [s] for the initial guess ``kind``:
+
+    - ``task``: the task's own (for the arm: inverse kinematics of the path, activations 0.1;
+      for the reach: a smooth-step angle profile);
+    - ``bounds``: the middle of finite state bounds (0 where unbounded), with the fixed initial
+      and final values, controls at the middle of their bounds;
+    - ``simulation``: a forward simulation (CVODES) from the task's initial state (the model's
+      default where the task leaves a state free) with constant controls of 0.1.
+    """
+    check_choice("initial guess", kind, GUESSES)
+    model = task.model
+    if kind == "task":
+        return task.guess(t_x)[0], task.guess(t_u)[1]
+    u_mid = np.clip(np.full(model.nu, 0.1), model.u_lb, model.u_ub)
+    if kind == "bounds":
+        lo, hi = task.lower, task.upper
+        mid = np.where(np.isfinite(lo) & np.isfinite(hi), (lo + hi) / 2, 0.0)
+        x = np.tile(mid, (len(t_x), 1))
+        for values, row in ((task.initial_state, 0), (task.final_state, -1)):
+            for name, value in values.items():
+                x[row, model.state_index(name)] = value
+        return x, np.tile((model.u_lb + model.u_ub) / 2, (len(t_u), 1))
+    x0 = model.state(**task.initial_state)
+    params = task.parameter_values(np.array([0.0]))[0]
+    sim = simulate(model, x0, u_mid, task.duration, dt=task.duration / 200, method="cvodes",
+                   parameters=dict(zip(model.parameters, params, strict=True)))
+    if not sim.complete:
+        raise ParameterError(f"the forward-simulation guess failed: {sim.metadata['error']}")
+    x = np.column_stack([np.interp(t_x, sim.t, sim.x[:, i]) for i in range(model.nx)])
+    return np.clip(x, task.lower, task.upper), np.tile(u_mid, (len(t_u), 1))
+
+
+def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task",
           options: SolverOptions | None = None, dynamics: str = "explicit") -> Solution:
     """Solve ``task`` transcribed by ``scheme`` with Ipopt.
 
     Args:
         task: the problem.
         scheme: the transcription (its number of intervals sets the mesh).
-        guess: a previous Trajectory to warm-start from (interpolated to the new mesh), or None
-            for the task's own guess.
+        guess: a previous Trajectory to warm-start from (interpolated to the new mesh), or
+            one of ``task``, ``bounds``, ``simulation`` (see :func:`initial_guess`).
         options: solver settings.
         dynamics: ``explicit`` collocates ``x' = f(x, u, p)``; ``implicit`` adds the state
             derivatives as variables at the collocation points and imposes the model's implicit
@@ -90,11 +127,10 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | None = None,
 
     t_guess_x = grid.tau_x * task.duration
     t_guess_u = grid.tau_u * task.duration
-    if guess is not None:
+    if isinstance(guess, Trajectory):
         x_init, u_init = interpolate_guess(guess, task, t_guess_x, t_guess_u)
     else:
-        x_init, _ = task.guess(t_guess_x)
-        _, u_init = task.guess(t_guess_u)
+        x_init, u_init = initial_guess(task, guess, t_guess_x, t_guess_u)
     x_scale = bound_scale(task.lower, task.upper)
     X = nlp.variable("X", nx, n_x, lb, ub, x_init.T, x_scale)
     U = nlp.variable("U", nu, n_u, model.u_lb, model.u_ub, u_init.T)
