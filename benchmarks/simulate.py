@@ -26,6 +26,7 @@ from benchmark_common import emit
 from benchmark_common import machine_info as common_machine_info
 
 import brachium.models as bm
+from brachium.models.arm import ARM_MUSCLES
 from brachium.models.export import CFLAGS, compile_model, compile_rollout, rk4_step
 from brachium.models.mjcf import arm_mjcf
 
@@ -116,10 +117,60 @@ def mujoco_benchmarks(brachium_bare_s: float, X_brachium: np.ndarray, U: np.ndar
          target=1e-6, n_repeats=1,
          loop_vs_rollout=float(np.max(np.abs(q_loop - q_roll))),
          note="same model in both engines: agreement checks the MJCF, not the timing")
-    emit(benchmark="mujoco_muscled_arm", value=None, unit=None, target=None, n_repeats=0,
-         note="not built: MuJoCo's <muscle> has its own force-length-velocity curves and "
-              "tendon geometry, so brachium's curves and posture-dependent moment arms "
-              "would not be reproduced; the comparison uses the bare arm, torque motors")
+
+
+def muscled_arm_mjcf() -> str:
+    """The Table II arm with MuJoCo ``<muscle>`` actuators on fixed tendons.
+
+    Each tendon's length is ``-r q`` with r the muscle's moment arm at the default posture
+    (θ = 0, 90°) from brachium's model (constant for AD and PD, as in brachium; the elbow
+    muscles' moment arms vary with the angle in brachium but are fixed here), force = F_max,
+    MuJoCo's own force–length–velocity curves and activation dynamics (10 ms / 40 ms). A
+    timing workload of the same size, not the same muscle model.
+    """
+    arm = bm.arm(activation_dynamics=True)
+    y = np.asarray(arm.output_function(arm.x0, np.zeros(arm.nu), arm.p_default)).ravel()
+    tendons, actuators = [], []
+    for m in ("AD", "PD", "BB", "TB"):
+        r = float(y[arm.output_index(f"moment_arm_{m}")])
+        joint = "shoulder" if m in ("AD", "PD") else "elbow"
+        span = sorted([-r * -math.pi / 2, -r * math.pi])
+        f_max = next(mp.f_max for mp in ARM_MUSCLES if mp.name == m)
+        tendons.append(f'<fixed name="{m}"><joint joint="{joint}" coef="{-r}"/></fixed>')
+        actuators.append(f'<muscle name="{m}" tendon="{m}" force="{f_max}" '
+                         f'lengthrange="{span[0]} {span[1]}"/>')
+    bare = arm_mjcf(timestep=DT)
+    return bare.replace("  <actuator>\n", "  <tendon>\n    " + "\n    ".join(tendons)
+                        + "\n  </tendon>\n  <actuator>\n    " + "\n    ".join(actuators)
+                        + "\n").replace(
+        '    <motor name="tau_shoulder" joint="shoulder" gear="1"/>\n'
+        '    <motor name="tau_elbow" joint="elbow" gear="1"/>\n', "")
+
+
+def mujoco_muscled_benchmark(brachium_muscled_s: float, U: np.ndarray) -> None:
+    """1 s of the four-muscle arm in MuJoCo (``mujoco.rollout``) against brachium's."""
+    import mujoco
+    from mujoco import rollout
+
+    m = mujoco.MjModel.from_xml_string(muscled_arm_mjcf())
+    d = mujoco.MjData(m)
+    d.qpos[:] = [0.0, math.pi / 2]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state0 = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state0, spec)
+    state_out = np.empty((1, N_STEPS, state0.size))
+    with rollout.Rollout(nthread=0) as roller:
+
+        def run() -> None:
+            roller.rollout(m, d, state0[None, :], U[None, :, :], state=state_out)
+
+        t_roll = median_time(run, repeats=30)
+    emit(benchmark="mujoco_muscled_arm_1s_rollout", median_s=t_roll, unit="s", target=None,
+         n_repeats=30, note="mujoco.rollout, 4 <muscle> actuators on fixed tendons, RK4, 1 ms")
+    emit(benchmark="brachium_vs_mujoco_muscled_arm_1s_ratio", value=brachium_muscled_s / t_roll,
+         unit="brachium/mujoco wall time", target=1.0, n_repeats=30,
+         note="brachium arm(activation_dynamics=True) compiled rollout vs mujoco.rollout of a "
+              "muscled arm of the same size; < 1 means brachium is faster")
 
 
 # --------------------------------------------------------------------------- main
@@ -148,7 +199,8 @@ def main() -> None:
 
     # 1 s of simulation, one C call of a mapaccum rollout
     results = {}
-    for name, model in (("arm", arm), ("arm_bare", bare)):
+    arm_act = bm.arm(activation_dynamics=True)
+    for name, model in (("arm", arm), ("arm_bare", bare), ("arm_activation", arm_act)):
         roll = compile_rollout(model, dt=DT, n_steps=N_STEPS)
         U = excitations(model)
         X = roll(model.x0, U)
@@ -221,6 +273,8 @@ def main() -> None:
     # MuJoCo side by side (bare arm, torque motors)
     t_bare, X_bare, U_bare = results["arm_bare"]
     mujoco_benchmarks(t_bare, X_bare, U_bare)
+    t_act, _, U_act = results["arm_activation"]
+    mujoco_muscled_benchmark(t_act, U_act)
 
 
 if __name__ == "__main__":
