@@ -193,3 +193,20 @@ def test_every_initial_guess_reaches_the_same_optimum():
     assert max(objectives.values()) == pytest.approx(min(objectives.values()), rel=1e-4)
     with pytest.raises(UnknownOptionError, match="initial guess"):
         ocp.solve(task, scheme, guess="zeros")
+
+
+def test_static_optimisation_guess_reproduces_the_accelerations():
+    from brachium.models.arm import arm
+    from brachium.ocp.static import static_activations
+
+    model = arm(activation_dynamics=True)
+    x = model.state(theta_shoulder=0.4, theta_elbow=1.2, omega_shoulder=0.5)
+    u0 = np.zeros(model.nu)
+    passive = np.asarray(model.dynamics(x, u0, model.p_default)).ravel()[2:4]
+    target = passive + np.array([[2.0, -3.0]])  # needs the muscles, within their strength
+    a = static_activations(model, x[None, :], target, model.p_default, weight=1e6)
+    x_a = x.copy()
+    x_a[[model.state_index(f"a_{m}") for m in ("AD", "PD", "BB", "TB")]] = a[0]
+    achieved = np.asarray(model.dynamics(x_a, a[0], model.p_default)).ravel()[2:4]
+    assert np.max(np.abs(achieved - target[0])) < 1e-3
+    assert np.all(a >= 0) and np.all(a <= 1)

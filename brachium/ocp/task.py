@@ -22,6 +22,7 @@ from brachium.models.elbow import elbow as elbow_model
 from brachium.models.model import Model
 from brachium.models.musculature import equilibrate_tendons
 from brachium.ocp import costs
+from brachium.ocp.static import static_activations
 from brachium.trajectory import Trajectory
 
 Guess = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
@@ -172,20 +173,30 @@ def _check_joint_range(model: Model, q: np.ndarray, what: str) -> None:
             )
 
 
-def _arm_guess(model: Model, q_of_t: Callable[[np.ndarray], np.ndarray], level: float) -> Guess:
-    """Kinematics from ``q_of_t``, velocities by differences, activations at ``level``."""
+def _arm_guess(model: Model, q_of_t: Callable[[np.ndarray], np.ndarray], level: float,
+               parameters: ca.Function) -> Guess:
+    """Kinematics from ``q_of_t`` (velocities and accelerations by differences) and the
+    static-optimisation activations that produce them (:func:`static_activations`); a
+    compliant-tendon model gets activations at ``level`` and tendons in equilibrium."""
 
     def guess(t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         q = q_of_t(t)
-        qd = np.gradient(q, t, axis=0) if len(t) > 1 else np.zeros_like(q)
+        qd = np.gradient(q, t, axis=0) if len(t) > 2 else np.zeros_like(q)
+        qdd = np.gradient(qd, t, axis=0) if len(t) > 2 else np.zeros_like(q)
         x = np.tile(model.x0, (len(t), 1))
         for j, joint in enumerate(("shoulder", "elbow")):
             x[:, model.state_index(f"theta_{joint}")] = q[:, j]
             x[:, model.state_index(f"omega_{joint}")] = qd[:, j]
-        for i, name in enumerate(model.states):
-            if name.startswith("a_"):
-                x[:, i] = level
-        return x, np.full((len(t), model.nu), level)
+        a_states = [i for i, name in enumerate(model.states) if name.startswith("a_")]
+        if any(name.startswith("fT_") for name in model.states):
+            x[:, a_states] = level
+            x = np.array([equilibrate_tendons(model, row) for row in x])
+            return x, np.full((len(t), model.nu), level)
+        p = np.asarray(parameters(0.0)).ravel()
+        a = static_activations(model, x, qdd, p)
+        if a_states:
+            x[:, a_states] = a
+        return x, a  # the controls: excitations equal to the steady activations
 
     return guess
 
@@ -263,10 +274,12 @@ def circle(
         q0 = q_probe[0]
         initial = {"theta_shoulder": q0[0], "theta_elbow": q0[1], "omega_shoulder": 0.0,
                    "omega_elbow": 0.0}
+    params = constant_parameters(model, parameters)
     return Task(
         name="circle", model=model, duration=duration, terms=tuple(terms),
-        parameters=constant_parameters(model, parameters),
-        guess=_arm_guess(model, lambda t: inverse_kinematics(ref_np(t), seg.l1, seg.l2), 0.1),
+        parameters=params,
+        guess=_arm_guess(model, lambda t: inverse_kinematics(ref_np(t), seg.l1, seg.l2), 0.1,
+                         params),
         initial_state=initial,
         periodic=tuple(model.states) if periodic else (),
         reference=ref_np,
@@ -362,6 +375,8 @@ def point_to_point(
     final = {"theta_shoulder": q[1, 0], "theta_elbow": q[1, 1], "omega_shoulder": 0.0,
              "omega_elbow": 0.0}
 
+    params = constant_parameters(model, parameters)
+
     def q_of_t(t: np.ndarray) -> np.ndarray:
         s = np.clip(np.asarray(t) / duration, 0, 1)[:, None]
         return q[0] + (q[1] - q[0]) * (10 * s**3 - 15 * s**4 + 6 * s**5)
@@ -369,7 +384,7 @@ def point_to_point(
     return Task(
         name="point-to-point", model=model, duration=duration,
         terms=(costs.effort(model, effort_weight, effort_kind),),
-        parameters=constant_parameters(model, parameters), guess=_arm_guess(model, q_of_t, 0.1),
+        parameters=params, guess=_arm_guess(model, q_of_t, 0.1, params),
         initial_state=initial, final_state=final,
         metadata={"task": "point-to-point", "start_m": list(start), "end_m": list(end),
                   "duration_s": duration},
