@@ -210,3 +210,15 @@ def test_static_optimisation_guess_reproduces_the_accelerations():
     achieved = np.asarray(model.dynamics(x_a, a[0], model.p_default)).ravel()[2:4]
     assert np.max(np.abs(achieved - target[0])) < 1e-3
     assert np.all(a >= 0) and np.all(a <= 1)
+
+
+def test_metabolic_term_integrates_the_model_output():
+    from brachium import models, simulate
+    from brachium.ocp import costs
+
+    arm = models.arm(activation_dynamics=True)
+    traj = simulate(arm, None, [0.3, 0.1, 0.5, 0.2], 0.4)
+    term = costs.metabolic(arm, 1.0)
+    expected = np.trapezoid(traj["metabolic_power"], traj.t)
+    assert expected > 0
+    assert term.evaluate(traj, arm.p_default) == pytest.approx(expected, rel=1e-12)
