@@ -189,7 +189,19 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def optimise_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``optimise-trajectory`` (the same as ``brachium optimise``)."""
-    return main(["optimise", *(sys.argv[1:] if argv is None else argv)])
+    from brachium.ocp.cli import add_arguments, run
+
+    parser = argparse.ArgumentParser(
+        prog="optimise-trajectory",
+        description="Solve an optimal-control task (default: the hand tracks a circle) with "
+        "Ipopt; writes summary.json, trajectory.npz/.json and figures/ into --out.")
+    add_arguments(parser)
+    args = parser.parse_args(sys.argv[1:] if argv is None else argv)
+    try:
+        return run(args)
+    except BrachiumError as exc:
+        print(f"optimise-trajectory: error: {exc}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":
