@@ -88,9 +88,9 @@ class MuscleTendonUnit:
 
     def _fibre_force(self, a: Sym, lm: Sym, vm: Sym) -> tuple[Sym, Sym, Sym, Sym]:
         m = self.muscle
-        l_norm = lm / m.l_opt
+        l_norm = lm * (1.0 / m.l_opt)
         fl = self.family.active_force_length(l_norm)
-        fv = self.family.force_velocity(vm / m.v_max)
+        fv = self.family.force_velocity(vm * (1.0 / m.v_max))
         fp = self.family.passive_force_length(l_norm)
         return m.f_max * (a * fl * fv + fp), fl, fv, fp
 

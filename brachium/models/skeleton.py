@@ -104,4 +104,7 @@ def hand_jacobian(s: Segments, q: Sym) -> Sym:
 def forward_dynamics(s: Segments, q: Sym, qd: Sym, tau: Sym, g: Sym) -> Sym:
     """q'' [rad/s²] from eq. 1 with viscous damping: M q'' = τ - C q' - τ_G - b q'."""
     rhs = tau - coriolis_matrix(s, q, qd) @ qd - gravity_torque(s, q, g) - s.damping * qd
-    return ca.solve(mass_matrix(s, q), rhs)
+    m = mass_matrix(s, q)
+    inv_det = 1.0 / (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])  # M is SPD: det > 0
+    return inv_det * ca.vertcat(m[1, 1] * rhs[0] - m[0, 1] * rhs[1],
+                                m[0, 0] * rhs[1] - m[1, 0] * rhs[0])

@@ -46,10 +46,10 @@ class Ko2018(CurveFamily):
         # floor at l = 0.01 (where fl is e^-18) so that l^b stays real; a hard max is enough
         # there and costs no exp/log in the hot path
         l_safe = ca.fmax(l, 1e-2)
-        return ca.exp(-ca.fabs((l_safe**FL_B - 1.0) / FL_S) ** FL_A)
+        return ca.exp(-ca.fabs((l_safe**FL_B - 1.0) * (1.0 / FL_S)) ** FL_A)
 
     def force_velocity(self, v: Sym) -> Sym:
-        concentric = ca.fmax((1.0 + v) / (1.0 - v / FV_K), 0.0)
+        concentric = ca.fmax((1.0 + v) / (1.0 - v * (1.0 / FV_K)), 0.0)
         eccentric = 1.8 - 0.8 * (1.0 - v) / (1.0 + FV_ECC_K * v)
         return ca.if_else(v < 0, ca.if_else(v < -1.0, 0.0, concentric), eccentric)
 
