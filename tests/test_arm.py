@@ -170,10 +170,15 @@ def test_section_v_cases_run(case):
 
 
 def test_all_muscle_loops_turning_sense():
-    """Seed 1 reports fig6 counter-clockwise and fig7 clockwise. With the corrected, energy-
-    consistent muscle lengths both steady loops turn clockwise here (docs/validation.md)."""
+    """Seed 1 reports fig6 counter-clockwise and fig7 clockwise. With the shoulder moment arms
+    its lengths imply (38.2 mm) both steady loops turn clockwise; with the moment arms its
+    torque polynomials give at θ = 0 (AD 10.3 mm, PD 22.6 mm) the paper's senses come back
+    (docs/validation.md)."""
+    from brachium.models.geometry import SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0
+
     arm = models.arm()
-    a6 = cycle_area(simulate(arm, None, "fig6", 3.0), 1 / 3)
-    a7 = cycle_area(simulate(arm, None, "fig7", 3.0), 1 / 3)
-    assert a7 < 0
-    assert a6 < 0
+    assert cycle_area(simulate(arm, None, "fig6", 3.0), 1 / 3) < 0
+    assert cycle_area(simulate(arm, None, "fig7", 3.0), 1 / 3) < 0
+    paper = models.arm(shoulder_moment_arms=SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0)
+    assert cycle_area(simulate(paper, None, "fig6", 3.0), 1 / 3) > 0
+    assert cycle_area(simulate(paper, None, "fig7", 3.0), 1 / 3) < 0

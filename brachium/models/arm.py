@@ -10,6 +10,7 @@ from brachium.errors import check_choice, check_positive
 from brachium.models.actuation import exoskeleton_torque, joint_limit_torque
 from brachium.models.curves import CurveFamily, curve_family
 from brachium.models.geometry import (
+    SHOULDER_MOMENT_ARM,
     anterior_deltoid_length,
     biceps_length_pigeon,
     posterior_deltoid_length,
@@ -56,6 +57,7 @@ def arm(
     joint_limits: bool | None = None,
     gravity: float = 9.81,
     body_mass: float = DEFAULT_BODY_MASS,
+    shoulder_moment_arms: tuple[float, float] = (SHOULDER_MOMENT_ARM, SHOULDER_MOMENT_ARM),
 ) -> Model:
     """The planar two-link arm of seed 1 (Tables I–II, eqs. 1–8).
 
@@ -70,6 +72,10 @@ def arm(
             muscles, off for the bare arm).
         gravity: gravitational acceleration [m/s²], the default value of parameter ``gravity``.
         body_mass: body mass [kg] dividing the metabolic power (default 70 kg).
+        shoulder_moment_arms: constant moment arms (AD, PD) [m], both > 0; default 38.2 mm,
+            implied by seed 1's linear shoulder MTU lengths.
+            ``geometry.SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0`` (10.3 and 22.6 mm) are the values of
+            the code's torque polynomials at θ = 0.
 
     States ``theta_shoulder``, ``theta_elbow`` [rad], ``omega_shoulder``, ``omega_elbow``
     [rad/s], then the muscle states. Parameters: ``gravity``, ``hand_force_x/y`` [N], the
@@ -78,6 +84,8 @@ def arm(
     """
     seg: Segments = PRESETS[check_choice("arm preset", preset, PRESETS)]
     check_positive("body_mass", body_mass, "kg")
+    r_ad = check_positive("shoulder_moment_arms[0] (AD)", shoulder_moment_arms[0], "m")
+    r_pd = check_positive("shoulder_moment_arms[1] (PD)", shoulder_moment_arms[1], "m")
     if joint_limits is None:
         joint_limits = muscles
     family = curve_family(curves)
@@ -100,7 +108,7 @@ def arm(
 
     if muscles:
         lengths = [
-            anterior_deltoid_length(th1), posterior_deltoid_length(th1),
+            anterior_deltoid_length(th1, r_ad), posterior_deltoid_length(th1, r_pd),
             biceps_length_pigeon(th2), triceps_length_pigeon(th2),
         ]
         mtus = [MuscleTendonUnit(m, family, tendon) for m in ARM_MUSCLES]
@@ -145,5 +153,5 @@ def arm(
         "model": "arm", "muscles": muscles, "curves": family.name, "tendon": tendon,
         "activation_dynamics": activation_dynamics, "preset": preset,
         "joint_limits": joint_limits, "gravity": gravity, "body_mass": body_mass,
-        "segments": seg.__dict__,
+        "segments": seg.__dict__, "shoulder_moment_arms": [r_ad, r_pd],
     })

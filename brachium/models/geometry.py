@@ -28,6 +28,9 @@ PIGEON_L0_TB = 0.2605
 SHOULDER_L0_AD = 0.200
 SHOULDER_L0_PD = 0.180
 SHOULDER_MOMENT_ARM = 0.080 / (120.0 * DEG)
+#: The moment arms of seed 1's digitised Holzbaur polynomials at θ = 0 [m] (AD 10.3 mm,
+#: PD 22.6 mm), which its code used for the joint torques while its lengths imply 38.2 mm.
+SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0 = (0.0103, 0.0226)
 
 
 def polynomial_moment_arm(coefficients: Sequence[float], theta: Sym) -> Sym:
@@ -57,14 +60,16 @@ def triceps_length_pigeon(theta: Sym) -> Sym:
     return integrated_length(PIGEON_MA_TB, PIGEON_L0_TB, theta)
 
 
-def anterior_deltoid_length(theta: Sym) -> Sym:
-    """Anterior deltoid MTU length [m] at shoulder angle ``theta`` [rad] (flexor)."""
-    return SHOULDER_L0_AD - SHOULDER_MOMENT_ARM * theta
+def anterior_deltoid_length(theta: Sym, moment_arm: float = SHOULDER_MOMENT_ARM) -> Sym:
+    """Anterior deltoid MTU length [m] at shoulder angle ``theta`` [rad] (flexor), with a
+    constant ``moment_arm`` [m]."""
+    return SHOULDER_L0_AD - moment_arm * theta
 
 
-def posterior_deltoid_length(theta: Sym) -> Sym:
-    """Posterior deltoid MTU length [m] at shoulder angle ``theta`` [rad] (extensor)."""
-    return SHOULDER_L0_PD + SHOULDER_MOMENT_ARM * theta
+def posterior_deltoid_length(theta: Sym, moment_arm: float = SHOULDER_MOMENT_ARM) -> Sym:
+    """Posterior deltoid MTU length [m] at shoulder angle ``theta`` [rad] (extensor), with a
+    constant ``moment_arm`` [m]."""
+    return SHOULDER_L0_PD + moment_arm * theta
 
 
 def law_of_cosines_length(l_arm: float, d: float, theta: Sym, flexor: bool) -> Sym:
