@@ -190,7 +190,9 @@ class HeldPosture:
         """JSON-ready summary."""
         return {
             "theta_deg": np.degrees(self.theta).tolist(),
-            "controls": dict(zip(self.controls, self.u.tolist(), strict=True)),
+            # Ipopt may end a hair below the 0 bound: report clipped values (and no "-0.000")
+            "controls": dict(zip(self.controls, (np.maximum(self.u, 0.0) + 0.0).tolist(),
+                                 strict=True)),
             "co_contraction": self.co_contraction,
             "residual": self.residual,
             "drift_angle_rad": self.drift_angle,
