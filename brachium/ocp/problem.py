@@ -55,7 +55,10 @@ def initial_guess(task: Task, kind: str, t_x: np.ndarray, t_u: np.ndarray
     check_choice("initial guess", kind, GUESSES)
     model = task.model
     if kind == "task":
-        return task.guess(t_x)[0], task.guess(t_u)[1]
+        x, u = task.guess(t_x)
+        if len(t_u) != len(t_x) or not np.array_equal(t_u, t_x):  # one call where they coincide
+            u = task.guess(t_u)[1]
+        return x, u
     u_mid = np.clip(np.full(model.nu, 0.1), model.u_lb, model.u_ub)
     if kind == "bounds":
         lo, hi = task.lower, task.upper
