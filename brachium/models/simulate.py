@@ -128,7 +128,7 @@ def simulate(
         from brachium.models.export import compile_rollout
 
         rollout = compile_rollout(model, dt=dt, n_steps=n_steps)
-        x = np.vstack([x0, np.asarray(roll_compiled(rollout, x0, u_steps, p_steps))[1:]])
+        x = roll_compiled(rollout, x0, u_steps, p_steps)  # includes x0
     elif method == "rk4":
         roll = rk4_step(model, dt).mapaccum(n_steps)
         x = np.vstack([x0, np.asarray(roll(x0, u_steps.T, p_steps.T)).T])

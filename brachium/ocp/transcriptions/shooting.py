@@ -65,12 +65,6 @@ class MultipleShooting(Transcription):
                                                           ca.repmat(h, 1, n))
         return X[:, 1:] - x_end, [ca.sum2(q[i, :]) for i in range(len(integrands))]
 
-    def defects(self, f: ca.Function, X: MX, U: MX, P_x: MX, P_u: MX, h: MX) -> MX:
-        n = self.intervals
-        t0 = ca.MX.zeros(1, n)
-        x_end, _ = self._integrator(f, []).map(n)(X[:, :-1], U, P_u, t0, ca.repmat(h, 1, n))
-        return X[:, 1:] - x_end
-
     def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,
                  h: MX, f: ca.Function) -> MX:
         return self.defects_and_integrals(f, [L], t_x, t_u, X, U, P_x, P_u, h)[1][0]
