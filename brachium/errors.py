@@ -30,6 +30,31 @@ class MissingExtraError(BrachiumError, ImportError):
     """An optional engine is not installed."""
 
 
+class TrajectoryFileError(BrachiumError, ValueError):
+    """A saved Trajectory cannot be read: missing, damaged, mismatched or of an unknown format.
+
+    The message names the file.
+    """
+
+
+class OutputDirectoryError(BrachiumError, ValueError):
+    """A run directory cannot be used: the path is a file, its parent is not writable, or it
+    holds something that is not a brachium run."""
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run received SIGINT or SIGTERM (``signum``); raised by brachium's signal handler.
+
+    A :class:`KeyboardInterrupt`, so code that stops on Ctrl-C stops on it too.
+    """
+
+    def __init__(self, signum: int) -> None:
+        import signal
+
+        self.signum = signum
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
+
+
 def unknown_option(kind: str, value: object, accepted: Iterable[str]) -> UnknownOptionError:
     """Build the error for an unknown option string, with a "did you mean" suggestion."""
     accepted = sorted(accepted)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import matplotlib
@@ -17,18 +18,20 @@ def _muscles(traj: Trajectory) -> list[str]:
     return [n.removeprefix("force_") for n in traj.output_names if n.startswith("force_")]
 
 
-def _save(fig: plt.Figure, path: Path) -> Path:
+def _save(fig: plt.Figure, path: Path, metadata: Mapping[str, str] | None = None) -> Path:
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=110, metadata=dict(metadata or {}))
     plt.close(fig)
     return path
 
 
 def trajectory_figures(traj: Trajectory, directory: str | Path,
-                       reference: np.ndarray | None = None) -> list[Path]:
+                       reference: np.ndarray | None = None, *,
+                       metadata: Mapping[str, str] | None = None) -> list[Path]:
     """Write the standard figures of ``traj`` into ``directory``; return their paths.
 
-    ``reference`` (len(traj), 2) is a hand path [m] drawn under the hand path.
+    ``reference`` (len(traj), 2) is a hand path [m] drawn under the hand path; ``metadata``
+    goes into each PNG's text chunks (the run id).
     """
     out = Path(directory)
     out.mkdir(parents=True, exist_ok=True)
@@ -41,7 +44,7 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
             ax.plot(t, np.degrees(traj[n]), label=n.removeprefix("theta_"))
         ax.set(xlabel="time [s]", ylabel="joint angle [deg]", title="Joint angles")
         ax.legend()
-        written.append(_save(fig, out / "joint_angles.png"))
+        written.append(_save(fig, out / "joint_angles.png", metadata))
     if "height" in traj:
         fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
         for ax, name, label in zip(axes.flat, ("tendon_length", "fibre_length", "mtu_length",
@@ -53,7 +56,7 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
         for ax in axes[1]:
             ax.set(xlabel="time [s]")
         fig.suptitle("Hopper (seed 1 Fig. 2)")
-        written.append(_save(fig, out / "hopper.png"))
+        written.append(_save(fig, out / "hopper.png", metadata))
     muscles = _muscles(traj)
     if muscles:
         fig, ax = plt.subplots(figsize=(7, 3.5))
@@ -61,7 +64,7 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
             ax.plot(t, traj[f"activation_{m}"], label=m)
         ax.set(xlabel="time [s]", ylabel="activation [-]", title="Activations", ylim=(-0.05, 1.05))
         ax.legend(ncol=len(muscles))
-        written.append(_save(fig, out / "activations.png"))
+        written.append(_save(fig, out / "activations.png", metadata))
 
         fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
         for m in muscles:
@@ -73,14 +76,14 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
             ax.set(ylabel=label)
         axes[0].legend(ncol=len(muscles))
         axes[-1].set(xlabel="time [s]")
-        written.append(_save(fig, out / "lengths.png"))
+        written.append(_save(fig, out / "lengths.png", metadata))
 
         fig, ax = plt.subplots(figsize=(7, 3.5))
         for m in muscles:
             ax.plot(t, traj[f"force_{m}"], label=m)
         ax.set(xlabel="time [s]", ylabel="force [N]", title="Muscle forces")
         ax.legend(ncol=len(muscles))
-        written.append(_save(fig, out / "forces.png"))
+        written.append(_save(fig, out / "forces.png", metadata))
     if "hand_x" in traj:
         fig, ax = plt.subplots(figsize=(5, 5))
         if reference is not None:
@@ -91,5 +94,5 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
         ax.plot(0, 0, "k+", label="shoulder")
         ax.set(xlabel="x forward [m]", ylabel="y up [m]", title="Hand path", aspect="equal")
         ax.legend()
-        written.append(_save(fig, out / "hand_path.png"))
+        written.append(_save(fig, out / "hand_path.png", metadata))
     return written

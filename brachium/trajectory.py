@@ -7,15 +7,22 @@ simulations and RL rollouts are all Trajectories. Saved as ``<stem>.npz`` (array
 
 from __future__ import annotations
 
+import contextlib
+import hashlib
+import io
 import json
-from collections.abc import Mapping
+import math
+import os
+import tempfile
+import zipfile
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 
-from brachium.errors import ParameterError, unknown_option
+from brachium.errors import ParameterError, TrajectoryFileError, unknown_option
 
 FORMAT_VERSION = 1
 
@@ -77,12 +84,19 @@ class Trajectory:
         return float(self.t[-1] - self.t[0]) if len(self.t) else 0.0
 
     def save(self, stem: str | Path) -> tuple[Path, Path]:
-        """Write ``<stem>.npz`` and ``<stem>.json``; return both paths."""
-        stem = Path(stem)
-        stem.parent.mkdir(parents=True, exist_ok=True)
+        """Write ``<stem>.npz`` and ``<stem>.json`` atomically; return both paths.
+
+        The suffixes are appended (``save("d/run.v2")`` writes ``d/run.v2.npz``); a ``stem``
+        that already ends in ``.npz`` or ``.json`` has it replaced. Each file is written to a
+        temporary file beside it and renamed over the target (``os.replace``), so a reader sees
+        the old file or the new one, never a truncated one. The ``.json`` is written last and
+        records the SHA-256 and sample count of the ``.npz``, so :meth:`load` detects a pair
+        mixed from two saves.
+        """
+        npz, js = _paths(stem)
+        npz.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: self[name] for name in self.names}
-        npz = stem.with_suffix(".npz")
-        np.savez_compressed(npz, **arrays)
+        digest = _atomic_write(npz, lambda f: np.savez_compressed(f, **arrays))
         meta = {
             "format_version": FORMAT_VERSION,
             "complete": self.complete,
@@ -90,45 +104,128 @@ class Trajectory:
             "controls": list(self.control_names),
             "outputs": list(self.output_names),
             "n_samples": len(self.t),
-            "metadata": _jsonable(self.metadata),
+            "npz_sha256": digest,
+            "metadata": jsonable(self.metadata),
         }
-        js = stem.with_suffix(".json")
-        js.write_text(json.dumps(meta, indent=2))
+        text = json.dumps(meta, indent=2).encode()
+        _atomic_write(js, lambda f: f.write(text))
         return npz, js
 
     @classmethod
     def load(cls, stem: str | Path) -> Trajectory:
-        """Read a Trajectory written by :meth:`save` (``stem`` with or without suffix)."""
-        stem = Path(stem)
-        if stem.suffix in (".npz", ".json"):
-            stem = stem.with_suffix("")
-        meta = json.loads(stem.with_suffix(".json").read_text())
-        with np.load(stem.with_suffix(".npz"), allow_pickle=False) as data:
-            def block(names: list[str]) -> np.ndarray:
-                if not names:
-                    return np.zeros((len(data["t"]), 0))
-                return np.column_stack([data[n] for n in names])
+        """Read a Trajectory written by :meth:`save` (``stem`` with or without suffix).
+
+        Raises:
+            TrajectoryFileError: a file is missing or damaged, the format version is unknown,
+                the ``.npz`` does not match its ``.json`` (checksum, names or sample count).
+                The message names the file.
+        """
+        npz, js = _paths(stem)
+        meta = _read_meta(js)
+        try:
+            raw = npz.read_bytes()
+        except OSError as exc:
+            raise TrajectoryFileError(f"{npz}: cannot read ({exc.strerror or exc})") from None
+        expected = meta.get("npz_sha256")
+        if expected is not None and hashlib.sha256(raw).hexdigest() != expected:
+            raise TrajectoryFileError(
+                f"{npz} does not match {js.name} (SHA-256 differs): damaged, or the two files "
+                f"come from different saves")
+        n = meta["n_samples"]
+        try:
+            with np.load(io.BytesIO(raw), allow_pickle=False) as data:
+                arrays = {name: np.array(data[name]) for name in data.files}
+        except (OSError, ValueError, zipfile.BadZipFile, EOFError) as exc:
+            raise TrajectoryFileError(f"{npz}: not a readable .npz file ({exc})") from None
+        names = ["t", *meta["states"], *meta["controls"], *meta["outputs"]]
+        missing = [name for name in names if name not in arrays]
+        if missing:
+            raise TrajectoryFileError(f"{npz} lacks the arrays {missing} that {js.name} lists")
+        wrong = {name: arrays[name].shape for name in names if arrays[name].shape != (n,)}
+        if wrong:
+            raise TrajectoryFileError(
+                f"{npz}: {js.name} says {n} samples, but arrays have shapes {wrong}")
+
+        def block(group: list[str]) -> np.ndarray:
+            if not group:
+                return np.zeros((n, 0))
+            return np.column_stack([arrays[name] for name in group]).astype(float)
+
+        try:
             return cls(
-                t=np.array(data["t"]),
-                x=block(meta["states"]),
-                u=block(meta["controls"]),
-                y=block(meta["outputs"]),
-                state_names=tuple(meta["states"]),
-                control_names=tuple(meta["controls"]),
-                output_names=tuple(meta["outputs"]),
-                metadata=meta.get("metadata", {}),
-                complete=bool(meta.get("complete", True)),
+                t=arrays["t"].astype(float), x=block(meta["states"]), u=block(meta["controls"]),
+                y=block(meta["outputs"]), state_names=tuple(meta["states"]),
+                control_names=tuple(meta["controls"]), output_names=tuple(meta["outputs"]),
+                metadata=meta.get("metadata", {}), complete=bool(meta.get("complete", True)),
             )
+        except (ParameterError, ValueError, TypeError) as exc:
+            raise TrajectoryFileError(f"{npz}: {exc}") from None
 
 
-def _jsonable(value: Any) -> Any:
-    """Convert numpy scalars and arrays (recursively) to plain JSON types."""
+def _paths(stem: str | Path) -> tuple[Path, Path]:
+    """``(<stem>.npz, <stem>.json)``; a ``.npz``/``.json`` suffix of ``stem`` is replaced."""
+    stem = Path(stem)
+    if stem.suffix in (".npz", ".json"):
+        stem = stem.with_suffix("")
+    return stem.parent / (stem.name + ".npz"), stem.parent / (stem.name + ".json")
+
+
+def _atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> str:
+    """Write ``path`` through a temporary file in its directory and ``os.replace``; return the
+    SHA-256 of what was written. The temporary file is removed on any failure."""
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        digest = hashlib.sha256(Path(tmp).read_bytes()).hexdigest()
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    return digest
+
+
+def _read_meta(js: Path) -> dict[str, Any]:
+    """The checked ``.json`` of a saved Trajectory."""
+    try:
+        meta = json.loads(js.read_text())
+    except FileNotFoundError:
+        raise TrajectoryFileError(f"{js}: no such file (a Trajectory is saved as "
+                                  f"<stem>.npz + <stem>.json)") from None
+    except OSError as exc:
+        raise TrajectoryFileError(f"{js}: cannot read ({exc.strerror or exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise TrajectoryFileError(f"{js}: not valid JSON, damaged? ({exc})") from None
+    if not isinstance(meta, dict):
+        raise TrajectoryFileError(f"{js}: not a Trajectory description (a JSON object)")
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        raise TrajectoryFileError(
+            f"{js}: unknown format_version {version!r}; this brachium reads version "
+            f"{FORMAT_VERSION}")
+    for key, kind in (("states", list), ("controls", list), ("outputs", list),
+                      ("n_samples", int)):
+        if not isinstance(meta.get(key), kind) or isinstance(meta.get(key), bool):
+            raise TrajectoryFileError(f"{js}: {key!r} missing or not a {kind.__name__}")
+    if meta["n_samples"] < 0:
+        raise TrajectoryFileError(f"{js}: n_samples must be >= 0, got {meta['n_samples']}")
+    return meta
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays converted (recursively) to plain JSON types and
+    non-finite floats to None (JSON has no NaN); mapping keys become strings."""
     if isinstance(value, Mapping):
-        return {str(k): _jsonable(v) for k, v in value.items()}
+        return {str(k): jsonable(v) for k, v in value.items()}
     if isinstance(value, list | tuple):
-        return [_jsonable(v) for v in value]
+        return [jsonable(v) for v in value]
     if isinstance(value, np.ndarray):
-        return value.tolist()
+        return jsonable(value.tolist())
     if isinstance(value, np.generic):
-        return value.item()
+        return jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
     return value

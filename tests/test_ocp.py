@@ -227,5 +227,5 @@ def test_metabolic_term_integrates_the_model_output():
 def test_optimise_trajectory_entry_point_bad_input(capsys):
     from brachium.cli import optimise_main
 
-    assert optimise_main(["reach", "--target-deg", "200", "--quiet"]) == 2
+    assert optimise_main(["reach", "--target-deg", "150", "--quiet"]) == 2
     assert "target_deg must lie in [0.0, 135.0]" in capsys.readouterr().err

@@ -89,9 +89,7 @@ def test_cli_bad_input_exit_status_2(tmp_path, capsys):
                  str(tmp_path)]) == 2
     assert main(["simulate", "--model", "elbow", "--curves", "hill", "--duration", "1",
                  "--out", str(tmp_path)]) == 2
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", "--model", "leg", "--duration", "1", "--out", str(tmp_path)])
-    assert exc.value.code == 2
+    assert main(["simulate", "--model", "leg", "--duration", "1", "--out", str(tmp_path)]) == 2
 
 
 def test_cli_natural_frequencies_json():

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 
@@ -10,6 +9,7 @@ import numpy as np
 import pytest
 
 from brachium.analysis import stiffness as st
+from brachium.cli import main
 from brachium.errors import ParameterError, SolverError, UnknownOptionError
 from brachium.models.arm import arm
 from brachium.models.simulate import simulate
@@ -69,21 +69,21 @@ def test_fit_recovers_a_known_linear_spring():
 
 def test_ellipse_of_diagonal_and_rotated_K():
     e = st.ellipse(np.diag([600.0, 200.0]))
-    assert e["orientation_deg"] == pytest.approx(0.0, abs=1e-12)
-    assert e["shape"] == pytest.approx(1 / 3)
-    assert e["area"] == pytest.approx(math.pi * 600 * 200)
+    assert e.orientation_deg == pytest.approx(0.0, abs=1e-12)
+    assert e.shape == pytest.approx(1 / 3)
+    assert e.area == pytest.approx(math.pi * 600 * 200)
     e = st.ellipse(np.diag([200.0, 600.0]))
-    assert abs(e["orientation_deg"]) == pytest.approx(90.0)
+    assert abs(e.orientation_deg) == pytest.approx(90.0)
     c, s = math.cos(math.radians(30)), math.sin(math.radians(30))
     R = np.array([[c, -s], [s, c]])
     e = st.ellipse(R @ np.diag([500.0, 100.0]) @ R.T)
-    assert e["orientation_deg"] == pytest.approx(30.0, abs=1e-9)
-    assert e["shape"] == pytest.approx(0.2)
+    assert e.orientation_deg == pytest.approx(30.0, abs=1e-9)
+    assert e.shape == pytest.approx(0.2)
 
 
 def test_analytic_equals_static_secant_and_joint_formula(ko_arm, literature):
     ana = st.analytic_stiffness(ko_arm, literature)
-    K = ana["K"]
+    K = ana.K
     np.testing.assert_allclose(K, K.T, atol=1e-9)  # conservative at zero hand force
     assert np.all(np.linalg.eigvalsh(K) > 0)
     # finite static response (Newton on the equilibrium) at 0.01 N: linear to ~1e-4
@@ -91,9 +91,9 @@ def test_analytic_equals_static_secant_and_joint_formula(ko_arm, literature):
                                atol=1e-3)
     # K_x = J^-T K_q J^-1 with K_q = -dτ/dq (muscles: moment arm × force–length slope; here
     # a diagonal K_q as every muscle spans one joint)
-    Kq = ana["K_q"]
+    Kq = ana.K_q
     assert abs(Kq[0, 1]) < 1e-9 and Kq[0, 0] > 0 and Kq[1, 1] > 0
-    J = ana["J"]
+    J = ana.J
     np.testing.assert_allclose(np.linalg.inv(J).T @ Kq @ np.linalg.inv(J), K, rtol=1e-10)
 
 
@@ -109,7 +109,7 @@ def test_perturbation_matches_linearised_protocol_for_smooth_curves():
     K_lin = st.linear_dynamic_stiffness(m, held, 0.1)
     assert np.max(np.abs(K - K_lin)) / np.max(np.abs(K_lin)) < 1e-3
     assert r2 > 0.999
-    K_static = st.analytic_stiffness(m, held)["K"]
+    K_static = st.analytic_stiffness(m, held).K
     assert K[0, 0] / K_static[0, 0] == pytest.approx(1.8, rel=0.1)
     # batched RK4 agrees with simulate(cvodes) for one direction
     F = 2.0 * raw.unit[3]
@@ -133,28 +133,61 @@ def test_ko2018_kinked_force_velocity_breaks_linearity(ko_arm, literature):
 def test_joint_limit_exclusion_near_the_elbow_limit(ko_arm):
     # elbow held 5° past its 0° limit: the limit already pushes with ~7.6 N m
     res = st.posture_stiffness(ko_arm, (45.0, -5.0), [0.5, 10.0], parameters=G0)
-    lv = {x["force"]: x for x in res["levels"]}
-    assert not lv[0.5]["excluded"] and lv[10.0]["excluded"]
-    assert lv[10.0]["max_limit_torque"] > st.LIMIT_EXCLUSION_TORQUE
+    lv = {x.force: x for x in res.levels}
+    assert not lv[0.5].excluded and lv[10.0].excluded
+    assert lv[10.0].max_limit_torque > st.LIMIT_EXCLUSION_TORQUE
     res = st.posture_stiffness(ko_arm, (75.0, 93.0), [10.0], parameters=G0)
-    assert not res["levels"][0]["excluded"]
+    assert not res.levels[0].excluded
 
 
-def test_run_stiffness_writes_outputs_and_is_fast(ko_arm, tmp_path):
-    summary = st.run_stiffness(ko_arm, ["literature", "extended", "initial", "eating"],
-                               out_dir=tmp_path)
-    assert summary["wall_time_s"] < 10.0
-    assert set(summary["postures"]) == {"literature", "extended", "initial"}
-    assert "cannot be held" in summary["failed"]["eating"]["error"]
-    data = json.loads((tmp_path / "summary.json").read_text())
+def test_run_stiffness_is_fast_and_reports_failures(ko_arm):
+    result = st.run_stiffness(ko_arm, ["literature", "extended", "initial", "eating"])
+    assert result.wall_time_s < 10.0
+    assert set(result.postures) == {"literature", "extended", "initial"}
+    assert "cannot be held" in result.failed["eating"].error
+    data = result.to_json()
     lit = data["postures"]["literature"]
     assert len(lit["levels"]) == 5
     K05 = np.array(lit["levels"][0]["K"])
     # measured (ko2018, gravity 0): K(0.5 N) ≈ [[375, 200], [267, 510]] N/m
     np.testing.assert_allclose(K05, [[375.3, 199.9], [267.1, 509.8]], rtol=0.01)
-    table = (tmp_path / "table.md").read_text().splitlines()
+    table = st.stiffness_table(data).splitlines()
     assert sum(line.startswith("| 0.5 |") for line in table) == 3
-    assert len(list((tmp_path / "figures").glob("stiffness_*.png"))) == 3
+    assert data["protocol"]["dt_s"] == st.DEFAULT_DT
+
+
+def test_cli_stiffness_writes_outputs(tmp_path):
+    out = tmp_path / "k"
+    assert main(["stiffness", "--posture", "literature,eating", "--forces", "0.5,2",
+                 "--out", str(out)]) == 1  # eating cannot be held
+    data = json.loads((out / "summary.json").read_text())
+    assert set(data["postures"]) == {"literature"} and set(data["failed"]) == {"eating"}
+    assert not data["complete"] and data["run_id"]
+    np.testing.assert_allclose(data["postures"]["literature"]["levels"][0]["K"],
+                               [[375.3, 199.9], [267.1, 509.8]], rtol=0.01)
+    table = (out / "table.md").read_text()
+    assert "| 0.5 |" in table and table.rstrip().endswith(f"run_id: {data['run_id']}")
+    assert [p.name for p in (out / "figures").glob("stiffness_*.png")] == [
+        "stiffness_literature.png"]
+    assert data["figures"] == ["figures/stiffness_literature.png"]
+
+
+def test_used_step_is_recorded_and_a_step_that_does_not_divide_is_refused(ko_arm, tmp_path,
+                                                                          capsys):
+    result = st.run_stiffness(ko_arm, ["literature"], [0.5], dt=3e-4)
+    assert result.protocol.dt_s == pytest.approx(0.1 / 333)  # 333 whole steps in 0.1 s
+    with pytest.raises(ParameterError, match="must not exceed"):
+        st.run_stiffness(ko_arm, ["literature"], [0.5], dt=1.0)
+    assert main(["stiffness", "--dt", "0.003", "--out", str(tmp_path / "x")]) == 2
+    assert "--dt 0.003 s does not divide --duration 0.1 s" in capsys.readouterr().err
+    assert main(["stiffness", "--dt", "1", "--out", str(tmp_path / "x")]) == 2
+    assert "--dt must be in (0, 0.01] [s], got '1'" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
+def test_huge_force_fails_the_posture_not_the_run(ko_arm):
+    result = st.run_stiffness(ko_arm, ["literature"], [1e9])
+    assert not result.postures and "diverged" in result.failed["literature"].error
 
 
 def test_parse_postures_and_cli_errors(tmp_path):
@@ -167,15 +200,12 @@ def test_parse_postures_and_cli_errors(tmp_path):
         st.parse_postures("1,2,3")
     with pytest.raises(ParameterError, match="200"):
         st.parse_postures("200,10")
-    parser = argparse.ArgumentParser()
-    st.add_parser(parser.add_subparsers())
-    args = parser.parse_args(["stiffness", "--forces", "0.5,-1", "--out", str(tmp_path)])
+    with pytest.raises(ParameterError, match="empty item"):
+        st.parse_postures("literature,,eating")
     with pytest.raises(ParameterError, match="force level"):
-        args.func(args)
-    args = parser.parse_args(["stiffness", "--co-contraction", "1.5", "--out", str(tmp_path)])
+        st.run_stiffness(arm(), ["literature"], [0.5, -1.0])
     with pytest.raises(ParameterError, match="co_contraction"):
-        args.func(args)
-    args = parser.parse_args(["stiffness", "--posture", "literature", "--forces", "0.5,2",
-                              "--no-figures", "--out", str(tmp_path)])
-    assert args.func(args) == 0
-    assert (tmp_path / "summary.json").exists()
+        st.run_stiffness(arm(), ["literature"], co_contraction=1.5)
+    assert main(["stiffness", "--posture", "literature", "--forces", "0.5,2",
+                 "--no-figures", "--out", str(tmp_path)]) == 0
+    assert json.loads((tmp_path / "summary.json").read_text())["complete"]

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from brachium.errors import check_choice
+from brachium.errors import SolverError, check_choice
 from brachium.models.skeleton import TABLE_II, Segments
 
 LOCKED = ("elbow", "shoulder")
@@ -78,7 +78,10 @@ def simulated_frequency(p: LockedPendulum, theta0: float, duration: float = 10.0
     d = theta - p.equilibrium
     idx = np.nonzero((d[:-1] < 0) & (d[1:] >= 0))[0]
     if len(idx) < 2:
-        raise ValueError("fewer than two oscillation periods; increase the duration")
+        raise SolverError(
+            f"the {p.free_joint} released at {math.degrees(theta0):.4g} deg makes fewer than two "
+            f"oscillations in {duration:g} s (its equilibrium is "
+            f"{math.degrees(p.equilibrium):.4g} deg); start further from it or simulate longer")
     crossings = t[idx] - d[idx] * dt / (d[idx + 1] - d[idx])  # linear interpolation
     return 1.0 / float(np.mean(np.diff(crossings)))
 

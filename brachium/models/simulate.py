@@ -105,13 +105,19 @@ def simulate(
     dt = check_positive("dt", dt, "s")
     if dt > duration:
         raise ParameterError(f"dt must not exceed the duration ({duration} s), got {dt} s")
-    if exo_delay < 0:
-        raise ParameterError(f"exo_delay must be >= 0 s, got {exo_delay} s")
+    if not 0 <= exo_delay < float("inf"):
+        raise ParameterError(f"exo_delay must be finite and >= 0 s, got {exo_delay} s")
     if exo_delay > 0 and method != "rk4":
         raise ParameterError(f"exo_delay > 0 needs method='rk4', got method={method!r}")
     x0 = model.check_state(model.x0 if x0 is None else x0)
     n_steps = int(round(duration / dt))
     t = dt * np.arange(n_steps + 1)
+    if not isinstance(excitation, str | SquareWave) and not callable(excitation) \
+            and excitation is not None and np.ndim(excitation) == 2 \
+            and len(excitation) not in (n_steps, n_steps + 1):
+        raise ParameterError(
+            f"an excitation array must have one row per step, {n_steps} (or {n_steps + 1}) "
+            f"rows for duration {duration} s at dt {dt} s, got {len(excitation)}")
     waveform = as_waveform(excitation, model.nu, dt)
     u_steps = np.asarray(waveform(t[:-1]), dtype=float)
     if np.any(u_steps < model.u_lb - 1e-12) or np.any(u_steps > model.u_ub + 1e-12):
@@ -139,7 +145,17 @@ def simulate(
     if bad.any():
         k = int(np.argmax(bad))
         x = x[:k]
-        error = error or f"state became non-finite at t = {t[k]:.6g} s"
+        error = error or (f"state became non-finite at t = {t[k]:.6g} s"
+                          + (f" (RK4 step dt = {dt:g} s; if the inputs are sane, the step is "
+                             f"probably too large)" if method == "rk4" else ""))
+    diverged = _diverged(model, x)
+    if diverged is not None:
+        k, name, value = diverged
+        x = x[:k]
+        error = error or (
+            f"integration diverged at t = {t[k]:.6g} s ({name} = {value:.3g}, more than "
+            f"{DIVERGENCE_FACTOR:g} times its bound); the step dt = {dt:g} s is probably too "
+            f"large for {method}: try a smaller dt")
     n = len(x)
     complete = error is None
     if not complete:
@@ -159,6 +175,25 @@ def simulate(
         meta["error"] = error
     return Trajectory(t, x, u_full, y.reshape(n, len(model.outputs)), model.states,
                       model.controls, model.outputs, meta, complete)
+
+
+#: a state beyond this many times max(1, |its bounds|) counts as a diverged integration
+DIVERGENCE_FACTOR = 100.0
+
+
+def _diverged(model: Model, x: np.ndarray) -> tuple[int, str, float] | None:
+    """First row of ``x`` with a state beyond :data:`DIVERGENCE_FACTOR` times its bound:
+    ``(row, state name, value)``, or None."""
+    bound = np.maximum.reduce([np.ones(model.nx), np.abs(np.where(np.isfinite(model.x_lb),
+                                                                   model.x_lb, 0.0)),
+                               np.abs(np.where(np.isfinite(model.x_ub), model.x_ub, 0.0))])
+    over = np.abs(x) > DIVERGENCE_FACTOR * bound
+    rows = np.nonzero(over.any(axis=1))[0]
+    if not len(rows):
+        return None
+    k = int(rows[0])
+    i = int(np.argmax(over[k]))
+    return k, model.states[i], float(x[k, i])
 
 
 def roll_compiled(rollout: Any, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray

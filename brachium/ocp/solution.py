@@ -2,10 +2,7 @@
 
 from __future__ import annotations
 
-import json
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
-from typing import Any
+from dataclasses import dataclass, field
 
 from brachium.trajectory import Trajectory
 
@@ -54,18 +51,3 @@ class Solution:
     scheme: str = ""
     intervals: int = 0
     history: list[tuple[int, float, float]] = field(default_factory=list)
-
-    def summary(self) -> dict[str, Any]:
-        """The machine-readable figures (no arrays)."""
-        data = asdict(self)
-        data.pop("trajectory")
-        data.pop("history")
-        data["final_time_s"] = float(self.trajectory.t[-1])
-        return data
-
-    def save(self, directory: str | Path) -> None:
-        """Write ``trajectory.npz``/``.json`` and ``solution.json`` into ``directory``."""
-        out = Path(directory)
-        out.mkdir(parents=True, exist_ok=True)
-        self.trajectory.save(out / "trajectory")
-        (out / "solution.json").write_text(json.dumps(self.summary(), indent=2))

@@ -1,26 +1,29 @@
-"""The ``optimise-trajectory`` command (also ``brachium optimise``)."""
+"""``optimise-trajectory`` (also ``brachium optimise``): one trajectory optimisation into a
+run directory."""
 
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from brachium.errors import ParameterError
+from brachium.cli.args import integer, real, real_list
+from brachium.cli.rundir import check_output_directory, run_directory
+from brachium.errors import ParameterError, check_choice
 
-
-def _pair(text: str, name: str) -> tuple[float, float]:
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        values = []
-    if len(values) != 2:
-        raise ParameterError(f"{name} must be two comma-separated numbers x,y, got {text!r}")
-    return values[0], values[1]
+TASK_NAMES = ("circle", "reach", "point-to-point")
+DYNAMICS = ("explicit", "implicit")
+HESSIANS = ("exact", "limited-memory")
+GUESSES = ("task", "bounds", "simulation")
+EFFORTS = ("excitation2", "activation2", "activation3")
+TENDONS = ("rigid", "compliant")
+PRESETS = ("table2", "lan2008")
+#: the largest cost weight accepted (a larger one only spoils the NLP's scaling)
+MAX_WEIGHT = 1e12
+_WEIGHT = real(0.0, MAX_WEIGHT)
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -30,48 +33,76 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--scheme", default="hermite-simpson",
                    help="trapezoidal, hermite-simpson (default), radau, radau-D (D = 1..9), "
                    "multiple-shooting")
-    p.add_argument("--nodes", type=int, default=100, help="mesh intervals (default 100)")
-    p.add_argument("--degree", type=int, default=3, help="Radau degree (default 3)")
-    p.add_argument("--substeps", type=int, default=4, help="RK4 substeps, multiple shooting")
+    p.add_argument("--nodes", type=integer(1, 20000), default=100,
+                   help="mesh intervals (default 100)")
+    p.add_argument("--degree", type=integer(1, 9), default=3, help="Radau degree (default 3)")
+    p.add_argument("--substeps", type=integer(1, 1000), default=4,
+                   help="RK4 substeps, multiple shooting")
     p.add_argument("--dynamics", default="explicit",
                    help="explicit (default) or implicit (residual form; De Groote's for a "
                    "compliant tendon)")
     p.add_argument("--curves", help="muscle curve family of the model")
     p.add_argument("--tendon", help="rigid or compliant")
     p.add_argument("--preset", default="table2", help="arm preset: table2 or lan2008")
-    p.add_argument("--centre", help="circle centre x,y [m] (default 0.30,-0.30)")
-    p.add_argument("--radius", type=float, default=0.075, help="circle radius [m]")
-    p.add_argument("--period", type=float, help="time of one revolution [s]")
-    p.add_argument("--revolutions", type=float, default=1.0)
+    p.add_argument("--centre", type=real_list(2, low=-10.0, high=10.0, unit="m"),
+                   help="circle centre x,y [m] (default 0.30,-0.30)")
+    p.add_argument("--radius", type=real(0.0, 10.0, low_open=True, unit="m"), default=0.075,
+                   help="circle radius [m]")
+    p.add_argument("--period", type=real(0.0, 1e4, low_open=True, unit="s"),
+                   help="time of one revolution [s]")
+    p.add_argument("--revolutions", type=real(0.0, 1e3, low_open=True), default=1.0)
     p.add_argument("--from-rest", action="store_true",
                    help="start at rest on the circle instead of a periodic cycle")
-    p.add_argument("--tracking-weight", type=float, default=1e4)
-    p.add_argument("--initial-deg", type=float, default=45.0, help="reach: initial angle")
-    p.add_argument("--target-deg", type=float, default=110.0, help="reach: target angle")
-    p.add_argument("--duration", type=float, help="reach/point-to-point duration [s]")
-    p.add_argument("--hold", type=float, default=0.0, help="reach: hold time at the target [s]")
+    p.add_argument("--tracking-weight", type=_WEIGHT, default=1e4)
+    p.add_argument("--initial-deg", type=real(-180.0, 180.0, unit="deg"), default=45.0,
+                   help="reach: initial angle")
+    p.add_argument("--target-deg", type=real(-180.0, 180.0, unit="deg"), default=110.0,
+                   help="reach: target angle")
+    p.add_argument("--duration", type=real(0.0, 1e4, low_open=True, unit="s"),
+                   help="reach/point-to-point duration [s]")
+    p.add_argument("--hold", type=real(0.0, 1e4, unit="s"), default=0.0,
+                   help="reach: hold time at the target [s]")
     p.add_argument("--minimum-time", action="store_true", help="reach: free final time")
-    p.add_argument("--start", help="point-to-point start x,y [m]")
-    p.add_argument("--end", help="point-to-point end x,y [m]")
+    p.add_argument("--start", type=real_list(2, low=-10.0, high=10.0, unit="m"),
+                   help="point-to-point start x,y [m]")
+    p.add_argument("--end", type=real_list(2, low=-10.0, high=10.0, unit="m"),
+                   help="point-to-point end x,y [m]")
     p.add_argument("--effort", default="excitation2",
                    help="excitation2 (default), activation2, activation3")
-    p.add_argument("--effort-weight", type=float, default=1.0)
-    p.add_argument("--smoothness-weight", type=float, default=1e-4)
+    p.add_argument("--effort-weight", type=_WEIGHT, default=1.0)
+    p.add_argument("--smoothness-weight", type=_WEIGHT, default=1e-4)
     p.add_argument("--exo-joint", choices=("shoulder", "elbow"))
-    p.add_argument("--exo-gain", type=float, default=0.0, help="[N m/rad]")
-    p.add_argument("--exo-delay", type=float, default=0.0, help="[s]")
+    p.add_argument("--exo-gain", type=real(0.0, 1e6, unit="N m/rad"), default=0.0,
+                   help="[N m/rad]")
+    p.add_argument("--exo-delay", type=real(0.0, 1.0, unit="s"), default=0.0, help="[s]")
     p.add_argument("--warm-start", help="directory of a previous solution")
     p.add_argument("--guess", default="task",
                    help="initial guess without --warm-start: task (default: inverse kinematics "
                    "of the path / a smooth step), bounds, simulation")
-    p.add_argument("--metabolic-weight", type=float, default=0.0,
+    p.add_argument("--metabolic-weight", type=_WEIGHT, default=0.0,
                    help="weight of the metabolic energy term (J/kg), default 0")
-    p.add_argument("--max-iter", type=int, default=1000)
-    p.add_argument("--tol", type=float, default=1e-8)
+    p.add_argument("--max-iter", type=integer(0, 1_000_000), default=1000)
+    p.add_argument("--tol", type=real(0.0, 1.0, low_open=True), default=1e-8)
     p.add_argument("--hessian", default="exact", help="exact or limited-memory")
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--out", default="runs/optimise", help="output directory")
+
+
+def check_choices(args: argparse.Namespace) -> None:
+    """The string options, checked before any work (``--x`` named in the error)."""
+    check_choice("task", args.task, TASK_NAMES)
+    check_choice("--dynamics", args.dynamics, DYNAMICS)
+    check_choice("--hessian", args.hessian, HESSIANS)
+    check_choice("--guess", args.guess, GUESSES)
+    check_choice("--effort", args.effort, EFFORTS)
+    check_choice("--preset", args.preset, PRESETS)
+    if args.tendon:
+        check_choice("--tendon", args.tendon, TENDONS)
+    if args.curves:
+        from brachium.models import FAMILIES
+
+        check_choice("--curves", args.curves, FAMILIES)
 
 
 def build_task(args: argparse.Namespace) -> Any:
@@ -79,11 +110,11 @@ def build_task(args: argparse.Namespace) -> Any:
     from dataclasses import replace
 
     from brachium import models
-    from brachium.errors import check_choice
     from brachium.ocp import costs
     from brachium.ocp.task import TASKS, circle, point_to_point, reach, with_exoskeleton
 
     check_choice("task", args.task, TASKS)
+    check_choices(args)
     model_opts: dict[str, Any] = {"activation_dynamics": True}
     if args.curves:
         model_opts["curves"] = args.curves
@@ -100,7 +131,7 @@ def build_task(args: argparse.Namespace) -> Any:
         arm = models.arm(preset=args.preset, **model_opts)
         if args.task == "circle":
             task = circle(arm, preset=args.preset,
-                          centre=_pair(args.centre, "--centre") if args.centre else None,
+                          centre=args.centre,
                           radius=args.radius, period=args.period,
                           revolutions=args.revolutions, periodic=not args.from_rest,
                           tracking_weight=args.tracking_weight,
@@ -109,9 +140,9 @@ def build_task(args: argparse.Namespace) -> Any:
         else:
             kwargs: dict[str, Any] = {}
             if args.start:
-                kwargs["start"] = _pair(args.start, "--start")
+                kwargs["start"] = args.start
             if args.end:
-                kwargs["end"] = _pair(args.end, "--end")
+                kwargs["end"] = args.end
             task = point_to_point(arm, duration=args.duration or 0.6,
                                   effort_weight=args.effort_weight, effort_kind=args.effort,
                                   **kwargs)
@@ -149,14 +180,15 @@ def summary(task: Any, solution: Any, scheme: Any) -> dict[str, Any]:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Solve, then write summary.json, trajectory.npz/.json and figures."""
+    """Solve, then write summary.json, trajectory.npz/.json and figures into ``--out``."""
     from brachium.figures import trajectory_figures
     from brachium.ocp.problem import solve
     from brachium.ocp.solution import SolverOptions
     from brachium.ocp.transcriptions import transcription
     from brachium.trajectory import Trajectory
 
-    task = build_task(args)
+    out = check_output_directory(args.out)
+    check_choices(args)
     scheme = transcription(args.scheme, args.nodes, args.degree, args.substeps)
     guess: Any = args.guess
     if args.warm_start:
@@ -164,24 +196,32 @@ def run(args: argparse.Namespace) -> int:
         if not path.with_suffix(".json").exists():
             raise ParameterError(f"--warm-start {args.warm_start}: no trajectory.json there")
         guess = Trajectory.load(path)
+    task = build_task(args)
     options = SolverOptions(tol=args.tol, max_iter=args.max_iter, hessian=args.hessian,
                             print_progress=not args.quiet)
-    print(f"optimise {task.name}: {task.model.name}, {scheme!r}", file=sys.stderr)
-    solution = solve(task, scheme, guess=guess, options=options, dynamics=args.dynamics)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    solution.trajectory.save(out / "trajectory")
-    data = summary(task, solution, scheme)
-    (out / "summary.json").write_text(json.dumps(data, indent=2))
-    if not args.no_figures:
-        ref = task.reference(solution.trajectory.t) if task.reference is not None else None
-        trajectory_figures(solution.trajectory, out / "figures", reference=ref)
-    state = "converged" if solution.success else f"NOT CONVERGED ({solution.status})"
-    parts = [f"{state} in {solution.iterations} iterations, {solution.solve_time_s:.2f} s "
-             f"(+{solution.build_time_s:.2f} s to build)",
-             f"objective {solution.objective:.6g}",
-             *(f"{k} {v:.3g}" for k, v in solution.metrics.items()),
-             f"dynamic consistency {solution.dynamic_consistency_error:.2e}"]
-    print("; ".join(parts))
-    print(f"wrote {out / 'summary.json'}")
-    return 0 if solution.success else 1
+    with run_directory(out, command="optimise", argv=args.argv) as run:
+        run.summary(task=task.name, model=task.model.name,
+                    model_options=dict(task.model.options), task_options=dict(task.metadata),
+                    scheme=scheme.name, scheme_detail=repr(scheme), nodes=scheme.intervals)
+        print(f"optimise {task.name}: {task.model.name}, {scheme!r}", file=sys.stderr)
+        solution = solve(task, scheme, guess=guess, options=options, dynamics=args.dynamics)
+        if run.interrupted:  # Ipopt may swallow the signal and report any status
+            print(f"interrupted after {solution.iterations} iterations (Ipopt: "
+                  f"{solution.status})", file=sys.stderr)
+        run.save_trajectory(solution.trajectory)
+        run.summary(**summary(task, solution, scheme), complete=solution.success)
+        if not args.no_figures and not run.interrupted:
+            ref = task.reference(solution.trajectory.t) if task.reference is not None else None
+            trajectory_figures(solution.trajectory, run.file("figures"), reference=ref,
+                               metadata=run.png_metadata)
+        if not run.interrupted:
+            state = "converged" if solution.success else f"NOT CONVERGED ({solution.status})"
+            parts = [f"{state} in {solution.iterations} iterations, "
+                     f"{solution.solve_time_s:.2f} s (+{solution.build_time_s:.2f} s to build)",
+                     f"objective {solution.objective:.6g}",
+                     *(f"{k} {v:.3g}" for k, v in solution.metrics.items()),
+                     f"dynamic consistency {solution.dynamic_consistency_error:.2e}"]
+            print("; ".join(parts))
+    if run.destination is not None and not run.interrupted:
+        print(f"wrote {run.destination / 'summary.json'}")
+    return run.exit_code

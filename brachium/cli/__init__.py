@@ -1,0 +1,88 @@
+"""The ``brachium`` and ``optimise-trajectory`` commands.
+
+One module per subcommand (:mod:`.simulate`, :mod:`.natural_frequencies`, :mod:`.optimise`,
+:mod:`.stiffness`), each with ``add_parser(subparsers)`` (``add_arguments(parser)`` for
+optimise) and ``run(args) -> exit status``; :mod:`.args` holds the parser class and the number
+and list types; :mod:`.rundir` is the one writer of run directories; :mod:`.interrupts` turns
+SIGINT and SIGTERM into a clean stop.
+
+Exit status: 0 success; 1 a run that finished incomplete (solver not converged, integration
+diverged, posture not held); 2 bad input (one line on stderr naming the option, nothing
+written); 130 interrupted by SIGINT, 143 by SIGTERM (what was computed is kept and marked).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+
+from brachium.cli import interrupts
+from brachium.cli.args import ArgumentParser, fail
+from brachium.errors import BrachiumError
+
+
+def build_parser() -> ArgumentParser:
+    """The argument parser of the ``brachium`` command."""
+    from brachium.cli import natural_frequencies, optimise, simulate, stiffness
+
+    parser = ArgumentParser(
+        prog="brachium",
+        description="Optimal-control research workbench for muscle-driven arm models.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    simulate.add_parser(sub)
+    natural_frequencies.add_parser(sub)
+    opt = sub.add_parser("optimise", help="trajectory optimisation by direct collocation",
+                         description="Solve an optimal-control task with Ipopt; writes "
+                         "summary.json, trajectory.npz/.json and figures/ into --out.")
+    optimise.add_arguments(opt)
+    opt.set_defaults(func=optimise.run)
+    stiffness.add_parser(sub)
+    return parser
+
+
+def _dispatch(prog: str, parser: argparse.ArgumentParser, argv: list[str]) -> int:
+    """Parse, run, and map errors and interrupts to exit statuses (no tracebacks for them)."""
+    with interrupts.handling_interrupts():
+        try:
+            try:
+                args = parser.parse_args(argv)
+            except SystemExit as exc:  # bad options (2) or --help (0): a status, not a raise
+                return exc.code if isinstance(exc.code, int) else 2
+            args.argv = [prog, *argv]
+            name = f"{prog} {args.command}" if getattr(args, "command", None) else prog
+            try:
+                return args.func(args)
+            except BrachiumError as exc:
+                return fail(name, str(exc))
+            except NotImplementedError as exc:  # a combination of options not supported
+                return fail(name, f"not supported: {exc}")
+        except KeyboardInterrupt as exc:
+            signum = getattr(exc, "signum", None) or interrupts.received() or 2
+            print(f"{prog}: interrupted before any result was written", file=sys.stderr)
+            return interrupts.exit_code(signum)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``brachium``: exit 0 on success, 1 for an incomplete run, 2 for bad
+    input, 130/143 when interrupted by SIGINT/SIGTERM."""
+    return _dispatch("brachium", build_parser(),
+                     list(sys.argv[1:] if argv is None else argv))
+
+
+def optimise_main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``optimise-trajectory`` (the same as ``brachium optimise``)."""
+    from brachium.cli import optimise
+
+    parser = ArgumentParser(
+        prog="optimise-trajectory",
+        description="Solve an optimal-control task (default: the hand tracks a circle) with "
+        "Ipopt; writes summary.json, trajectory.npz/.json and figures/ into --out.")
+    optimise.add_arguments(parser)
+    parser.set_defaults(func=optimise.run)
+    return _dispatch("optimise-trajectory", parser,
+                     list(sys.argv[1:] if argv is None else argv))
+
+
+__all__ = ["build_parser", "main", "optimise_main"]
