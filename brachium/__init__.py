@@ -2,19 +2,30 @@
 
 One symbolic CasADi model per system (``brachium.models``) feeds forward simulation
 (:func:`simulate`), and, in later layers, trajectory optimisation and reinforcement learning.
+
+The names below are imported on first use (PEP 562), so that ``import brachium.cli`` is quick
+and the command can install its signal handlers before CasADi, NumPy and SciPy load.
 """
 
 from __future__ import annotations
 
-from brachium import models
-from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
-from brachium.models.excitation import SquareWave
-from brachium.models.export import compile_model as compile
-from brachium.models.model import Model
-from brachium.models.simulate import simulate
-from brachium.trajectory import Trajectory
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
+
+#: public name -> (module, attribute); attribute None: the module itself
+_LAZY: dict[str, tuple[str, str | None]] = {
+    "BrachiumError": ("brachium.errors", "BrachiumError"),
+    "Model": ("brachium.models.model", "Model"),
+    "ParameterError": ("brachium.errors", "ParameterError"),
+    "SquareWave": ("brachium.models.excitation", "SquareWave"),
+    "Trajectory": ("brachium.trajectory", "Trajectory"),
+    "UnknownOptionError": ("brachium.errors", "UnknownOptionError"),
+    "compile": ("brachium.models.export", "compile_model"),
+    "models": ("brachium.models", None),
+    "simulate": ("brachium.models.simulate", "simulate"),
+}
 
 __all__ = [
     "BrachiumError",
@@ -27,3 +38,28 @@ __all__ = [
     "models",
     "simulate",
 ]
+
+if TYPE_CHECKING:
+    from brachium import models
+    from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
+    from brachium.models.excitation import SquareWave
+    from brachium.models.export import compile_model as compile
+    from brachium.models.model import Model
+    from brachium.models.simulate import simulate
+    from brachium.trajectory import Trajectory
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module, attribute = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'brachium' has no attribute {name!r}") from None
+    value = importlib.import_module(module)
+    if attribute is not None:
+        value = getattr(value, attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])

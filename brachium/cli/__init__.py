@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 from brachium.cli import interrupts
 from brachium.cli.args import ArgumentParser, fail
@@ -42,10 +42,16 @@ def build_parser() -> ArgumentParser:
     return parser
 
 
-def _dispatch(prog: str, parser: argparse.ArgumentParser, argv: list[str]) -> int:
-    """Parse, run, and map errors and interrupts to exit statuses (no tracebacks for them)."""
+def _dispatch(prog: str, make_parser: Callable[[], argparse.ArgumentParser],
+              argv: list[str]) -> int:
+    """Parse, run, and map errors and interrupts to exit statuses (no tracebacks for them).
+
+    The signal handler is installed first, so that a signal arriving while modules are still
+    being imported is recorded (some extension modules swallow a ``KeyboardInterrupt``).
+    """
     with interrupts.handling_interrupts():
         try:
+            parser = make_parser()
             try:
                 args = parser.parse_args(argv)
             except SystemExit as exc:  # bad options (2) or --help (0): a status, not a raise
@@ -53,11 +59,19 @@ def _dispatch(prog: str, parser: argparse.ArgumentParser, argv: list[str]) -> in
             args.argv = [prog, *argv]
             name = f"{prog} {args.command}" if getattr(args, "command", None) else prog
             try:
-                return args.func(args)
-            except BrachiumError as exc:
-                return fail(name, str(exc))
-            except NotImplementedError as exc:  # a combination of options not supported
-                return fail(name, f"not supported: {exc}")
+                code = args.func(args)
+            except (BrachiumError, NotImplementedError) as exc:
+                if interrupts.received() is not None:  # the error is the interrupt's echo
+                    raise KeyboardInterrupt from None
+                prefix = "not supported: " if isinstance(exc, NotImplementedError) else ""
+                return fail(name, f"{prefix}{exc}")
+            signum = interrupts.received()
+            if signum is not None and code != interrupts.exit_code(signum):
+                # swallowed by native code before any run directory existed (a command
+                # that writes one reports the interrupt itself)
+                print(f"{prog}: interrupted", file=sys.stderr)
+                return interrupts.exit_code(signum)
+            return code
         except KeyboardInterrupt as exc:
             signum = getattr(exc, "signum", None) or interrupts.received() or 2
             print(f"{prog}: interrupted before any result was written", file=sys.stderr)
@@ -67,21 +81,24 @@ def _dispatch(prog: str, parser: argparse.ArgumentParser, argv: list[str]) -> in
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``brachium``: exit 0 on success, 1 for an incomplete run, 2 for bad
     input, 130/143 when interrupted by SIGINT/SIGTERM."""
-    return _dispatch("brachium", build_parser(),
-                     list(sys.argv[1:] if argv is None else argv))
+    return _dispatch("brachium", build_parser, list(sys.argv[1:] if argv is None else argv))
 
 
 def optimise_main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``optimise-trajectory`` (the same as ``brachium optimise``)."""
-    from brachium.cli import optimise
 
-    parser = ArgumentParser(
-        prog="optimise-trajectory",
-        description="Solve an optimal-control task (default: the hand tracks a circle) with "
-        "Ipopt; writes summary.json, trajectory.npz/.json and figures/ into --out.")
-    optimise.add_arguments(parser)
-    parser.set_defaults(func=optimise.run)
-    return _dispatch("optimise-trajectory", parser,
+    def make_parser() -> ArgumentParser:
+        from brachium.cli import optimise
+
+        parser = ArgumentParser(
+            prog="optimise-trajectory",
+            description="Solve an optimal-control task (default: the hand tracks a circle) "
+            "with Ipopt; writes summary.json, trajectory.npz/.json and figures/ into --out.")
+        optimise.add_arguments(parser)
+        parser.set_defaults(func=optimise.run)
+        return parser
+
+    return _dispatch("optimise-trajectory", make_parser,
                      list(sys.argv[1:] if argv is None else argv))
 
 

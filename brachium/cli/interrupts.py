@@ -60,15 +60,18 @@ def exit_code(signum: int) -> int:
 def handling_interrupts() -> Iterator[None]:
     """Install the recording handler for SIGINT and SIGTERM; restore the previous ones after.
 
-    Outside the main thread (where Python cannot set handlers) this does nothing.
+    A signal that is ignored when the command starts (``SIG_IGN``: SIGINT of a background job
+    started by a non-interactive shell, ``nohup``) stays ignored, as Python itself does for
+    SIGINT. Outside the main thread (where Python cannot set handlers) this does nothing.
     """
     if threading.current_thread() is not threading.main_thread():
         yield
         return
-    previous = {s: signal.getsignal(s) for s in SIGNALS}
+    previous = {s: signal.getsignal(s) for s in SIGNALS
+                if signal.getsignal(s) is not signal.SIG_IGN}
     _state.received.clear()
     _state.deferred = _state.shielded = 0
-    for s in SIGNALS:
+    for s in previous:
         signal.signal(s, _handler)
     try:
         yield

@@ -240,6 +240,7 @@ class RunDirectory:
         self._summary: dict[str, Any] = {}
         self._entered = False
         self._error: str | None = None
+        self._trajectories: list[Path] = []
 
     # ------------------------------------------------------------------ context
 
@@ -288,6 +289,9 @@ class RunDirectory:
     def _finalise(self, failed: bool) -> None:
         interrupted = self._signal is not None
         complete = bool(self._summary.get("complete", False)) and not interrupted and not failed
+        if not complete:  # a trajectory saved before the signal arrived is part of this run
+            for js in self._trajectories:
+                _mark_incomplete(js)
         if self.mode == "update":
             self.destination = self.path
             self._write_summary(complete=complete, interrupted=interrupted, in_progress=False)
@@ -408,8 +412,11 @@ class RunDirectory:
         from dataclasses import replace
 
         self._check_open()
-        stamped = replace(traj, metadata={**dict(traj.metadata), "run_id": self.run_id})
-        return stamped.save(self.file(name))
+        stamped = replace(traj, metadata={**dict(traj.metadata), "run_id": self.run_id},
+                          complete=traj.complete and not self.interrupted)
+        paths = stamped.save(self.file(name))
+        self._trajectories.append(paths[1])
+        return paths
 
     def save_figure(self, name: str, fig: Any, *, dpi: int = 110) -> Path:
         """Save a matplotlib figure as ``figures/<name>.png`` (run id in the PNG metadata,
@@ -439,6 +446,17 @@ class RunDirectory:
         if self.mode == "update":
             self._write_summary(complete=False, interrupted=False, in_progress=True)
         return dict(self._summary)
+
+
+def _mark_incomplete(js: Path) -> None:
+    """Set ``complete: false`` in a saved trajectory's ``.json`` (the ``.npz`` is unchanged)."""
+    try:
+        meta = json.loads(js.read_text())
+    except (OSError, ValueError):
+        return
+    if meta.get("complete") is not False:
+        meta["complete"] = False
+        _atomic_write_bytes(js, json.dumps(meta, indent=2).encode())
 
 
 def _signal_name(signum: int | None) -> str | None:

@@ -7,10 +7,11 @@ from typing import Any
 
 import numpy as np
 
+from brachium.cli import interrupts
 from brachium.cli.args import integer, real, real_list
 from brachium.cli.rundir import check_output_directory, run_directory
 from brachium.cli.simulate import TENDONS, steps
-from brachium.errors import check_choice
+from brachium.errors import Interrupted, check_choice
 
 #: largest force level accepted from the command line [N]
 MAX_FORCE = 1000.0
@@ -78,6 +79,9 @@ def run(args: argparse.Namespace) -> int:
             group = "failed" if hasattr(result, "error") else "postures"
             done[group][label] = result.to_json()
             run.summary(model=model.name, postures=done["postures"], failed=done["failed"])
+            signum = interrupts.received()
+            if signum is not None:  # CasADi may have turned the signal into a failed solve
+                raise Interrupted(signum)
 
         experiment = run_stiffness(model, postures, args.forces, args.directions,
                                    args.duration, args.co_contraction, gravity=args.gravity,
