@@ -14,11 +14,14 @@ check their own arguments again (with their own parameter names).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
 import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from typing import NoReturn
+
+from brachium.errors import BrachiumError
 
 # a negative number, or a comma list whose first item is one (argparse's own matcher accepts
 # only "-1" and "-.5" forms, so "-1e3" or "-1,2" would be taken for options)
@@ -145,6 +148,18 @@ def real_list(count: int | Sequence[int] | None = None, low: float | None = None
 
     parse.__name__ = "list"
     return parse
+
+
+@contextlib.contextmanager
+def naming(option: str) -> Iterator[None]:
+    """Prefix ``option`` to the message of a :class:`~brachium.errors.BrachiumError` raised
+    inside (unless it already names it), so a library error names what the user typed."""
+    try:
+        yield
+    except BrachiumError as exc:
+        if option in str(exc):
+            raise
+        raise type(exc)(f"{option}: {exc}") from None
 
 
 def fail(parser_prog: str, message: str) -> int:

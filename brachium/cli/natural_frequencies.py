@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
             raise ParameterError(
                 f"--initial-angles-deg {args.initial_angles_deg[0]:g},"
                 f"{args.initial_angles_deg[1]:g}: the {p.free_joint} would start at its "
-                f"equilibrium ({math.degrees(p.equilibrium):.4g} deg), so there is no large "
+                f"equilibrium ({math.degrees(p.equilibrium) + 0.0:.4g} deg), so there is no large "
                 f"swing to measure; start it away from there (e.g. the default 0,90)")
     result = natural_frequencies(segments, initial=(shoulder, elbow))
     print(json.dumps(result, indent=2))

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from brachium.cli.args import integer, real, real_list
+from brachium.cli.args import integer, naming, real, real_list
 from brachium.cli.rundir import check_output_directory, run_directory
 from brachium.errors import ParameterError, check_choice
 
@@ -189,7 +189,8 @@ def run(args: argparse.Namespace) -> int:
 
     out = check_output_directory(args.out)
     check_choices(args)
-    scheme = transcription(args.scheme, args.nodes, args.degree, args.substeps)
+    with naming("--scheme"):
+        scheme = transcription(args.scheme, args.nodes, args.degree, args.substeps)
     guess: Any = args.guess
     if args.warm_start:
         path = Path(args.warm_start) / "trajectory"

@@ -8,7 +8,7 @@ from typing import Any
 import numpy as np
 
 from brachium.cli import interrupts
-from brachium.cli.args import integer, real, real_list
+from brachium.cli.args import integer, naming, real, real_list
 from brachium.cli.rundir import check_output_directory, run_directory
 from brachium.cli.simulate import TENDONS, steps
 from brachium.errors import Interrupted, check_choice
@@ -70,7 +70,8 @@ def run(args: argparse.Namespace) -> int:
         kwargs["curves"] = check_choice("--curves", args.curves, FAMILIES)
     if args.tendon:
         kwargs["tendon"] = check_choice("--tendon", args.tendon, TENDONS)
-    postures = parse_postures(args.posture or list(POSTURES_DEG))
+    with naming("--posture"):
+        postures = parse_postures(args.posture or list(POSTURES_DEG))
     model = arm(**kwargs)
     with run_directory(out, command="stiffness", argv=args.argv) as run:
         done: dict[str, Any] = {"postures": {}, "failed": {}}

@@ -178,7 +178,7 @@ def simulate(
 
 
 #: a state beyond this many times max(1, |its bounds|) counts as a diverged integration
-DIVERGENCE_FACTOR = 100.0
+DIVERGENCE_FACTOR = 10.0
 
 
 def _diverged(model: Model, x: np.ndarray) -> tuple[int, str, float] | None:
