@@ -53,6 +53,10 @@ def test_incomplete_run_keeps_what_it_had():
     ({"x0": [0.0, 1.0]}, ParameterError, "must have 4 entries"),
     ({"excitation": "fig8"}, UnknownOptionError, "Did you mean"),
     ({"parameters": {"gravityy": 1.0}}, UnknownOptionError, "Did you mean 'gravity'"),
+    ({"excitation": np.zeros((50, 4))}, ParameterError, "100 .or 101. rows .* got 50"),
+    ({"excitation": np.zeros((150, 4))}, ParameterError, "one row per step"),
+    ({"exo_delay": float("nan")}, ParameterError, "exo_delay must be finite"),
+    ({"exo_delay": float("inf")}, ParameterError, "exo_delay must be finite"),
 ])
 def test_bad_simulation_input(kwargs, error, match):
     args = {"duration": 0.1, **kwargs}
@@ -112,3 +116,24 @@ def test_compiled_backend_equals_symbolic():
     assert np.max(np.abs(sym.x - comp.x)) < 1e-10
     with pytest.raises(ParameterError, match="method='rk4'"):
         simulate(arm, None, "fig6", 0.1, method="cvodes", backend="compiled")
+
+
+def test_excitation_array_of_one_row_per_step_is_accepted():
+    arm = models.arm()
+    u = np.tile([0.2, 0.0, 0.3, 0.0], (100, 1))
+    a = simulate(arm, None, u, 0.1)
+    b = simulate(arm, None, np.vstack([u, u[-1:]]), 0.1)
+    c = simulate(arm, None, [0.2, 0.0, 0.3, 0.0], 0.1)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.x, c.x)
+
+
+def test_diverged_integration_is_incomplete_and_names_the_step(tmp_path):
+    with pytest.warns(RuntimeWarning, match="incomplete"):
+        traj = simulate(models.arm(), None, None, 0.12, dt=0.03)
+    assert not traj.complete and "dt = 0.03 s" in traj.metadata["error"]
+    out = tmp_path / "diverged"
+    with pytest.warns(RuntimeWarning):
+        assert main(["simulate", "--duration", "0.12", "--dt", "0.03", "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert not summary["complete"] and "step is probably too large" in summary["error"]
+    assert summary["n_samples"] == len(Trajectory.load(out / "trajectory")) < 5

@@ -1,0 +1,206 @@
+"""The run-directory writer: atomic replacement, run ids, interrupted/incomplete/failed runs,
+the incremental mode."""
+
+from __future__ import annotations
+
+import json
+import signal
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+from PIL import Image
+
+from brachium import Trajectory
+from brachium.cli import rundir
+from brachium.cli.rundir import check_output_directory, holds_complete_result, run_directory
+from brachium.errors import Interrupted, OutputDirectoryError, ParameterError
+
+
+def _traj(n: int = 5) -> Trajectory:
+    t = np.linspace(0, 1, n)
+    return Trajectory(t, t[:, None] ** 2, np.zeros((n, 1)), np.ones((n, 1)), ("x",), ("u",),
+                      ("y",), {"model": "toy"})
+
+
+def _complete_run(out, name="a.json", **summary):
+    with run_directory(out, command="toy", argv=["toy"]) as run:
+        run.write_json(name, {"value": 1})
+        run.save_trajectory(_traj())
+        run.summary(complete=True, **summary)
+    return run
+
+
+def _siblings(tmp_path, out):
+    return sorted(p.name for p in tmp_path.iterdir() if p.name != out.name)
+
+
+def test_complete_run_every_file_carries_the_run_id(tmp_path):
+    out = tmp_path / "out"
+    with run_directory(out, command="toy", argv=["toy", "--x"]) as run:
+        run.write_json("extra.json", {"a": np.float64(1.5), "nan": float("nan")})
+        run.write_text("table.md", "| a |")
+        run.save_trajectory(_traj())
+        fig, ax = plt.subplots()
+        ax.plot([0, 1])
+        run.save_figure("line", fig)
+        run.summary(complete=True, answer=42)
+    assert run.exit_code == 0 and run.destination == out.absolute()
+    summary = json.loads((out / "summary.json").read_text())
+    rid = summary["run_id"]
+    assert summary["complete"] and not summary["interrupted"] and summary["answer"] == 42
+    assert summary["command"] == "toy" and summary["argv"] == ["toy", "--x"]
+    assert summary["files"] == ["extra.json", "figures/line.png", "table.md",
+                                "trajectory.json", "trajectory.npz"]
+    extra = json.loads((out / "extra.json").read_text())
+    assert extra == {"a": 1.5, "nan": None, "run_id": rid}
+    assert (out / "table.md").read_text().rstrip().endswith(f"run_id: {rid}")
+    assert Trajectory.load(out / "trajectory").metadata["run_id"] == rid
+    assert rid in Image.open(out / "figures" / "line.png").text["Comment"]
+    assert _siblings(tmp_path, out) == []  # no staging directory left
+
+
+def test_rerun_replaces_everything_no_stale_file(tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    first = _complete_run(out, "circle.png")
+    second = _complete_run(out, "reach.png")
+    assert not (out / "circle.png").exists() and (out / "reach.png").exists()
+    assert json.loads((out / "summary.json").read_text())["run_id"] == second.run_id
+    assert first.run_id != second.run_id
+    # the same without renameat2(RENAME_EXCHANGE): two renames
+    monkeypatch.setattr(rundir, "_exchange", lambda a, b: False)
+    third = _complete_run(out, "p2p.png")
+    assert sorted(p.name for p in out.iterdir()) == [
+        "p2p.png", "summary.json", "trajectory.json", "trajectory.npz"]
+    assert json.loads((out / "summary.json").read_text())["run_id"] == third.run_id
+    assert _siblings(tmp_path, out) == []
+
+
+def test_incomplete_run_never_replaces_a_complete_one(tmp_path, capsys):
+    out = tmp_path / "out"
+    good = _complete_run(out)
+    with run_directory(out, command="toy") as run:
+        run.save_trajectory(_traj())
+        run.summary(complete=False, status="Maximum_Iterations_Exceeded")
+    assert run.exit_code == 1
+    assert run.destination == out.absolute().parent / f"out.incomplete-{run.run_id}"
+    assert json.loads((out / "summary.json").read_text())["run_id"] == good.run_id
+    kept = json.loads((run.destination / "summary.json").read_text())
+    assert not kept["complete"] and kept["status"] == "Maximum_Iterations_Exceeded"
+    assert not Trajectory.load(run.destination / "trajectory").complete
+    assert "untouched" in capsys.readouterr().err
+
+
+def test_incomplete_run_replaces_an_incomplete_one(tmp_path):
+    out = tmp_path / "out"
+    for _ in range(2):
+        with run_directory(out, command="toy") as run:
+            run.summary(complete=False)
+    assert run.destination == out.absolute()
+    assert _siblings(tmp_path, out) == []
+
+
+@pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM])
+def test_interrupted_run_is_kept_beside_and_marked(tmp_path, signum):
+    out = tmp_path / "out"
+    good = _complete_run(out)
+    with run_directory(out, command="toy") as run:
+        run.summary(step=1)
+        run.save_trajectory(_traj())
+        raise Interrupted(signum)
+    assert run.exit_code == 128 + signum
+    assert run.destination.name == f"out.interrupted-{run.run_id}"
+    summary = json.loads((run.destination / "summary.json").read_text())
+    assert summary["interrupted"] and not summary["complete"] and summary["step"] == 1
+    assert summary["signal"] == signal.Signals(signum).name
+    assert not Trajectory.load(run.destination / "trajectory").complete
+    assert json.loads((out / "summary.json").read_text())["run_id"] == good.run_id
+    assert Trajectory.load(out / "trajectory").complete
+
+
+def test_keyboard_interrupt_without_handler_counts_as_sigint(tmp_path):
+    with run_directory(tmp_path / "out", command="toy") as run:
+        raise KeyboardInterrupt
+    assert run.exit_code == 130 and run.destination.name.startswith("out.interrupted-")
+
+
+def test_failure_keeps_what_was_written_and_propagates(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(ZeroDivisionError), run_directory(out, command="toy") as run:
+        run.write_json("partial.json", {})
+        _ = 1 / 0
+    failed = tmp_path / f"out.failed-{run.run_id}"
+    assert (failed / "partial.json").exists()
+    assert "ZeroDivisionError" in json.loads((failed / "summary.json").read_text())[
+        "error_exception"]
+    assert not out.exists()
+
+
+def test_failure_before_writing_leaves_nothing(tmp_path):
+    with pytest.raises(ParameterError), run_directory(tmp_path / "out", command="toy"):
+        raise ParameterError("bad input found late")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_update_mode_resumes_with_the_same_run_id(tmp_path):
+    out = tmp_path / "sweep"
+    with run_directory(out, command="sweep", mode="update") as run:
+        assert not run.resumed
+        assert json.loads((out / "summary.json").read_text())["in_progress"]
+        run.write_json_atomic("points/0.json", {"k": 0})
+        run.summary(done=1)
+        raise Interrupted(signal.SIGTERM)
+    assert run.exit_code == 143 and run.destination == out.absolute()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and not summary["complete"] and summary["done"] == 1
+    with run_directory(out, command="sweep", mode="update") as again:
+        assert again.resumed and again.run_id == run.run_id
+        assert again.exists("points/0.json") and not again.exists("points/1.json")
+        again.write_json_atomic("points/1.json", {"k": 1})
+        again.summary(done=2, complete=True)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["complete"] and not summary["interrupted"] and summary["done"] == 2
+    assert json.loads((out / "points" / "1.json").read_text())["run_id"] == run.run_id
+    assert not list(out.rglob("*.tmp"))
+    with pytest.raises(OutputDirectoryError, match="holds a 'sweep' run"):
+        run_directory(out, command="train", mode="update")
+
+
+def test_check_output_directory_creates_nothing(tmp_path):
+    (tmp_path / "file").write_text("x")
+    (tmp_path / "foreign").mkdir()
+    (tmp_path / "foreign" / "data.csv").write_text("1")
+    for path, match in ((tmp_path / "file", "not a directory"),
+                        (tmp_path / "file" / "sub", "is a file"),
+                        (tmp_path / "foreign", "not a brachium run"),
+                        ("", "must be a directory path")):
+        with pytest.raises(OutputDirectoryError, match=match):
+            check_output_directory(path)
+    assert check_output_directory(tmp_path / "new" / "deeper") == tmp_path / "new" / "deeper"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "foreign"]
+    (tmp_path / "empty").mkdir()
+    check_output_directory(tmp_path / "empty")
+
+
+def test_holds_complete_result_understands_older_summaries(tmp_path):
+    (tmp_path / "summary.json").write_text(json.dumps({"success": True}))
+    assert holds_complete_result(tmp_path)
+    (tmp_path / "summary.json").write_text(json.dumps({"success": False}))
+    assert not holds_complete_result(tmp_path)
+    (tmp_path / "summary.json").write_text("{damaged")
+    assert not holds_complete_result(tmp_path)
+
+
+def test_reserved_and_unsafe_names_are_refused(tmp_path):
+    with run_directory(tmp_path / "out", command="toy") as run:
+        with pytest.raises(ParameterError, match="written by RunDirectory"):
+            run.summary(run_id="mine")
+        for name in ("../escape.json", "/abs.json", "summary.json"):
+            with pytest.raises(ParameterError, match="relative"):
+                run.file(name)
+        run.summary(complete=True)
+    with pytest.raises(RuntimeError, match="outside"):
+        run.write_json("late.json", {})
