@@ -33,7 +33,7 @@ import numpy as np
 from benchmark_common import emit
 from benchmark_common import machine_info as common_machine_info
 
-from brachium import ocp
+from brachium import ocp, tasks
 from brachium.models.curves import degroote2016
 from brachium.models.elbow import D_BIC, D_TRC, ELBOW_MUSCLES, L_ARM
 from brachium.models.skeleton import TABLE_II
@@ -102,7 +102,7 @@ def record_of(sol: ocp.Solution, runs: list[dict], **extra: Any) -> dict[str, An
 
 
 def schemes_benchmark(intervals: tuple[int, ...], include_slow: bool) -> None:
-    for task_name, make_task in (("reach", ocp.reach), ("circle", ocp.circle)):
+    for task_name, make_task in (("reach", tasks.reach), ("circle", tasks.circle)):
         for scheme in SCHEMES:
             for n in intervals:
                 target = target_of(task_name, scheme, n)
@@ -122,7 +122,7 @@ def schemes_benchmark(intervals: tuple[int, ...], include_slow: bool) -> None:
 
 def moco_parameters(variants: list[dict[str, Any]]) -> dict[str, Any]:
     """The brachium elbow and reach task, in numbers for moco_reach.py."""
-    task = ocp.reach(smoothness_weight=0.0)
+    task = tasks.reach(smoothness_weight=0.0)
     model = task.model
     i = model.state_index("theta_elbow")
     j = model.state_index("omega_elbow")
@@ -172,7 +172,7 @@ def run_moco(params: dict[str, Any]) -> list[dict[str, Any]]:
 
 def moco_benchmark(all_variants: bool) -> None:
     """brachium and Moco on the same reach: Hermite–Simpson, 100 intervals, effort only."""
-    sol, runs = solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson", 100)
+    sol, runs = solve_repeated(lambda: tasks.reach(smoothness_weight=0.0), "hermite-simpson", 100)
     ours = record_of(sol, runs, benchmark="brachium_reach_effort_only",
                      scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
     u = sol.trajectory.u

@@ -27,7 +27,8 @@ from benchmark_common import machine_info as common_machine_info
 
 import brachium.models as bm
 from brachium.models.arm import ARM_MUSCLES
-from brachium.models.export import CFLAGS, compile_model, compile_rollout, rk4_step
+from brachium.models.export import CFLAGS, compile_model, compile_rollout
+from brachium.models.integrators import rk4_step
 from brachium.models.mjcf import arm_mjcf
 
 DT = 1e-3
@@ -225,8 +226,7 @@ def main() -> None:
     t = median_time(loop_compiled, repeats=21)
     emit(benchmark="arm_1s_rk4_1ms_python_loop_compiled_step", median_s=t, unit="s",
          target=None, n_repeats=21)
-    x, u, p, x_next = rk4_step(arm, DT)
-    f_casadi = ca.Function("arm_step", [x, u, p], [x_next])
+    f_casadi = rk4_step(arm, DT)
     pd = arm.p_default
 
     def loop_casadi() -> None:

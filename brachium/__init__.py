@@ -1,15 +1,17 @@
 """brachium: an optimal-control research workbench for muscle-driven arm models.
 
 One symbolic CasADi model per system (``brachium.models``) feeds forward simulation
-(:func:`simulate`), and, in later layers, trajectory optimisation and reinforcement learning.
+(:func:`simulate`), compiled numeric functions (:func:`compile_model`), and the tasks
+(``brachium.tasks``) that trajectory optimisation (``brachium.ocp``) and reinforcement learning
+(``brachium.rl``) solve with the same cost functions.
 """
 
 from __future__ import annotations
 
-from brachium import models
+from brachium import models, tasks
 from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
 from brachium.models.excitation import SquareWave
-from brachium.models.export import compile_model as compile
+from brachium.models.export import compile_model
 from brachium.models.model import Model
 from brachium.models.simulate import simulate
 from brachium.trajectory import Trajectory
@@ -23,7 +25,8 @@ __all__ = [
     "SquareWave",
     "Trajectory",
     "UnknownOptionError",
-    "compile",
+    "compile_model",
     "models",
     "simulate",
+    "tasks",
 ]

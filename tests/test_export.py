@@ -6,7 +6,6 @@ import multiprocessing as mp
 import os
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -14,6 +13,7 @@ import brachium.models as bm
 from brachium.errors import MissingExtraError, ParameterError, UnknownOptionError
 from brachium.models import export
 from brachium.models.export import compile_model, compile_rollout
+from brachium.models.integrators import rk4_step
 
 DT = 1e-3
 #: a compiler failure falls back with a RuntimeWarning: make that a test failure
@@ -303,8 +303,7 @@ def test_unknown_options(rigid) -> None:
 
 
 def test_symbolic_step_is_casadi_function(rigid) -> None:
-    """export.rk4_step gives SX usable in a casadi.Function (for OCP transcription)."""
-    x, u, p, x_next = export.rk4_step(rigid, DT, 1)
-    f = ca.Function("f", [x, u, p], [x_next])
+    """integrators.rk4_step (the one RK4 behind export) matches the independent RK4."""
+    f = rk4_step(rigid, DT, 1)
     ref = reference_step(rigid, rigid.x0, np.full(4, 0.2), rigid.p_default, DT)
     assert_close(np.asarray(f(rigid.x0, np.full(4, 0.2), rigid.p_default)).reshape(-1), ref)

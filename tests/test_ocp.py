@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from ocp_problems import double_integrator_task, lqr_task
 
-from brachium import ocp
+from brachium import ocp, tasks
 from brachium.cli import main
 from brachium.errors import ParameterError, UnknownOptionError
-from brachium.ocp.task import with_exoskeleton
+from brachium.tasks import with_exoskeleton
 
 SCHEMES = ["trapezoidal", "hermite-simpson", "radau-1", "radau-2", "radau-3",
            "multiple-shooting"]
@@ -44,7 +44,7 @@ def test_minimum_energy_double_integrator(scheme):
 
 
 def test_cost_terms_shared_with_trajectory_evaluation():
-    task = ocp.reach()
+    task = tasks.reach()
     sol = ocp.solve(task, ocp.transcription("trapezoidal", 60))
     p = task.parameter_values(sol.trajectory.t[:1])[0]
     effort = next(t for t in task.terms if t.name == "effort")
@@ -55,7 +55,7 @@ def test_cost_terms_shared_with_trajectory_evaluation():
 
 @pytest.fixture(scope="module")
 def reach_solutions():
-    return {s: ocp.solve(ocp.reach(), ocp.transcription(s, 100))
+    return {s: ocp.solve(tasks.reach(), ocp.transcription(s, 100))
             for s in ("hermite-simpson", "radau", "trapezoidal", "multiple-shooting")}
 
 
@@ -74,7 +74,7 @@ def test_reach_constraints_and_agreement(reach_solutions):
 
 @pytest.fixture(scope="module")
 def circle_solution():
-    return ocp.solve(ocp.circle(), ocp.transcription("hermite-simpson", 100))
+    return ocp.solve(tasks.circle(), ocp.transcription("hermite-simpson", 100))
 
 
 def test_default_circle_tracks_within_a_millimetre(circle_solution):
@@ -88,13 +88,13 @@ def test_default_circle_tracks_within_a_millimetre(circle_solution):
 
 
 def test_circle_costs_agree_across_schemes(circle_solution):
-    radau = ocp.solve(ocp.circle(), ocp.transcription("radau", 100))
+    radau = ocp.solve(tasks.circle(), ocp.transcription("radau", 100))
     assert radau.success
     assert radau.objective == pytest.approx(circle_solution.objective, rel=0.01)
 
 
 def test_warm_start_takes_fewer_iterations():
-    task = ocp.reach()
+    task = tasks.reach()
     coarse = ocp.solve(task, ocp.transcription("hermite-simpson", 40))
     cold = ocp.solve(task, ocp.transcription("hermite-simpson", 120))
     warm = ocp.solve(task, ocp.transcription("hermite-simpson", 120), guess=coarse.trajectory)
@@ -105,12 +105,12 @@ def test_warm_start_takes_fewer_iterations():
 
 def test_exoskeleton_torque_law_on_the_grid():
     gain, target = 0.5, math.radians(110)
-    exo = ocp.solve(with_exoskeleton(ocp.reach(), "elbow", gain),
+    exo = ocp.solve(with_exoskeleton(tasks.reach(), "elbow", gain),
                     ocp.transcription("trapezoidal", 100))
     assert exo.success
     traj = exo.trajectory
     assert np.allclose(traj["tau_exo_elbow"], gain * (target - traj["theta_elbow"]), atol=1e-12)
-    delayed = with_exoskeleton(ocp.reach(), "elbow", gain, delay=0.02)
+    delayed = with_exoskeleton(tasks.reach(), "elbow", gain, delay=0.02)
     sol = ocp.solve(delayed, ocp.transcription("hermite-simpson", 50))  # spacing 5 ms
     assert sol.success and sol.dynamic_consistency_error < 1e-2
     traj = sol.trajectory
@@ -118,17 +118,17 @@ def test_exoskeleton_torque_law_on_the_grid():
     assert np.allclose(traj["tau_exo_elbow"], gain * (target - lagged), atol=1e-12)
     assert np.max(np.abs(traj["tau_exo_elbow"] - gain * (target - traj["theta_elbow"]))) > 0.05
     with pytest.raises(ParameterError, match="multiple of the grid spacing"):
-        ocp.solve(with_exoskeleton(ocp.reach(), "elbow", 0.5, delay=0.0123),
+        ocp.solve(with_exoskeleton(tasks.reach(), "elbow", 0.5, delay=0.0123),
                   ocp.transcription("trapezoidal", 100))
-    with pytest.raises(NotImplementedError, match="equally spaced"):
+    with pytest.raises(ParameterError, match="equally spaced"):
         ocp.solve(delayed, ocp.transcription("radau", 50))
 
 
 def test_bad_tasks_rejected_before_solving():
     with pytest.raises(ParameterError, match="arm reaches from"):
-        ocp.circle(centre=(0.5, -0.5))  # the released code's circle, out of Table II's reach
+        tasks.circle(centre=(0.5, -0.5))  # the released code's circle, out of Table II's reach
     with pytest.raises(ParameterError, match="target_deg must lie in"):
-        ocp.reach(target_deg=170)
+        tasks.reach(target_deg=170)
     with pytest.raises(UnknownOptionError, match="Did you mean 'hermite-simpson'"):
         ocp.transcription("hermite", 10)
     with pytest.raises(ParameterError, match="degree"):
@@ -136,7 +136,7 @@ def test_bad_tasks_rejected_before_solving():
 
 
 def test_lan2008_circle_is_reachable():
-    task = ocp.circle(preset="lan2008")
+    task = tasks.circle(preset="lan2008")
     assert task.duration == 0.5
     assert task.metadata["centre_m"] == [0.5, -0.5]
 
@@ -175,7 +175,7 @@ def test_compliant_tendon_explicit_equals_implicit():
     from brachium import models
 
     elbow = models.elbow(curves="degroote2016", tendon="compliant", activation_dynamics=True)
-    task = ocp.reach(elbow)
+    task = tasks.reach(elbow)
     explicit = ocp.solve(task, ocp.transcription("hermite-simpson", 60))
     implicit = ocp.solve(task, ocp.transcription("hermite-simpson", 60), dynamics="implicit")
     assert explicit.success and implicit.success
@@ -186,7 +186,7 @@ def test_compliant_tendon_explicit_equals_implicit():
 
 
 def test_every_initial_guess_reaches_the_same_optimum():
-    task = ocp.reach()
+    task = tasks.reach()
     scheme = ocp.transcription("hermite-simpson", 50)
     objectives = {g: ocp.solve(task, scheme, guess=g).objective
                   for g in ("task", "bounds", "simulation")}
@@ -197,7 +197,7 @@ def test_every_initial_guess_reaches_the_same_optimum():
 
 def test_static_optimisation_guess_reproduces_the_accelerations():
     from brachium.models.arm import arm
-    from brachium.ocp.static import static_activations
+    from brachium.ocp.guess import static_activations
 
     model = arm(activation_dynamics=True)
     x = model.state(theta_shoulder=0.4, theta_elbow=1.2, omega_shoulder=0.5)
@@ -214,7 +214,7 @@ def test_static_optimisation_guess_reproduces_the_accelerations():
 
 def test_metabolic_term_integrates_the_model_output():
     from brachium import models, simulate
-    from brachium.ocp import costs
+    from brachium.tasks import costs
 
     arm = models.arm(activation_dynamics=True)
     traj = simulate(arm, None, [0.3, 0.1, 0.5, 0.2], 0.4)

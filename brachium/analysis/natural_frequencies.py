@@ -2,7 +2,7 @@
 
 For each locked case the free joint is a compound pendulum. Linearised about the equilibrium
 that the locked case actually has (the paper's formulas evaluated at θ = (0, π/2) give 0 Hz for
-the elbow, and its printed values come from a slip in its code, SEED-NOTES §1):
+the elbow, and its printed values come from a slip in its code, docs/models.md):
 
 - shoulder free, elbow locked at θ2: ``τ_G1 = A sin θ1 + B sin(θ1 + θ2)``, equilibrium where it
   vanishes, stiffness ``sqrt(A² + B² + 2 A B cos θ2)``, inertia ``M11(θ2) = α + 2 β cos θ2``;

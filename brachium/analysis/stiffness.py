@@ -1,4 +1,4 @@
-"""Endpoint stiffness of the arm by hand-force perturbations (seed 3, SEED-NOTES §3).
+"""Endpoint stiffness of the arm by hand-force perturbations (seed 3; docs/stiffness.md).
 
 Protocol (Sapounaki et al.): hold a posture with constant muscle activations, apply a constant
 hand force ``F`` for ``duration`` (100 ms) in ``n`` directions 45° apart, record the hand
@@ -56,8 +56,9 @@ import numpy as np
 from scipy.linalg import expm
 
 from brachium.errors import ParameterError, SolverError, check_positive, check_range
+from brachium.models.integrators import rk4_step
 from brachium.models.model import Model
-from brachium.models.simulate import rk4_step, simulate
+from brachium.models.simulate import simulate
 
 #: (shoulder, elbow) [deg] of the paper's Table II; Initial's shoulder angle is our choice.
 INITIAL_SHOULDER_DEG = 75.0
@@ -345,7 +346,7 @@ def _linearise(model: Model, held: HeldPosture) -> tuple[np.ndarray, np.ndarray,
     """At the held posture: A = ∂f/∂x, B = ∂f/∂(hand force), H = ∂(hand position)/∂x."""
     lay = _layout(model)
     x = ca.SX.sym("x", model.nx)
-    p = ca.SX.sym("p", model.np)
+    p = ca.SX.sym("p", model.n_params)
     f = model.dynamics(x, held.u, p)
     hand = model.output_function(x, held.u, p)[lay.hand]
     jac = ca.Function("linearised", [x, p], [ca.jacobian(f, x), ca.jacobian(f, p)[:, lay.force],
@@ -435,9 +436,9 @@ def _batch_function(model: Model, dt: float, n_steps: int, n_cases: int) -> ca.F
     roll = step.mapaccum("roll", n_steps)
     x0 = ca.MX.sym("x0", model.nx)
     u = ca.MX.sym("u", model.nu)
-    p = ca.MX.sym("p", model.np)
+    p = ca.MX.sym("p", model.n_params)
     X = roll(x0, ca.repmat(u, 1, n_steps), ca.repmat(p, 1, n_steps))
-    xs, us, ps = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.np)
+    xs, us, ps = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu), ca.SX.sym("p", model.n_params)
     y = model.output_function(xs, us, ps)
     sel = ca.Function("sel", [xs, us, ps], [y[lay.hand], y[lay.limit] if lay.limit else 0])
     hand, limit = sel.map(n_steps)(X, ca.repmat(u, 1, n_steps), ca.repmat(p, 1, n_steps))

@@ -20,10 +20,14 @@ JOINT_LIMIT_STIFFNESS = 1000.0
 
 
 def exoskeleton_torque(b: ModelBuilder, joint: str, theta: Sym, delay_on: Sym) -> Sym:
-    """Declare the exoskeleton parameters of ``joint`` and return its torque [N m]."""
+    """Declare the exoskeleton parameters of ``joint`` and return its torque [N m].
+
+    ``theta`` must be the state ``theta_<joint>``; the delayed angle ``exo_delayed_<joint>`` is
+    recorded as its delayed copy, switched by ``exo_delay_on``."""
     gain = b.parameter(f"exo_gain_{joint}", 0.0)
     ref = b.parameter(f"exo_ref_{joint}", 0.0)
     delayed = b.parameter(f"exo_delayed_{joint}", 0.0)
+    b.delayed(f"exo_delayed_{joint}", f"theta_{joint}", "exo_delay_on")
     used = theta + delay_on * (delayed - theta)
     return gain * (ref - used)
 

@@ -16,7 +16,7 @@ from brachium.models.geometry import (
     posterior_deltoid_length,
     triceps_length_pigeon,
 )
-from brachium.models.model import Model, ModelBuilder
+from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles, moment_arms
@@ -47,6 +47,7 @@ JOINT_LIMITS = ((-math.pi / 2, math.pi), (0.0, 160.0 * math.pi / 180.0))
 DEFAULT_BODY_MASS = 70.0
 
 
+@recorded
 def arm(
     *,
     muscles: bool = True,
@@ -91,10 +92,10 @@ def arm(
     family = curve_family(curves)
     name = "arm" if muscles else "arm_bare"
     b = ModelBuilder(name)
-    th1 = b.state("theta_shoulder", -math.pi, math.pi, 0.0)
-    th2 = b.state("theta_elbow", -math.pi, math.pi, math.pi / 2)
-    w1 = b.state("omega_shoulder", -30.0, 30.0, 0.0)
-    w2 = b.state("omega_elbow", -30.0, 30.0, 0.0)
+    th1 = b.state("theta_shoulder", -math.pi, math.pi, 0.0, "coordinate")
+    th2 = b.state("theta_elbow", -math.pi, math.pi, math.pi / 2, "coordinate")
+    w1 = b.state("omega_shoulder", -30.0, 30.0, 0.0, "speed")
+    w2 = b.state("omega_elbow", -30.0, 30.0, 0.0, "speed")
     q, qd = ca.vertcat(th1, th2), ca.vertcat(w1, w2)
     g = b.parameter("gravity", gravity)
     force = ca.vertcat(b.parameter("hand_force_x", 0.0), b.parameter("hand_force_y", 0.0))
@@ -123,8 +124,8 @@ def arm(
         for mtu, r in zip(mtus, arms, strict=True):
             b.output(f"moment_arm_{mtu.muscle.name}", ca.sum2(r))
     else:
-        tau_muscle = ca.vertcat(b.control("tau_shoulder", -100.0, 100.0),
-                                b.control("tau_elbow", -100.0, 100.0))
+        tau_muscle = ca.vertcat(b.control("tau_shoulder", -100.0, 100.0, "torque"),
+                                b.control("tau_elbow", -100.0, 100.0, "torque"))
     if joint_limits:
         tau_limit = ca.vertcat(*[joint_limit_torque(th, lo, hi)
                                  for th, (lo, hi) in zip((th1, th2), JOINT_LIMITS, strict=True)])

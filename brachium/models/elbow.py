@@ -10,7 +10,7 @@ from brachium.errors import check_positive
 from brachium.models.actuation import exoskeleton_torque, joint_limit_torque
 from brachium.models.curves import CurveFamily, curve_family
 from brachium.models.geometry import law_of_cosines_length
-from brachium.models.model import Model, ModelBuilder
+from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles, moment_arms
@@ -27,6 +27,7 @@ L_ARM, D_BIC, D_TRC = 0.32, 0.082, 0.041
 JOINT_LIMITS = (0.0, 150.0 * math.pi / 180.0)
 
 
+@recorded
 def elbow(
     *,
     curves: str | CurveFamily = "noorani2025",
@@ -70,8 +71,8 @@ def elbow(
     family = curve_family(curves)
     inertia = forearm_inertia + forearm_mass * forearm_com**2
     b = ModelBuilder("elbow")
-    th = b.state("theta_elbow", 0.0, 135.0 * math.pi / 180.0, math.pi / 4)
-    w = b.state("omega_elbow", -30.0, 30.0, 0.0)
+    th = b.state("theta_elbow", 0.0, 135.0 * math.pi / 180.0, math.pi / 4, "coordinate")
+    w = b.state("omega_elbow", -30.0, 30.0, 0.0, "speed")
     g = b.parameter("gravity", gravity)
     delay_on = b.parameter("exo_delay_on", 0.0)
     tau_exo = exoskeleton_torque(b, "elbow", th, delay_on)

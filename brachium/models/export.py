@@ -65,8 +65,8 @@ from brachium.errors import (
     check_choice,
     check_positive,
 )
+from brachium.models.integrators import rk4_step as rk4_function
 from brachium.models.model import Model
-from brachium.models.simulate import rk4_step as simulate_rk4
 
 __all__ = [
     "BACKENDS",
@@ -77,7 +77,6 @@ __all__ = [
     "cache_dir",
     "compile_model",
     "compile_rollout",
-    "rk4_step",
 ]
 
 #: Accepted values of the ``backend`` argument.
@@ -316,13 +315,13 @@ def _c_name(name: str) -> str:
     return re.sub(r"\W", "_", name)
 
 
-def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Symbolic RK4 stepper: ``(x, u, p, x_next)`` SX of ``n_substeps`` steps of ``dt/n`` [s],
-    the expression of :func:`brachium.models.simulate.rk4_step`."""
+def _rk4_symbols(model: Model, dt: float, n_substeps: int
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``(x, u, p, x_next)`` SX of :func:`brachium.models.integrators.rk4_step`."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", model.np)
-    return x, u, p, ca.densify(simulate_rk4(model, dt, n_substeps)(x, u, p))
+    p = ca.SX.sym("p", model.n_params)
+    return x, u, p, rk4_function(model, dt, n_substeps)(x, u, p)
 
 
 def _mapped(fn: ca.Function, n: int) -> ca.Function:
@@ -403,7 +402,7 @@ class CompiledModel:
         idx = [model.output_index(n) for n in self.output_names]  # UnknownOptionError
 
         prefix = f"brachium_{_c_name(model.name)}"
-        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
         y_all = model.output_function(x, u, p)
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
         self._dyn_fn = ca.Function(f"{prefix}_dynamics", [x, u, p],
@@ -489,9 +488,9 @@ class CompiledModel:
         if P is None:
             P = self._p
         P = np.asarray(P, dtype=float)
-        if P.shape not in ((m.np,), (n, m.np)):
-            raise ParameterError(f"P of model {m.name!r} must have shape ({m.np},) or "
-                                 f"({n}, {m.np}), got {P.shape}")
+        if P.shape not in ((m.n_params,), (n, m.n_params)):
+            raise ParameterError(f"P of model {m.name!r} must have shape ({m.n_params},) or "
+                                 f"({n}, {m.n_params}), got {P.shape}")
         kernel = self._batch_kernel(n)
         if not self._lock.acquire(blocking=False):
             raise RuntimeError("CompiledModel called from two threads at once; use one "
@@ -501,7 +500,7 @@ class CompiledModel:
             # C-order (N, nx) rows are the columns of CasADi's column-major (nx, N) matrix
             xb.reshape(n, m.nx)[:] = X
             ub.reshape(n, m.nu)[:] = U
-            pb.reshape(n, m.np)[:] = P
+            pb.reshape(n, m.n_params)[:] = P
             kernel.p_default = False
             kernel()
         finally:
@@ -629,12 +628,12 @@ class CompiledRollout:
         compiler = _resolve_backend(backend)
         self.model, self.dt, self.n_steps, self.n_substeps = model, dt, n_steps, n_substeps
         prefix = f"brachium_{_c_name(model.name)}"
-        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
         step = ca.Function(f"{prefix}_rstep", [x, u, p], [x_next])
         acc = step.mapaccum(f"{prefix}_acc", n_steps)
         x0 = ca.MX.sym("x0", model.nx)
         U = ca.MX.sym("U", model.nu, n_steps)
-        pm = ca.MX.sym("p", model.np)
+        pm = ca.MX.sym("p", model.n_params)
         X = ca.horzcat(x0, acc(x0, U, ca.repmat(pm, 1, n_steps)))
         fn = ca.Function(f"{prefix}_rollout{n_steps}", [x0, U, pm], [X], ["x0", "U", "p"], ["X"])
         (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)

@@ -1,10 +1,10 @@
-"""The single-muscle hopper of seed 1 (after the course "virtual hopper", SEED-NOTES §1)."""
+"""The single-muscle hopper of seed 1 (after the course "virtual hopper"; docs/models.md)."""
 
 from __future__ import annotations
 
 from brachium.errors import check_positive
 from brachium.models.curves import CurveFamily, curve_family
-from brachium.models.model import Model, ModelBuilder
+from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles
@@ -16,6 +16,7 @@ MTU_LENGTH_AT_ZERO = 0.292
 LEVER = 0.33
 
 
+@recorded
 def hopper(
     *,
     curves: str | CurveFamily = "ko2018",
@@ -45,8 +46,8 @@ def hopper(
     check_positive("lever", lever)
     family = curve_family(curves)
     b = ModelBuilder("hopper")
-    x = b.state("height", -0.3, 0.3, 0.05)
-    v = b.state("velocity", -5.0, 5.0, 0.0)
+    x = b.state("height", -0.3, 0.3, 0.05, "coordinate")
+    v = b.state("velocity", -5.0, 5.0, 0.0, "speed")
     g = b.parameter("gravity", gravity)
     l_mtu = MTU_LENGTH_AT_ZERO - lever * x
     mtu = MuscleTendonUnit(HOPPER_MUSCLE, family, tendon)

@@ -7,19 +7,58 @@ A model is data plus CasADi functions, built once from symbolic expressions:
   tendon the muscle rows are De Groote's force-equilibrium residuals);
 - ``output_function(x, u, p) -> y`` (named outputs: hand position, forces, lengths, ...).
 
-Models are assembled with :class:`ModelBuilder`.
+Models are assembled with :class:`ModelBuilder`, which also records each variable's *role*
+(joint angle, joint velocity, activation, tendon force, excitation, ...) so that consumers (costs,
+guesses, RL spaces, figures) select variables by role, never by name prefix, and the links of
+delayed feedback (a parameter filled with a state's past value).
+
+A model built by one of the factories (``arm``, ``elbow``, ``hopper``) remembers the factory and
+its keyword arguments (:class:`ModelSpec`); pickling a model sends only that spec, and the
+receiving process rebuilds the same model (no CasADi object crosses a process boundary).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from dataclasses import dataclass, field
+import functools
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from brachium.errors import ParameterError, unknown_option
+from brachium.errors import BrachiumError, ParameterError, check_choice, unknown_option
+
+#: Roles of states: generalised coordinates (joint angles, the hopper's height), their rates,
+#: muscle activations, normalised tendon forces.
+STATE_ROLES = ("coordinate", "speed", "activation", "tendon_force")
+#: Roles of controls: muscle excitations (with activation dynamics), activations applied
+#: directly (without), joint torques (the bare arm).
+CONTROL_ROLES = ("excitation", "activation", "torque")
+
+
+@dataclass(frozen=True)
+class ModelSpec:
+    """How to rebuild a model: the factory's import path and its keyword arguments."""
+
+    factory: str
+    kwargs: tuple[tuple[str, Any], ...] = ()
+
+    def build(self) -> Model:
+        """Call the factory again (a new, identical model)."""
+        module, _, name = self.factory.rpartition(".")
+        return getattr(importlib.import_module(module), name)(**dict(self.kwargs))
+
+
+@dataclass(frozen=True)
+class DelayLink:
+    """Parameter ``parameter`` takes the value of state ``state`` δ seconds earlier while the
+    switch parameter is 1 (indices into p and x)."""
+
+    parameter: int
+    state: int
+
 
 
 @dataclass(frozen=True, eq=False)
@@ -46,6 +85,62 @@ class Model:
     implicit: ca.Function
     output_function: ca.Function
     options: Mapping[str, Any] = field(default_factory=dict)
+    state_roles: tuple[str, ...] = ()
+    control_roles: tuple[str, ...] = ()
+    muscles: tuple[str, ...] = ()
+    delays: tuple[DelayLink, ...] = ()
+    delay_switch: int | None = None
+    spec: ModelSpec | None = None
+
+    def __reduce__(self) -> tuple[Callable[..., Model], tuple[ModelSpec]]:
+        if self.spec is None:
+            raise BrachiumError(
+                f"model {self.name!r} was not built by a model factory and cannot be sent to "
+                "another process; build it with brachium.models.arm/elbow/hopper"
+            )
+        return _rebuild, (self.spec,)
+
+    def _rows(self, roles: tuple[str, ...], role: str) -> tuple[int, ...]:
+        return tuple(i for i, r in enumerate(roles) if r == role)
+
+    @property
+    def coordinates(self) -> tuple[int, ...]:
+        """Indices in x of the generalised coordinates (joint angles [rad], hopper height [m])."""
+        return self._rows(self.state_roles, "coordinate")
+
+    @property
+    def speeds(self) -> tuple[int, ...]:
+        """Indices in x of the coordinates' rates, in the order of :attr:`coordinates`."""
+        return self._rows(self.state_roles, "speed")
+
+    @property
+    def activation_states(self) -> tuple[int, ...]:
+        """Indices in x of the muscle activations (empty without activation dynamics)."""
+        return self._rows(self.state_roles, "activation")
+
+    @property
+    def tendon_states(self) -> tuple[int, ...]:
+        """Indices in x of the normalised tendon forces (compliant tendons only)."""
+        return self._rows(self.state_roles, "tendon_force")
+
+    @property
+    def muscle_controls(self) -> tuple[int, ...]:
+        """Indices in u of the muscle controls (excitations, or activations applied directly),
+        in the order of :attr:`muscles`."""
+        return tuple(i for i, r in enumerate(self.control_roles)
+                     if r in ("excitation", "activation"))
+
+    @property
+    def joints(self) -> tuple[str, ...]:
+        """Names of the joints whose angles are coordinates (``theta_<joint>``)."""
+        return tuple(self.states[i].removeprefix("theta_") for i in self.coordinates
+                     if self.states[i].startswith("theta_"))
+
+    def activations(self, x: Any, u: Any) -> Any:
+        """The muscle activations: the activation states, or the activation controls."""
+        if self.activation_states:
+            return ca.vertcat(*[x[i] for i in self.activation_states])
+        return ca.vertcat(*[u[i] for i in self.muscle_controls])
 
     @property
     def nx(self) -> int:
@@ -58,7 +153,7 @@ class Model:
         return len(self.controls)
 
     @property
-    def np(self) -> int:
+    def n_params(self) -> int:
         """Number of parameters."""
         return len(self.parameters)
 
@@ -124,24 +219,44 @@ class ModelBuilder:
         self.name = name
         self._x: list[tuple[str, ca.SX, float, float, float]] = []
         self._u: list[tuple[str, ca.SX, float, float]] = []
+        self._state_roles: list[str] = []
+        self._control_roles: list[str] = []
+        self._muscles: list[str] = []
+        self._delays: list[tuple[str, str]] = []
+        self._delay_switch: str | None = None
         self._p: list[tuple[str, ca.SX, float]] = []
         self._xdot_sym: dict[str, ca.SX] = {}
         self._rhs: dict[str, ca.SX] = {}
         self._residual: dict[str, ca.SX] = {}
         self._outputs: dict[str, ca.SX] = {}
 
-    def state(self, name: str, lb: float, ub: float, x0: float) -> ca.SX:
-        """Declare a state with its bounds and default initial value."""
+    def state(self, name: str, lb: float, ub: float, x0: float, role: str) -> ca.SX:
+        """Declare a state with its bounds, default initial value and role
+        (:data:`STATE_ROLES`)."""
+        check_choice("state role", role, STATE_ROLES)
         sym = ca.SX.sym(name)
         self._x.append((name, sym, lb, ub, x0))
+        self._state_roles.append(role)
         self._xdot_sym[name] = ca.SX.sym(f"d{name}")
         return sym
 
-    def control(self, name: str, lb: float, ub: float) -> ca.SX:
-        """Declare a control with its bounds."""
+    def control(self, name: str, lb: float, ub: float, role: str) -> ca.SX:
+        """Declare a control with its bounds and role (:data:`CONTROL_ROLES`)."""
+        check_choice("control role", role, CONTROL_ROLES)
         sym = ca.SX.sym(name)
         self._u.append((name, sym, lb, ub))
+        self._control_roles.append(role)
         return sym
+
+    def muscle(self, name: str) -> None:
+        """Record a muscle (in the order of its controls)."""
+        self._muscles.append(name)
+
+    def delayed(self, parameter: str, state: str, switch: str) -> None:
+        """Record that ``parameter`` is filled with ``state``'s past value when the parameter
+        ``switch`` is 1 (see :mod:`brachium.models.delay`)."""
+        self._delays.append((parameter, state))
+        self._delay_switch = switch
 
     def parameter(self, name: str, default: float) -> ca.SX:
         """Declare a parameter with its default value."""
@@ -185,6 +300,7 @@ class ModelBuilder:
         residual = ca.vertcat(
             *[self._residual.get(n, self._xdot_sym[n] - self._rhs[n]) for n in names]
         )
+        p_names = [n for n, *_ in self._p]
         out_names = list(self._outputs)
         y = ca.vertcat(*[ca.SX(self._outputs[n]) for n in out_names])
         return Model(
@@ -210,5 +326,28 @@ class ModelBuilder:
                 f"{self.name}_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"]
             ),
             options=dict(options or {}),
+            state_roles=tuple(self._state_roles),
+            control_roles=tuple(self._control_roles),
+            muscles=tuple(self._muscles),
+            delays=tuple(DelayLink(p_names.index(par), names.index(st))
+                         for par, st in self._delays),
+            delay_switch=None if self._delay_switch is None else
+            p_names.index(self._delay_switch),
         )
+
+
+def _rebuild(spec: ModelSpec) -> Model:
+    return spec.build()
+
+
+def recorded(factory: Callable[..., Model]) -> Callable[..., Model]:
+    """Decorate a keyword-only model factory so that its models carry their :class:`ModelSpec`
+    (they then pickle as the spec and rebuild on the other side)."""
+    path = f"{factory.__module__}.{factory.__name__}"
+
+    @functools.wraps(factory)
+    def build(**kwargs: Any) -> Model:
+        return replace(factory(**kwargs), spec=ModelSpec(path, tuple(sorted(kwargs.items()))))
+
+    return build
 

@@ -42,15 +42,17 @@ def add_muscles(
     umberger_total: Sym = 0
     for mtu, l_mtu, v_mtu, l0 in zip(mtus, lengths, velocities, initial_lengths, strict=True):
         m = mtu.muscle
+        b.muscle(m.name)
         if activation_dynamics:
-            a = b.state(f"a_{m.name}", 0.0, 1.0, 0.0)
-            u = b.control(f"u_{m.name}", 0.0, 1.0)
+            a = b.state(f"a_{m.name}", 0.0, 1.0, 0.0, "activation")
+            u = b.control(f"u_{m.name}", 0.0, 1.0, "excitation")
             b.set_rhs(f"a_{m.name}", mtu.family.activation_rate(u, a))
         else:
-            a = b.control(f"a_{m.name}", 0.0, 1.0)
+            a = b.control(f"a_{m.name}", 0.0, 1.0, "activation")
         if mtu.compliant:
             name = f"fT_{m.name}"
-            f_t = b.state(name, *TENDON_FORCE_BOUNDS, mtu.static_tendon_force(0.0, l0))
+            f_t = b.state(name, *TENDON_FORCE_BOUNDS, mtu.static_tendon_force(0.0, l0),
+                          "tendon_force")
             st = mtu.explicit(a, l_mtu, v_mtu, f_t)
             implicit = mtu.implicit(a, l_mtu, v_mtu, f_t, b.derivative_symbol(name))
             b.set_rhs(name, st.tendon_force_rate, residual=implicit.residual)
@@ -99,10 +101,7 @@ def equilibrate_tendons(model: Model, x: np.ndarray, u: np.ndarray | None = None
     u = np.zeros(model.nu) if u is None else np.asarray(u, dtype=float)
     p = model.p_default if p is None else np.asarray(p, dtype=float)
     zero = np.zeros(model.nx)
-    for i, name in enumerate(model.states):
-        if not name.startswith("fT_"):
-            continue
-
+    for i in model.tendon_states:
         def residual(value: float, i: int = i) -> float:
             trial = x.copy()
             trial[i] = value

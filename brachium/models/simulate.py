@@ -25,29 +25,16 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import ParameterError, check_choice, check_positive
+from brachium.models.delay import require_delays
 from brachium.models.excitation import SquareWave, Waveform, as_waveform
+from brachium.models.export import compile_model, compile_rollout
+from brachium.models.integrators import rk4_step
 from brachium.models.model import Model
 from brachium.trajectory import Trajectory
 
 METHODS = ("rk4", "cvodes", "idas")
 BACKENDS = ("symbolic", "compiled")
 ParameterSpec = Mapping[str, float | Callable[[np.ndarray], np.ndarray]]
-
-
-def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> ca.Function:
-    """CasADi function ``(x, u, p) -> x_next`` of ``n_substeps`` RK4 steps spanning ``dt`` [s]."""
-    x = ca.SX.sym("x", model.nx)
-    u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", model.np)
-    h = dt / n_substeps
-    xk = x
-    for _ in range(n_substeps):
-        k1 = model.dynamics(xk, u, p)
-        k2 = model.dynamics(xk + h / 2 * k1, u, p)
-        k3 = model.dynamics(xk + h / 2 * k2, u, p)
-        k4 = model.dynamics(xk + h * k3, u, p)
-        xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    return ca.Function(f"{model.name}_rk4", [x, u, p], [xk], ["x", "u", "p"], ["x_next"])
 
 
 def _parameter_schedule(model: Model, parameters: ParameterSpec | None, t_mid: np.ndarray
@@ -125,8 +112,6 @@ def simulate(
     if exo_delay > 0:
         x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay, backend)
     elif backend == "compiled":
-        from brachium.models.export import compile_rollout
-
         rollout = compile_rollout(model, dt=dt, n_steps=n_steps)
         x = roll_compiled(rollout, x0, u_steps, p_steps)  # includes x0
     elif method == "rk4":
@@ -172,27 +157,19 @@ def roll_compiled(rollout: Any, x0: np.ndarray, u_steps: np.ndarray, p_steps: np
 def _rk4_delayed(model: Model, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray,
                  t: np.ndarray, dt: float, delay: float, backend: str = "symbolic"
                  ) -> tuple[np.ndarray, str | None]:
-    """Step by step with θ(t - δ) from the state history (method of steps)."""
-    if backend == "compiled":
-        from brachium.models.export import compile_model
-
-        step = compile_model(model, dt=dt).step
-    else:
-        step = rk4_step(model, dt)
-    joints = [j for j in ("shoulder", "elbow") if f"exo_delayed_{j}" in model.parameters]
-    if not joints:
-        raise ParameterError(f"model {model.name!r} has no exoskeleton to delay")
-    p_idx = [model.parameter_index(f"exo_delayed_{j}") for j in joints]
-    x_idx = [model.state_index(f"theta_{j}") for j in joints]
-    on = model.parameter_index("exo_delay_on")
+    """Step by step with θ(t - δ) from the state history (method of steps,
+    :mod:`brachium.models.delay`)."""
+    require_delays(model)
+    step = compile_model(model, dt=dt).step if backend == "compiled" else rk4_step(model, dt)
     x = np.full((len(t), model.nx), np.nan)
     x[0] = x0
     for k in range(len(t) - 1):
         t_lag = t[k] + dt / 2 - delay
         p = p_steps[k].copy()
-        p[on] = 1.0
-        for pi, xi in zip(p_idx, x_idx, strict=True):
-            p[pi] = np.interp(t_lag, t[: k + 1], x[: k + 1, xi], left=x0[xi])
+        p[model.delay_switch] = 1.0
+        for link in model.delays:
+            p[link.parameter] = np.interp(t_lag, t[: k + 1], x[: k + 1, link.state],
+                                          left=x0[link.state])
         x[k + 1] = np.asarray(step(x[k], u_steps[k], p)).ravel()
         if not np.all(np.isfinite(x[k + 1])):
             return x[: k + 2], f"state became non-finite at t = {t[k + 1]:.6g} s"
@@ -207,7 +184,7 @@ def _sundials(model: Model, method: str, x0: np.ndarray, u_steps: np.ndarray,
     On failure the run is redone one grid interval at a time to keep every state reached.
     """
     x = ca.SX.sym("x", model.nx)
-    up = ca.SX.sym("up", model.nu + model.np)
+    up = ca.SX.sym("up", model.nu + model.n_params)
     u, p = up[: model.nu], up[model.nu:]
     opts = {"reltol": rtol, "abstol": atol, "max_num_steps": 100000}
     if method == "cvodes":

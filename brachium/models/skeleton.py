@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import casadi as ca
+import numpy as np
 
 from brachium.errors import check_positive
 from brachium.models.curves.base import Sym
@@ -108,3 +109,26 @@ def forward_dynamics(s: Segments, q: Sym, qd: Sym, tau: Sym, g: Sym) -> Sym:
     inv_det = 1.0 / (m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0])  # M is SPD: det > 0
     return inv_det * ca.vertcat(m[1, 1] * rhs[0] - m[0, 1] * rhs[1],
                                 m[0, 0] * rhs[1] - m[1, 0] * rhs[0])
+
+
+def inverse_kinematics(s: Segments, hand: Sym) -> Sym:
+    """Joint angles (θ1, θ2) [rad] that put the hand at ``hand`` (x, y) [m], elbow flexed
+    (θ2 >= 0); symbolic (SX/MX) or a numeric 2-vector. Unreachable points give NaN: check
+    with :func:`reach_error` first."""
+    c2 = (hand[0] ** 2 + hand[1] ** 2 - s.l1**2 - s.l2**2) / (2 * s.l1 * s.l2)
+    th2 = ca.acos(c2)
+    th1 = ca.atan2(hand[0], -hand[1]) - ca.atan2(s.l2 * ca.sin(th2), s.l1 + s.l2 * ca.cos(th2))
+    return ca.vertcat(th1, th2)
+
+
+def reach_error(s: Segments, hand: np.ndarray) -> str | None:
+    """None if every row of ``hand`` (N, 2) [m] is reachable, else a message naming the first
+    point that is not."""
+    hand = np.atleast_2d(hand)
+    d = np.hypot(hand[:, 0], hand[:, 1])
+    bad = np.nonzero((d > s.l1 + s.l2) | (d < abs(s.l1 - s.l2)))[0]
+    if not len(bad):
+        return None
+    x, y = hand[bad[0]]
+    return (f"hand position ({x:.3f}, {y:.3f}) m is {d[bad[0]]:.3f} m from the shoulder; the "
+            f"arm reaches from {abs(s.l1 - s.l2):.3f} to {s.l1 + s.l2:.3f} m")

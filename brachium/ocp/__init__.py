@@ -1,11 +1,14 @@
-"""Trajectory optimisation by direct transcription with Ipopt."""
+"""Trajectory optimisation by direct transcription with Ipopt.
+
+``solve(task, scheme)`` turns a :class:`brachium.tasks.Task` and a :class:`Transcription` into
+an NLP (grids, guesses, defects, the tasks' cost terms by the scheme's quadrature) and returns a
+:class:`Solution`.
+"""
 
 from __future__ import annotations
 
-from brachium.ocp import costs
 from brachium.ocp.problem import solve
 from brachium.ocp.solution import Solution, SolverOptions
-from brachium.ocp.task import TASKS, Task, circle, point_to_point, reach
 from brachium.ocp.transcriptions import (
     SCHEMES,
     HermiteSimpson,
@@ -16,6 +19,5 @@ from brachium.ocp.transcriptions import (
     transcription,
 )
 
-__all__ = ["SCHEMES", "TASKS", "HermiteSimpson", "MultipleShooting", "Radau", "Solution",
-           "SolverOptions", "Task", "Transcription", "Trapezoidal", "circle", "costs",
-           "point_to_point", "reach", "solve", "transcription"]
+__all__ = ["SCHEMES", "HermiteSimpson", "MultipleShooting", "Radau", "Solution",
+           "SolverOptions", "Transcription", "Trapezoidal", "solve", "transcription"]

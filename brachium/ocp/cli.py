@@ -76,14 +76,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def build_task(args: argparse.Namespace) -> Any:
     """The Task described by the command-line options."""
-    from dataclasses import replace
-
     from brachium import models
     from brachium.errors import check_choice
-    from brachium.ocp import costs
-    from brachium.ocp.task import TASKS, circle, point_to_point, reach, with_exoskeleton
+    from brachium.tasks import TASKS, circle, point_to_point, reach
 
     check_choice("task", args.task, TASKS)
+    if not args.exo_joint and (args.exo_gain or args.exo_delay):
+        raise ParameterError("--exo-gain and --exo-delay need --exo-joint shoulder|elbow")
+    common: dict[str, Any] = {"metabolic_weight": args.metabolic_weight,
+                              "exo_joint": args.exo_joint, "exo_gain": args.exo_gain,
+                              "exo_delay": args.exo_delay}
     model_opts: dict[str, Any] = {"activation_dynamics": True}
     if args.curves:
         model_opts["curves"] = args.curves
@@ -94,7 +96,8 @@ def build_task(args: argparse.Namespace) -> Any:
         task = reach(models.elbow(**model_opts), initial_deg=args.initial_deg,
                      target_deg=args.target_deg, duration=args.duration or 0.5, hold=args.hold,
                      minimum_time=args.minimum_time, effort_weight=args.effort_weight,
-                     effort_kind=args.effort, smoothness_weight=args.smoothness_weight)
+                     effort_kind=args.effort, smoothness_weight=args.smoothness_weight,
+                     **common)
     else:
         model_opts.setdefault("curves", "ko2018")
         arm = models.arm(preset=args.preset, **model_opts)
@@ -105,7 +108,7 @@ def build_task(args: argparse.Namespace) -> Any:
                           revolutions=args.revolutions, periodic=not args.from_rest,
                           tracking_weight=args.tracking_weight,
                           effort_weight=args.effort_weight, effort_kind=args.effort,
-                          smoothness_weight=args.smoothness_weight)
+                          smoothness_weight=args.smoothness_weight, **common)
         else:
             kwargs: dict[str, Any] = {}
             if args.start:
@@ -114,14 +117,7 @@ def build_task(args: argparse.Namespace) -> Any:
                 kwargs["end"] = _pair(args.end, "--end")
             task = point_to_point(arm, duration=args.duration or 0.6,
                                   effort_weight=args.effort_weight, effort_kind=args.effort,
-                                  **kwargs)
-    if args.metabolic_weight:
-        task = replace(task, terms=(*task.terms,
-                                    costs.metabolic(task.model, args.metabolic_weight)))
-    if args.exo_joint:
-        task = with_exoskeleton(task, args.exo_joint, args.exo_gain, args.exo_delay)
-    elif args.exo_gain or args.exo_delay:
-        raise ParameterError("--exo-gain and --exo-delay need --exo-joint shoulder|elbow")
+                                  **kwargs, **common)
     return task
 
 
@@ -174,7 +170,7 @@ def run(args: argparse.Namespace) -> int:
     data = summary(task, solution, scheme)
     (out / "summary.json").write_text(json.dumps(data, indent=2))
     if not args.no_figures:
-        ref = task.reference(solution.trajectory.t) if task.reference is not None else None
+        ref = task.reference_values(solution.trajectory.t)
         trajectory_figures(solution.trajectory, out / "figures", reference=ref)
     state = "converged" if solution.success else f"NOT CONVERGED ({solution.status})"
     parts = [f"{state} in {solution.iterations} iterations, {solution.solve_time_s:.2f} s "

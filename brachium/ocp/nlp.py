@@ -92,14 +92,6 @@ class NLP:
             offset += n
         return out
 
-    def set_initial(self, name: str, value: np.ndarray) -> None:
-        """Replace the initial guess of block ``name`` (unscaled values)."""
-        for b in self._blocks:
-            if b.name == name:
-                b.init = np.clip(np.broadcast_to(value, b.init.shape), b.lb, b.ub)
-                return
-        raise KeyError(name)
-
     def solve(self, objective: ca.MX, ipopt: Mapping[str, Any], expand: bool = False,
               progress: TextIO | None = None) -> NLPResult:
         """Solve with Ipopt (exact Hessian unless told otherwise, MUMPS)."""

@@ -9,73 +9,19 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import ParameterError, check_choice
+from brachium.models.delay import fill_history, require_delays
 from brachium.models.simulate import simulate
+from brachium.ocp.guess import initial_guess, interpolate_guess
 from brachium.ocp.nlp import NLP, bound_scale
 from brachium.ocp.solution import Solution, SolverOptions
-from brachium.ocp.task import Task
 from brachium.ocp.transcriptions import Transcription
+from brachium.tasks import Task, task_metrics
 from brachium.trajectory import Trajectory
 
-HESSIANS = {"exact": "exact", "limited-memory": "limited-memory"}
-
-
-def interpolate_guess(previous: Trajectory, task: Task, t: np.ndarray,
-                      t_u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """States at ``t`` and controls at ``t_u`` from a previous Trajectory (time rescaled to
-    the task's duration, values linearly interpolated)."""
-    model = task.model
-    if tuple(previous.state_names) != model.states:
-        raise ParameterError(
-            f"the warm start has states {list(previous.state_names)}, the task's model "
-            f"{list(model.states)}"
-        )
-    s = previous.t / previous.t[-1] * (t[-1] if len(t) else task.duration)
-    x = np.column_stack([np.interp(t, s, previous.x[:, i]) for i in range(model.nx)])
-    u = np.column_stack([np.interp(t_u, s, previous.u[:, i]) for i in range(model.nu)])
-    return x, u
+HESSIANS = ("exact", "limited-memory")
 
 
 DYNAMICS = ("explicit", "implicit")
-
-
-GUESSES = ("task", "bounds", "simulation")
-
-
-def initial_guess(task: Task, kind: str, t_x: np.ndarray, t_u: np.ndarray
-                  ) -> tuple[np.ndarray, np.ndarray]:
-    """States at ``t_x`` and controls at ``t_u`` [s] for the initial guess ``kind``:
-
-    - ``task``: the task's own (for the arm: inverse kinematics of the path, activations 0.1;
-      for the reach: a smooth-step angle profile);
-    - ``bounds``: the middle of finite state bounds (0 where unbounded), with the fixed initial
-      and final values, controls at the middle of their bounds;
-    - ``simulation``: a forward simulation (CVODES) from the task's initial state (the model's
-      default where the task leaves a state free) with constant controls of 0.1.
-    """
-    check_choice("initial guess", kind, GUESSES)
-    model = task.model
-    if kind == "task":
-        x, u = task.guess(t_x)
-        if len(t_u) != len(t_x) or not np.array_equal(t_u, t_x):  # one call where they coincide
-            u = task.guess(t_u)[1]
-        return x, u
-    u_mid = np.clip(np.full(model.nu, 0.1), model.u_lb, model.u_ub)
-    if kind == "bounds":
-        lo, hi = task.lower, task.upper
-        mid = np.where(np.isfinite(lo) & np.isfinite(hi), (lo + hi) / 2, 0.0)
-        x = np.tile(mid, (len(t_x), 1))
-        for values, row in ((task.initial_state, 0), (task.final_state, -1)):
-            for name, value in values.items():
-                x[row, model.state_index(name)] = value
-        return x, np.tile((model.u_lb + model.u_ub) / 2, (len(t_u), 1))
-    x0 = model.state(**task.initial_state)
-    params = task.parameter_values(np.array([0.0]))[0]
-    sim = simulate(model, x0, u_mid, task.duration, dt=task.duration / 200, method="cvodes",
-                   parameters=dict(zip(model.parameters, params, strict=True)))
-    if not sim.complete:
-        raise ParameterError(f"the forward-simulation guess failed: {sim.metadata['error']}")
-    x = np.column_stack([np.interp(t_x, sim.t, sim.x[:, i]) for i in range(model.nx)])
-    return np.clip(x, task.lower, task.upper), np.tile(u_mid, (len(t_u), 1))
 
 
 def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task",
@@ -104,6 +50,8 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
                              "need a collocation scheme (trapezoidal, hermite-simpson, radau)")
     model = task.model
     grid = scheme.grid()
+    if task.exo_delay > 0:
+        delay_steps(task, scheme)  # refuse what the scheme cannot honour before any work
     nx, nu = model.nx, model.nu
     n_x, n_u = len(grid.tau_x), len(grid.tau_u)
     nlp = NLP()
@@ -138,10 +86,11 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
     X = nlp.variable("X", nx, n_x, lb, ub, x_init.T, x_scale)
     U = nlp.variable("U", nu, n_u, model.u_lb, model.u_ub, u_init.T)
 
-    P_x = task.parameters.map(n_x)(t_x)
-    P_u = task.parameters.map(n_u)(t_u)
+    schedule = task.parameter_function()
+    P_x = schedule.map(n_x)(t_x)
+    P_u = schedule.map(n_u)(t_u)
     if task.exo_delay > 0:
-        P_x, P_u = _delayed_parameters(task, scheme, X, P_x, P_u, bool(task.periodic))
+        P_x, P_u = _delayed_parameters(task, scheme, X, P_x, P_u)
     f = model.dynamics
     scale = ca.DM(x_scale)
     if dynamics == "implicit":
@@ -160,20 +109,20 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
         i = model.state_index(name)
         nlp.constrain((X[i, -1] - X[i, 0]) / x_scale[i])
 
-    running = [term.integrand for term in task.terms if term.integrand is not None]
+    running = [task.bound(term.integrand) for term in task.terms if term.integrand is not None]
     if dynamics == "implicit":
         integrals = [scheme.integral(L, t_x, t_u, X, U, P_x, P_u, h, f) for L in running]
     else:
         defects, integrals = scheme.defects_and_integrals(f, running, t_x, t_u, X, U, P_x,
                                                           P_u, h)
-    integral_of = dict(zip([id(L) for L in running], integrals, strict=True))
+    integral_of = iter(integrals)
     values: dict[str, ca.MX] = {}
     for term in task.terms:
         value = ca.MX(0)
         if term.integrand is not None:
-            value += integral_of[id(term.integrand)]
+            value += next(integral_of)
         if term.terminal is not None:
-            value += term.terminal(X[:, -1], P_x[:, -1])
+            value += task.bound(term.terminal)(X[:, -1], P_x[:, -1])
         if term.control_rate:
             value += scheme.control_rate(U, t_u)
         values[term.name] = value
@@ -184,7 +133,7 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
         objective = objective + T
 
     ipopt = {"tol": options.tol, "max_iter": options.max_iter,
-             "hessian_approximation": HESSIANS[options.hessian],
+             "hessian_approximation": options.hessian,
              "linear_solver": options.linear_solver}
     result = nlp.solve(objective, ipopt, expand=options.expand,
                        progress=sys.stderr if options.print_progress else None)
@@ -201,49 +150,56 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
         iterations=result.iterations, solve_time_s=result.solve_time,
         build_time_s=result.build_time, objective=result.objective, cost_terms=term_values,
         max_constraint_violation=result.max_violation,
-        dynamic_consistency_error=consistency, metrics=task.metrics(traj),
+        dynamic_consistency_error=consistency, metrics=task_metrics(task, traj),
         scheme=repr(scheme), intervals=scheme.intervals, history=result.history,
     )
 
 
-def _delayed_parameters(task: Task, scheme: Transcription, X: ca.MX, P_x: ca.MX, P_u: ca.MX,
-                        periodic: bool) -> tuple[ca.MX, ca.MX]:
-    """Fill ``exo_delayed_<joint>`` with θ(t - δ) on the grid: the state ``m`` points earlier,
-    where δ = m × the spacing of the state points (before t = 0: the initial state, or the end
-    of the cycle for a periodic task)."""
+def delay_steps(task: Task, scheme: Transcription) -> int:
+    """The exoskeleton delay in state-grid steps ``m`` (δ = m × spacing); ParameterError naming
+    the task feature and the scheme when the scheme cannot honour it."""
+    require_delays(task.model)
+    grid = scheme.grid()
     if task.free_time:
-        raise NotImplementedError("an exoskeleton delay with a free final time is not supported")
-    if scheme.name not in ("trapezoidal", "hermite-simpson", "multiple-shooting"):
-        raise NotImplementedError(
-            f"an exoskeleton delay needs equally spaced state points; scheme {scheme.name!r} "
-            "has none (use trapezoidal, hermite-simpson or multiple-shooting)"
+        raise ParameterError("an exoskeleton delay needs a fixed final time; the task has "
+                             "minimum_time (free final time)")
+    if not grid.equally_spaced:
+        raise ParameterError(
+            f"an exoskeleton delay (exo_delay={task.exo_delay} s) needs equally spaced state "
+            f"points; scheme {scheme.name!r} has none (use trapezoidal, hermite-simpson or "
+            "multiple-shooting)"
         )
-    model = task.model
-    n_x = X.shape[1]
-    spacing = task.duration / (n_x - 1)
+    spacing = task.duration / (len(grid.tau_x) - 1)
     m = task.exo_delay / spacing
     if abs(m - round(m)) > 1e-6 or round(m) < 1:
         raise ParameterError(
             f"exo_delay must be a positive multiple of the grid spacing {spacing:.6g} s "
             f"({scheme.name}, {scheme.intervals} intervals), got {task.exo_delay} s"
         )
-    m = round(m)
+    return round(m)
+
+
+def _delayed_parameters(task: Task, scheme: Transcription, X: ca.MX, P_x: ca.MX, P_u: ca.MX
+                        ) -> tuple[ca.MX, ca.MX]:
+    """Fill the model's delayed parameters (:mod:`brachium.models.delay`) with the state ``m``
+    points earlier (before t = 0: the initial state, or the end of the cycle for a periodic
+    task), at the state points and at the control points that coincide with them."""
+    model = task.model
+    m = delay_steps(task, scheme)
+    n_x = X.shape[1]
     P_x, P_u = ca.MX(P_x), ca.MX(P_u)
-    P_x[model.parameter_index("exo_delay_on"), :] = 1
-    P_u[model.parameter_index("exo_delay_on"), :] = 1
-    for joint in ("shoulder", "elbow"):
-        name = f"theta_{joint}"
-        if f"exo_delayed_{joint}" not in model.parameters or name not in model.states:
-            continue
-        row = X[model.state_index(name), :]
-        if periodic:
+    P_x[model.delay_switch, :] = 1
+    P_u[model.delay_switch, :] = 1
+    on_states = scheme.grid().controls_on_states
+    for link in model.delays:
+        row = X[link.state, :]
+        if task.periodic:
             earlier = [row[k - m] if k >= m else row[k - m + n_x - 1] for k in range(n_x)]
         else:
             earlier = [row[k - m] if k >= m else row[0] for k in range(n_x)]
-        r = model.parameter_index(f"exo_delayed_{joint}")
-        P_x[r, :] = ca.horzcat(*earlier)
-        if scheme.name == "multiple-shooting":
-            P_u[r, :] = ca.horzcat(*earlier[:-1])
+        P_x[link.parameter, :] = ca.horzcat(*earlier)
+        if on_states is not None:
+            P_u[link.parameter, :] = ca.horzcat(*[earlier[k] for k in on_states])
     return P_x, P_u
 
 
@@ -256,15 +212,8 @@ def _trajectory(task: Task, scheme: Transcription, X: np.ndarray, U: np.ndarray,
     u = np.clip(scheme.controls_at_states(U).T, model.u_lb, model.u_ub)
     p = task.parameter_values(t)
     if task.exo_delay > 0:  # the same θ(t - δ) the optimiser used, for the outputs
-        p[:, model.parameter_index("exo_delay_on")] = 1.0
-        for joint in ("shoulder", "elbow"):
-            if f"exo_delayed_{joint}" in model.parameters and f"theta_{joint}" in model.states:
-                theta = X[model.state_index(f"theta_{joint}")]
-                lag = t - task.exo_delay
-                if task.periodic:
-                    lag = np.where(lag < 0, lag + T, lag)
-                p[:, model.parameter_index(f"exo_delayed_{joint}")] = np.interp(
-                    lag, t, theta, left=theta[0])
+        p = fill_history(model, p, t, t, X.T, task.exo_delay,
+                         period=T if task.periodic else None)
     y = np.asarray(model.output_function.map(len(t))(X, u.T, p.T)).T
     meta = {"model": model.name, "model_options": dict(model.options),
             "task": dict(task.metadata), "scheme": repr(scheme), "status": status,

@@ -30,6 +30,22 @@ class Grid:
     tau_u: np.ndarray
     nodes: np.ndarray
 
+    @property
+    def equally_spaced(self) -> bool:
+        """Whether the state points are equally spaced (what a delay of m points needs)."""
+        steps = np.diff(self.tau_x)
+        return bool(len(steps)) and bool(np.allclose(steps, steps[0], rtol=1e-9, atol=1e-12))
+
+    @property
+    def controls_on_states(self) -> np.ndarray | None:
+        """For each control point, the index of the state point at the same time; None if
+        some control point lies between state points."""
+        k = np.searchsorted(self.tau_x, self.tau_u)
+        k = np.clip(k, 0, len(self.tau_x) - 1)
+        if not np.allclose(self.tau_x[k], self.tau_u, rtol=0, atol=1e-12):
+            return None
+        return k
+
 
 class Transcription(ABC):
     """A direct transcription with ``intervals`` mesh intervals of equal length."""

@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import check_range
+from brachium.models.integrators import rk4_interval
 from brachium.ocp.transcriptions.base import MX, Grid, Transcription
 
 
@@ -32,37 +33,12 @@ class MultipleShooting(Transcription):
         tau = np.linspace(0.0, 1.0, n + 1)
         return Grid(tau, tau[:-1], np.arange(n + 1))
 
-    def _integrator(self, f: ca.Function, integrands: list[ca.Function]) -> ca.Function:
-        """RK4 over one interval of the state and of each running cost, in one pass."""
-        x = ca.SX.sym("x", f.size1_in(0))
-        u = ca.SX.sym("u", f.size1_in(1))
-        p = ca.SX.sym("p", f.size1_in(2))
-        t0 = ca.SX.sym("t0")
-        h = ca.SX.sym("h")
-        nx, m = x.shape[0], self.substeps
-        dt = h / m
-
-        def rhs(t: ca.SX, z: ca.SX) -> ca.SX:
-            xz = z[:nx]
-            return ca.vertcat(f(xz, u, p), *[L(t, xz, u, p) for L in integrands])
-
-        z = ca.vertcat(x, ca.SX.zeros(len(integrands)))
-        t = t0
-        for _ in range(m):
-            k1 = rhs(t, z)
-            k2 = rhs(t + dt / 2, z + dt / 2 * k1)
-            k3 = rhs(t + dt / 2, z + dt / 2 * k2)
-            k4 = rhs(t + dt, z + dt * k3)
-            z = z + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            t = t + dt
-        return ca.Function("interval", [x, u, p, t0, h], [z[:nx], z[nx:]])
-
     def defects_and_integrals(self, f: ca.Function, integrands: list[ca.Function], t_x: MX,
                               t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX, h: MX
                               ) -> tuple[MX, list[MX]]:
         n = self.intervals
-        x_end, q = self._integrator(f, integrands).map(n)(X[:, :-1], U, P_u, t_u,
-                                                          ca.repmat(h, 1, n))
+        interval = rk4_interval(f, integrands, self.substeps)
+        x_end, q = interval.map(n)(X[:, :-1], U, P_u, t_u, ca.repmat(h, 1, n))
         return X[:, 1:] - x_end, [ca.sum2(q[i, :]) for i in range(len(integrands))]
 
     def integral(self, L: ca.Function, t_x: MX, t_u: MX, X: MX, U: MX, P_x: MX, P_u: MX,

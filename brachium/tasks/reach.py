@@ -1,0 +1,141 @@
+"""Reach: the elbow moves from one angle to a target and stops there (seed 2's task).
+
+Instance ``c = (target_angle,)`` [rad]. The distribution of instances (RL episodes, compare):
+initial angle and target uniform over the joint range less :data:`MARGIN_DEG` at each end.
+Success (seed 2): within ±5° of the target with |ω| < 1.57 rad/s.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import ParameterError, check_positive, check_range
+from brachium.models.elbow import elbow as elbow_model
+from brachium.models.model import Model
+from brachium.models.musculature import equilibrate_tendons
+from brachium.tasks import costs
+from brachium.tasks.task import Exoskeleton, Target, Task, make_spec, parameter_schedule
+
+NAME = "reach"
+INSTANCE = ("target_angle",)
+#: margin [deg] kept from each end of the joint range when drawing angles
+MARGIN_DEG = 5.0
+#: success band (seed 2): ±5° and |ω| < 1.57 rad/s
+TOLERANCE_DEG = 5.0
+SPEED_TOLERANCE = 1.57
+
+
+def default_model() -> Model:
+    """Seed 2's elbow with De Groote's curves and activation dynamics (excitations)."""
+    return elbow_model(curves="degroote2016", activation_dynamics=True)
+
+
+def joint_range_deg(model: Model) -> tuple[float, float]:
+    """The elbow's range [deg]."""
+    i = model.state_index("theta_elbow")
+    return math.degrees(model.x_lb[i]), math.degrees(model.x_ub[i])
+
+
+def start_state(model: Model, initial_deg: float) -> np.ndarray:
+    """At rest at ``initial_deg``, muscles relaxed, tendons in equilibrium."""
+    x = model.x0.copy()
+    x[:] = 0.0
+    x[model.state_index("theta_elbow")] = math.radians(initial_deg)
+    return equilibrate_tendons(model, x)
+
+
+def instance(model: Model, options: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0, c)`` of the instance with ``initial_deg`` and ``target_deg``."""
+    return (start_state(model, options["initial_deg"]),
+            np.array([math.radians(options["target_deg"])]))
+
+
+def sample(rng: np.random.Generator, model: Model, fixed: Mapping[str, float]
+           ) -> dict[str, float]:
+    """Instance options: those in ``fixed``, the others uniform over the range."""
+    lo, hi = joint_range_deg(model)
+    out = {}
+    for key in ("initial_deg", "target_deg"):
+        out[key] = float(fixed[key]) if fixed.get(key) is not None else \
+            float(rng.uniform(lo + MARGIN_DEG, hi - MARGIN_DEG))
+    return out
+
+
+def build(
+    model: Model | None = None,
+    *,
+    initial_deg: float = 45.0,
+    target_deg: float = 110.0,
+    duration: float = 0.5,
+    hold: float = 0.0,
+    minimum_time: bool = False,
+    effort_weight: float = 1.0,
+    effort_kind: str = "excitation2",
+    smoothness_weight: float = 1e-4,
+    metabolic_weight: float = 0.0,
+    parameters: Mapping[str, float] | None = None,
+    exo_joint: str | None = None,
+    exo_gain: float = 0.0,
+    exo_delay: float = 0.0,
+) -> Task:
+    """The elbow moves from ``initial_deg`` to ``target_deg`` and stops there.
+
+    From rest with the muscles relaxed; at T the angle equals the target with zero velocity, and
+    with ``hold`` > 0 it stays there for the last ``hold`` seconds. ``minimum_time`` makes T free
+    and minimises T + effort_weight × effort. The small default smoothness term (∫|du/dt|²,
+    weight 1e-4) suppresses the excitation chattering between collocation points that a pure
+    effort cost allows; it changes the effort by < 10 % and makes schemes agree. An exoskeleton
+    (``exo_joint="elbow"``) pulls towards the target.
+    """
+    options: dict[str, Any] = dict(
+        initial_deg=initial_deg, target_deg=target_deg, duration=duration, hold=hold,
+        minimum_time=minimum_time, effort_weight=effort_weight, effort_kind=effort_kind,
+        smoothness_weight=smoothness_weight, metabolic_weight=metabolic_weight,
+        parameters=None if parameters is None else tuple(sorted(parameters.items())),
+        exo_joint=exo_joint, exo_gain=exo_gain, exo_delay=exo_delay)
+    spec = make_spec(NAME, model, options)
+    model = model or default_model()
+    lo, hi = joint_range_deg(model)
+    check_range("initial_deg", initial_deg, lo, hi, "deg")
+    check_range("target_deg", target_deg, lo, hi, "deg")
+    check_positive("duration", duration, "s")
+    if not 0 <= hold < duration:
+        raise ParameterError(f"hold must lie in [0, duration={duration}) s, got {hold} s")
+    th0, th1 = math.radians(initial_deg), math.radians(target_deg)
+    start = start_state(model, initial_deg)
+    initial = dict(zip(model.states, start.tolist(), strict=True))
+    final = {"theta_elbow": th1, "omega_elbow": 0.0}
+    n = len(INSTANCE)
+    terms = [costs.effort(model, effort_weight, effort_kind, n)]
+    if smoothness_weight > 0:
+        terms.append(costs.smoothness(smoothness_weight))
+    if metabolic_weight > 0:
+        terms.append(costs.metabolic(model, metabolic_weight, n_instance=n))
+    t, c = ca.SX.sym("t"), ca.SX.sym("c", n)
+    joint_reference = ca.Function("joint_reference", [t, c], [c[0] + 0 * t], ["t", "c"], ["q"])
+    s = ca.fmin(ca.fmax(t / max(duration - hold, 1e-9), 0), 1)
+    path = ca.Function("joint_path", [t, c], [th0 + (c[0] - th0) * (3 * s**2 - 2 * s**3)],
+                       ["t", "c"], ["q"])
+    exo = None if exo_joint is None else Exoskeleton(exo_joint, exo_gain, exo_delay)
+    return Task(
+        name=NAME, model=model, duration=duration, terms=tuple(terms),
+        instance_names=INSTANCE, instance=np.array([th1]),
+        parameters=parameter_schedule(model, parameters, exo, joint_reference, n),
+        initial_state=initial, final_state=final,
+        hold=(hold, final) if hold > 0 else None, free_time=minimum_time,
+        joint_reference=joint_reference, joint_path=path,
+        target=Target("state", ("theta_elbow",), (0, 1), math.radians(TOLERANCE_DEG),
+                      ("omega_elbow",), SPEED_TOLERANCE),
+        exoskeleton=exo, spec=spec,
+        metadata={"task": NAME, "initial_deg": initial_deg, "target_deg": target_deg,
+                  "target_rad": th1, "duration_s": duration, "hold_s": hold,
+                  "minimum_time": minimum_time, "effort_weight": effort_weight,
+                  "effort_kind": effort_kind,
+                  **({} if exo is None else {"exo_joint": exo.joint, "exo_gain": exo.gain,
+                                             "exo_delay_s": exo.delay})},
+    )
