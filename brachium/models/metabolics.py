@@ -3,7 +3,7 @@
 Two models, both functions of activation and fibre state:
 
 - :func:`alexander_power` — the formula of the family of Alexander (1997) used by seed 1
-  (seed 1 cites Alexander 1997; docs/models.md §5.1): ``P = F_max a |v_max| phi(r)``, ``r = -v_M / v_max`` (shortening positive),
+  (docs/models.md §5.1): ``P = F_max a |v_max| phi(r)``, ``r = -v_M / v_max`` (shortening positive),
   ``phi = 0.23 - 0.16 exp(-8 r)`` shortening, ``0.01 - 0.11 r + 0.06 exp(23 r)`` lengthening.
 - :func:`umberger_power` — Umberger, Gerritsen & Martin (2003), Comput Methods Biomech Biomed
   Engin 6:99, with activation used for both excitation and activation, 50 % fast-twitch fibres,

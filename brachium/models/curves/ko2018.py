@@ -1,8 +1,8 @@
 """Curves of the upper-limb muscle dynamics paper (Ko et al. 2018, "seed 1").
 
 The "virtual hopper" muscle after Zajac (1989) and Lichtwark & Wilson (2008), as read from the
-paper's released code (docs/models.md §2). The paper writes velocities in m/s with shortening negative
-and ``Vmax < 0``; here ``v = V / |Vmax|`` (lengthening positive), so ``V / Vmax = -v``.
+paper's released code (docs/models.md §2). The paper writes velocities in m/s with shortening
+negative and ``Vmax < 0``; here ``v = V / |Vmax|`` (lengthening positive), so ``V / Vmax = -v``.
 """
 
 from __future__ import annotations
