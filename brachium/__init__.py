@@ -18,6 +18,15 @@ from brachium.trajectory import Trajectory
 
 __version__ = "0.1.0"
 
+try:  # the environments are registered with gymnasium on import, when the rl extra is there
+    import gymnasium as _gymnasium  # noqa: F401
+except ImportError:  # pragma: no cover - without the rl extra
+    pass
+else:
+    from brachium.rl import register as _register
+
+    _register()
+
 __all__ = [
     "BrachiumError",
     "Model",

@@ -73,8 +73,10 @@ __all__ = [
     "CFLAGS",
     "CompilationError",
     "CompiledModel",
+    "CompiledFunction",
     "CompiledRollout",
     "cache_dir",
+    "compile_function",
     "compile_model",
     "compile_rollout",
 ]
@@ -676,3 +678,50 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 
     return CompiledRollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps,
                            backend=backend)
 
+
+
+# --------------------------------------------------------------------------- any function
+
+
+class CompiledFunction:
+    """Any dense CasADi Function compiled to C (same cache and fallback as
+    :func:`compile_model`), called on rows of numpy arrays.
+
+    For a function mapped over N columns (``fn.map(N)``), :meth:`rows` takes each input as
+    an (N, k) array (row i is column i of CasADi's column-major matrix) and returns each output
+    as an (N, k) array. The same thread-safety rule as :class:`CompiledModel`.
+    """
+
+    def __init__(self, fn: ca.Function, backend: str = "auto") -> None:
+        compiler = _resolve_backend(backend)
+        (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
+        self.function = fn
+        self._lock = threading.Lock()
+
+    def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """Evaluate on row-stacked inputs; return row-stacked outputs (copies)."""
+        kernel = self._kernel
+        if len(inputs) != len(kernel.inputs):
+            raise ParameterError(f"{self.function.name()} takes {len(kernel.inputs)} inputs, "
+                                 f"got {len(inputs)}")
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledFunction called from two threads at once")
+        try:
+            for i, (buf, value) in enumerate(zip(kernel.inputs, inputs, strict=True)):
+                value = np.asarray(value, dtype=float)
+                if value.size != buf.size:
+                    raise ParameterError(
+                        f"input {self.function.name_in(i)!r} of {self.function.name()} must "
+                        f"have {buf.size} entries, got shape {value.shape}")
+                buf[:] = value.reshape(-1)
+            kernel()
+            n_rows = [self.function.size2_out(i) for i in range(self.function.n_out())]
+            return [out.reshape(n, -1).copy() for out, n in zip(kernel.outputs, n_rows,
+                                                                  strict=True)]
+        finally:
+            self._lock.release()
+
+
+def compile_function(fn: ca.Function, backend: str = "auto") -> CompiledFunction:
+    """Compile a dense CasADi Function (see :class:`CompiledFunction`)."""
+    return CompiledFunction(fn, backend)

@@ -47,7 +47,8 @@ class MultipleShooting(Transcription):
 
     def control_interpolant(self, U: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Piecewise constant over each interval."""
-        k = np.clip(np.floor(np.asarray(tau) * self.intervals).astype(int), 0,
+        # round-off guard: tau = k / n must select interval k, not k - 1
+        k = np.clip(np.floor(np.asarray(tau) * self.intervals + 1e-9).astype(int), 0,
                     self.intervals - 1)
         return U[:, k]
 

@@ -1,0 +1,106 @@
+"""A native stable-baselines3 ``VecEnv``: every row stepped by one batched compiled call.
+
+Physics, observations and rewards of all N rows come from one :class:`brachium.rl.core.Batch`
+(the same code as the single :class:`~brachium.rl.env.TaskEnv`). SB3's contract is honoured:
+``reset()`` returns observations only (infos in ``reset_infos``); on a finished row
+``step_wait`` puts its last observation in ``infos[i]["terminal_observation"]``, sets
+``infos[i]["TimeLimit.truncated"]``, and returns the first observation of the next episode;
+each row keeps its own numpy Generator, seeded ``seed + i`` by :meth:`seed` (as
+``DummyVecEnv`` seeds its environments), so auto-resets stay reproducible.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
+
+from brachium.errors import ParameterError
+from brachium.rl.core import Batch, make_config
+from brachium.rl.env import action_space, observation_space
+
+
+class BatchedVecEnv(VecEnv):
+    """N episodes of one task family (see the module docstring)."""
+
+    def __init__(self, family: str, n_envs: int, backend: str = "auto", **options: Any) -> None:
+        if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
+            raise ParameterError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        self.config = make_config(family, **options)
+        self.batch = Batch(self.config, int(n_envs), backend)
+        self.render_mode = None
+        self._rngs: list[np.random.Generator | None] = [None] * int(n_envs)
+        self._actions: np.ndarray | None = None
+        super().__init__(int(n_envs), observation_space(self.batch), action_space(self.batch))
+
+    @property
+    def task(self) -> Any:
+        """The task shared by every row."""
+        return self.batch.task
+
+    def _rng(self, i: int) -> np.random.Generator:
+        if self._seeds[i] is not None:
+            self._rngs[i] = seeding.np_random(self._seeds[i])[0]
+        elif self._rngs[i] is None:
+            self._rngs[i] = seeding.np_random(None)[0]
+        return self._rngs[i]
+
+    def reset(self) -> np.ndarray:
+        rows = np.arange(self.num_envs)
+        rngs = [self._rng(i) for i in rows]
+        self.batch.reset_rows(rows, rngs, [o or None for o in self._options])
+        self.reset_infos = [{"instance": dict(self.batch.instances[i])} for i in rows]
+        self._reset_seeds()
+        self._reset_options()
+        return self.batch.observe(rows)
+
+    def step_async(self, actions: np.ndarray) -> None:
+        self._actions = np.asarray(actions)
+
+    def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
+        obs, reward, terminated, truncated, infos = self.batch.step(self._actions)
+        done = terminated | truncated
+        for i, info in enumerate(infos):
+            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+        rows = np.nonzero(done)[0]
+        if len(rows):
+            for i in rows:
+                infos[i]["terminal_observation"] = obs[i].copy()
+            self.batch.reset_rows(rows, [self._rngs[i] or self._rng(i) for i in rows],
+                                  [None] * len(rows))
+            obs[rows] = self.batch.observe(rows)
+            for i in rows:
+                self.reset_infos[i] = {"instance": dict(self.batch.instances[i])}
+        return obs, reward.astype(np.float32), done, infos
+
+    def close(self) -> None:
+        """Nothing to release (the compiled library stays cached)."""
+
+    # ----------------------------------------------------------------- attribute access
+
+    def _indices(self, indices: VecEnvIndices) -> Sequence[int]:
+        if indices is None:
+            return range(self.num_envs)
+        if isinstance(indices, int):
+            return [indices]
+        return indices
+
+    def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        value = getattr(self, attr_name) if attr_name != "render_mode" else None
+        return [value for _ in self._indices(indices)]
+
+    def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        setattr(self, attr_name, value)
+
+    def env_method(self, method_name: str, *method_args: Any, indices: VecEnvIndices = None,
+                   **method_kwargs: Any) -> list[Any]:
+        method = getattr(self, method_name)
+        return [method(*method_args, **method_kwargs) for _ in self._indices(indices)]
+
+    def env_is_wrapped(self, wrapper_class: type[gym.Wrapper],
+                       indices: VecEnvIndices = None) -> list[bool]:
+        return [False for _ in self._indices(indices)]

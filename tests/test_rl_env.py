@@ -1,0 +1,120 @@
+"""The RL environments: gymnasium/SB3 contracts, seeding, rewards = cost terms, the batched
+VecEnv = DummyVecEnv, and an OCP solution replayed through the environment."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import brachium  # noqa: F401 - registers the environments
+from brachium import ocp, tasks
+from brachium.errors import ParameterError, UnknownOptionError
+from brachium.rl import ENVIRONMENTS, make_vec_env
+from brachium.rl.env import TaskEnv
+
+CASES = [(env_id, mode) for env_id in ENVIRONMENTS
+         for mode in ("continuous", "increment", "levels")]
+
+
+@pytest.mark.parametrize(("env_id", "mode"), CASES)
+def test_gymnasium_and_sb3_checkers_pass(env_id, mode):
+    env = gym.make(env_id, action_mode=mode).unwrapped
+    check_env(env, skip_render_check=True)
+    sb3_check_env(env, warn=False)
+
+
+def test_seeded_resets_repeat_and_differ():
+    env = gym.make("brachium/ElbowReach-v0")
+    a = env.reset(seed=7)
+    b = env.reset(seed=7)
+    c = env.reset(seed=8)
+    assert a[1]["instance"] == b[1]["instance"]
+    assert np.array_equal(a[0], b[0])
+    assert a[1]["instance"] != c[1]["instance"]
+    fixed = gym.make("brachium/ElbowReach-v0", initial_deg=45, target_deg=110, duration=0.5)
+    obs, info = fixed.reset(seed=1)
+    assert info["instance"] == {"initial_deg": 45.0, "target_deg": 110.0}
+    assert obs[0] == pytest.approx(np.radians(45), abs=1e-6)
+
+
+def test_effort_reward_term_is_the_cost_integral():
+    """Constant excitations over an interval: ∫ Σu² dt = Σu² × dt exactly."""
+    env = gym.make("brachium/ElbowReach-v0", initial_deg=60, target_deg=100)
+    env.reset(seed=0)
+    action = np.array([0.2, -0.6], dtype=np.float32)
+    _, reward, _, _, info = env.step(action)
+    u = (action.astype(float) + 1) / 2
+    assert info["cost_effort"] == pytest.approx(np.sum(u**2) * 0.01, rel=1e-9)
+    assert info["cost_smoothness"] == 0.0  # no previous control on the first step
+    _, _, _, _, info2 = env.step(-action)
+    du = (-action.astype(float) + 1) / 2 - u
+    assert info2["cost_smoothness"] == pytest.approx(1e-4 * np.sum(du**2) / 0.01, rel=1e-9)
+    assert reward == pytest.approx(-info["running_cost"] - info["distance"] * 0.01, rel=1e-9)
+
+
+@pytest.mark.parametrize("env_id", list(ENVIRONMENTS))
+def test_vec_env_equals_dummy_vec_env(env_id):
+    n = 3
+    mode = "increment" if env_id == "brachium/ElbowReach-v0" else "continuous"
+    short = {"revolutions": 0.2} if env_id == "brachium/ArmCircle-v0" else {"duration": 0.2}
+    vec = make_vec_env(env_id, n, seed=11, action_mode=mode, **short)
+    dummy = DummyVecEnv([lambda: gym.make(env_id, action_mode=mode, **short)
+                         for _ in range(n)])
+    dummy.seed(11)
+    assert np.array_equal(vec.reset(), dummy.reset())
+    vec.action_space.seed(3)
+    finished = 0
+    for _ in range(60):  # three episodes of 20 steps per row: auto-resets included
+        actions = np.array([vec.action_space.sample() for _ in range(n)])
+        o1, r1, d1, i1 = vec.step(actions)
+        o2, r2, d2, i2 = dummy.step(actions)
+        assert np.array_equal(o1, o2) and np.array_equal(r1, r2) and np.array_equal(d1, d2)
+        for a, b in zip(i1, i2, strict=True):
+            assert a["TimeLimit.truncated"] == b["TimeLimit.truncated"]
+            if "terminal_observation" in b:
+                finished += 1
+                assert np.array_equal(a["terminal_observation"], b["terminal_observation"])
+    assert finished >= n * 2
+
+
+def test_ocp_solution_replayed_through_the_environment():
+    """Multiple shooting with 10 RK4 substeps per 10 ms interval is the environment's own
+    integrator: the replay reproduces the optimum and its running cost."""
+    task = tasks.reach(initial_deg=45, target_deg=110, duration=0.5)
+    sol = ocp.solve(task, ocp.transcription("multiple-shooting", 50, substeps=10))
+    assert sol.success
+    env = gym.make("brachium/ElbowReach-v0", initial_deg=45, target_deg=110, duration=0.5,
+                   terminate_on_success=False)
+    obs, _ = env.reset(seed=0)
+    traj = sol.trajectory
+    states, running = [], 0.0
+    for k in range(50):
+        _, _, terminated, truncated, info = env.step(2 * traj.u[k] - 1)
+        states.append(env.unwrapped.batch.x[0].copy())
+        running += info["running_cost"]
+    assert truncated and not terminated
+    error = np.max(np.abs(np.array(states) - traj.x[1:]))
+    assert error < max(sol.dynamic_consistency_error, 1e-6)
+    ocp_running = sol.cost_terms["effort"] + 1e-4 * sol.cost_terms["smoothness"]
+    assert running == pytest.approx(ocp_running, rel=1e-2)
+
+
+def test_bad_options_are_refused():
+    with pytest.raises(UnknownOptionError, match="Did you mean 'increment'"):
+        TaskEnv("reach", action_mode="incremnt")
+    with pytest.raises(UnknownOptionError, match="task family"):
+        TaskEnv("reech")
+    with pytest.raises(ParameterError, match="multiple of substep_dt"):
+        TaskEnv("reach", control_dt=0.0105)
+    with pytest.raises(ParameterError, match="target_deg must lie in"):
+        TaskEnv("reach", target_deg=170)
+    with pytest.raises(ParameterError, match="noorani2025"):
+        TaskEnv("circle", reward="noorani2025")
+    with pytest.raises(UnknownOptionError, match="environment"):
+        make_vec_env("brachium/ElbowReech-v0", 2)
+    with pytest.raises(UnknownOptionError, match="Did you mean 'target_deg'"):
+        TaskEnv("reach", target_dg=100)
