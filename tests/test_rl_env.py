@@ -89,7 +89,7 @@ def test_ocp_solution_replayed_through_the_environment():
     assert sol.success
     env = gym.make("brachium/ElbowReach-v0", initial_deg=45, target_deg=110, duration=0.5,
                    terminate_on_success=False)
-    obs, _ = env.reset(seed=0)
+    env.reset(seed=0)
     traj = sol.trajectory
     states, running = [], 0.0
     for k in range(50):
