@@ -8,10 +8,15 @@ STAMP  := $(VENV)/.installed
 
 venv: $(STAMP)
 
+# torch first, pinned to the CPU build: a plain `torch` (or stable-baselines3 pulling one in)
+# would download a CUDA build of several GB. pyproject.toml itself states only the range.
+TORCH  ?= torch==2.13.0
+
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install --upgrade pip
-	$(BIN)/pip install -e '.[test,validate]'
+	$(BIN)/pip install '$(TORCH)'
+	$(BIN)/pip install -e '.[test,validate,rl,distributed]'
 	touch $(STAMP)
 
 demo: $(STAMP)
@@ -29,6 +34,7 @@ lint: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/simulate.py
 	$(BIN)/python benchmarks/ocp.py
+	$(BIN)/python benchmarks/rl.py
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache
