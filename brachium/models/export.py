@@ -696,10 +696,11 @@ class CompiledFunction:
         compiler = _resolve_backend(backend)
         (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
         self.function = fn
+        self._out_rows = [fn.size2_out(i) for i in range(fn.n_out())]
         self._lock = threading.Lock()
 
     def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
-        """Evaluate on row-stacked inputs; return row-stacked outputs (copies)."""
+        """Evaluate on row-stacked numpy float arrays; return row-stacked outputs (copies)."""
         kernel = self._kernel
         if len(inputs) != len(kernel.inputs):
             raise ParameterError(f"{self.function.name()} takes {len(kernel.inputs)} inputs, "
@@ -708,16 +709,14 @@ class CompiledFunction:
             raise RuntimeError("CompiledFunction called from two threads at once")
         try:
             for i, (buf, value) in enumerate(zip(kernel.inputs, inputs, strict=True)):
-                value = np.asarray(value, dtype=float)
                 if value.size != buf.size:
                     raise ParameterError(
                         f"input {self.function.name_in(i)!r} of {self.function.name()} must "
                         f"have {buf.size} entries, got shape {value.shape}")
                 buf[:] = value.reshape(-1)
             kernel()
-            n_rows = [self.function.size2_out(i) for i in range(self.function.n_out())]
-            return [out.reshape(n, -1).copy() for out, n in zip(kernel.outputs, n_rows,
-                                                                  strict=True)]
+            return [out.reshape(n, -1).copy() for out, n in zip(kernel.outputs,
+                                                                  self._out_rows, strict=True)]
         finally:
             self._lock.release()
 
