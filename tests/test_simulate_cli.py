@@ -106,11 +106,11 @@ def test_cli_natural_frequencies_json():
 def test_compiled_backend_equals_symbolic():
     arm = models.arm()
     sym = simulate(arm, None, "fig6", 0.5)
-    comp = simulate(arm, None, "fig6", 0.5, backend="compiled")
+    comp = simulate(arm, None, "fig6", 0.5, backend="c")
     assert np.max(np.abs(sym.x - comp.x)) < 1e-10
     exo = {"exo_gain_elbow": 5.0, "exo_ref_elbow": 1.0}
     sym = simulate(arm, None, "fig4", 0.3, parameters=exo, exo_delay=0.01)
-    comp = simulate(arm, None, "fig4", 0.3, parameters=exo, exo_delay=0.01, backend="compiled")
+    comp = simulate(arm, None, "fig4", 0.3, parameters=exo, exo_delay=0.01, backend="c")
     assert np.max(np.abs(sym.x - comp.x)) < 1e-10
     with pytest.raises(ParameterError, match="method='rk4'"):
-        simulate(arm, None, "fig6", 0.1, method="cvodes", backend="compiled")
+        simulate(arm, None, "fig6", 0.1, method="cvodes", backend="c")

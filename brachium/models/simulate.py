@@ -27,13 +27,12 @@ import numpy as np
 from brachium.errors import ParameterError, check_choice, check_positive
 from brachium.models.delay import require_delays
 from brachium.models.excitation import SquareWave, Waveform, as_waveform
-from brachium.models.export import compile_model, compile_rollout
+from brachium.models.export import BACKENDS, compile_model, compile_rollout
 from brachium.models.integrators import rk4_step
 from brachium.models.model import Model
 from brachium.trajectory import Trajectory
 
 METHODS = ("rk4", "cvodes", "idas")
-BACKENDS = ("symbolic", "compiled")
 ParameterSpec = Mapping[str, float | Callable[[np.ndarray], np.ndarray]]
 
 
@@ -61,7 +60,7 @@ def simulate(
     exo_delay: float = 0.0,
     rtol: float = 1e-8,
     atol: float = 1e-8,
-    backend: str = "symbolic",
+    backend: str = "casadi",
     metadata: Mapping[str, Any] | None = None,
 ) -> Trajectory:
     """Simulate ``model`` for ``duration`` [s] and return the Trajectory on the ``dt`` grid.
@@ -77,8 +76,10 @@ def simulate(
         parameters: parameter values by name, constants or callables of time [s].
         exo_delay: exoskeleton delay δ [s] (``rk4`` only); 0 uses the current joint angle.
         rtol, atol: tolerances of the adaptive integrators.
-        backend: ``symbolic`` (CasADi's virtual machine) or ``compiled`` (generated C code,
-            :func:`brachium.models.export.compile_rollout`; ``rk4`` only).
+        backend: the words of :func:`brachium.models.export.compile_model`: ``casadi``
+            (CasADi's virtual machine, the default), ``c`` (generated C code,
+            :func:`~brachium.models.export.compile_rollout`; ``rk4`` only) or ``auto`` (C if a
+            compiler exists, else CasADi).
         metadata: extra metadata stored in the Trajectory.
 
     A run whose state turns non-finite (or whose integrator fails) stops there: the Trajectory
@@ -86,8 +87,9 @@ def simulate(
     """
     check_choice("simulation method", method, METHODS)
     check_choice("simulation backend", backend, BACKENDS)
-    if backend == "compiled" and method != "rk4":
-        raise ParameterError(f"backend='compiled' needs method='rk4', got method={method!r}")
+    if backend != "casadi" and method != "rk4":
+        raise ParameterError(f"backend={backend!r} (compiled RK4) needs method='rk4', got "
+                             f"method={method!r}")
     duration = check_positive("duration", duration, "s")
     dt = check_positive("dt", dt, "s")
     if dt > duration:
@@ -111,8 +113,8 @@ def simulate(
     error = None
     if exo_delay > 0:
         x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay, backend)
-    elif backend == "compiled":
-        rollout = compile_rollout(model, dt=dt, n_steps=n_steps)
+    elif backend != "casadi":
+        rollout = compile_rollout(model, dt=dt, n_steps=n_steps, backend=backend)
         x = roll_compiled(rollout, x0, u_steps, p_steps)  # includes x0
     elif method == "rk4":
         roll = rk4_step(model, dt).mapaccum(n_steps)
@@ -150,17 +152,18 @@ def roll_compiled(rollout: Any, x0: np.ndarray, u_steps: np.ndarray, p_steps: np
                   ) -> np.ndarray:
     """Run a compiled rollout; parameters must be constant in time for it."""
     if not np.all(p_steps == p_steps[0]):
-        raise ParameterError("backend='compiled' needs parameters constant in time")
+        raise ParameterError("a compiled backend needs parameters constant in time")
     return rollout(x0, u_steps, p_steps[0])
 
 
 def _rk4_delayed(model: Model, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray,
-                 t: np.ndarray, dt: float, delay: float, backend: str = "symbolic"
+                 t: np.ndarray, dt: float, delay: float, backend: str = "casadi"
                  ) -> tuple[np.ndarray, str | None]:
     """Step by step with θ(t - δ) from the state history (method of steps,
     :mod:`brachium.models.delay`)."""
     require_delays(model)
-    step = compile_model(model, dt=dt).step if backend == "compiled" else rk4_step(model, dt)
+    step = rk4_step(model, dt) if backend == "casadi" else \
+        compile_model(model, dt=dt, backend=backend).step
     x = np.full((len(t), model.nx), np.nan)
     x[0] = x0
     for k in range(len(t) - 1):
