@@ -1,10 +1,12 @@
 """brachium: an optimal-control research workbench for muscle-driven arm models.
 
 One symbolic CasADi model per system (``brachium.models``) feeds forward simulation
-(:func:`simulate`), and, in later layers, trajectory optimisation and reinforcement learning.
+(:func:`simulate`), compiled numeric functions (:func:`compile_model`), and the tasks
+(``brachium.tasks``) that trajectory optimisation (``brachium.ocp``) and reinforcement learning
+(``brachium.rl``) solve with the same cost functions.
 
 The names below are imported on first use (PEP 562), so that ``import brachium.cli`` is quick
-and the command can install its signal handlers before CasADi, NumPy and SciPy load.
+and the commands install their signal handlers before CasADi, NumPy and SciPy load.
 """
 
 from __future__ import annotations
@@ -22,9 +24,10 @@ _LAZY: dict[str, tuple[str, str | None]] = {
     "SquareWave": ("brachium.models.excitation", "SquareWave"),
     "Trajectory": ("brachium.trajectory", "Trajectory"),
     "UnknownOptionError": ("brachium.errors", "UnknownOptionError"),
-    "compile": ("brachium.models.export", "compile_model"),
+    "compile_model": ("brachium.models.export", "compile_model"),
     "models": ("brachium.models", None),
     "simulate": ("brachium.models.simulate", "simulate"),
+    "tasks": ("brachium.tasks", None),
 }
 
 __all__ = [
@@ -34,16 +37,17 @@ __all__ = [
     "SquareWave",
     "Trajectory",
     "UnknownOptionError",
-    "compile",
+    "compile_model",
     "models",
     "simulate",
+    "tasks",
 ]
 
 if TYPE_CHECKING:
-    from brachium import models
+    from brachium import models, tasks
     from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
     from brachium.models.excitation import SquareWave
-    from brachium.models.export import compile_model as compile
+    from brachium.models.export import compile_model
     from brachium.models.model import Model
     from brachium.models.simulate import simulate
     from brachium.trajectory import Trajectory
@@ -63,3 +67,13 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted([*globals(), *_LAZY])
+
+
+try:  # the environments are registered with gymnasium on import, when the rl extra is there
+    import gymnasium as _gymnasium  # noqa: F401
+except ImportError:  # pragma: no cover - without the rl extra
+    pass
+else:
+    from brachium.rl import register as _register
+
+    _register()

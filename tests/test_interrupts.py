@@ -43,12 +43,22 @@ def _staging(out: Path) -> list[Path]:
 
 
 def _wait(process: subprocess.Popen, out: Path, point: str, timeout: float = 60.0) -> None:
-    """Return when the run reaches ``point``: ``importing`` (modules loading), ``computing``
+    """Return when the run reaches ``point``: ``importing`` (handler installed, modules still
+    loading), ``computing``
     (its run directory exists), ``writing`` (the trajectory or table is written)."""
-    if point == "importing":
-        time.sleep(0.5)
-        return
     end = time.monotonic() + timeout
+    if point == "importing":  # brachium's handler is installed (it catches SIGTERM), the
+        status = Path(f"/proc/{process.pid}/status")  # heavy modules are not loaded yet
+        if not status.exists():
+            time.sleep(0.5)
+            return
+        while time.monotonic() < end:
+            caught = next(int(line.split()[1], 16) for line in status.read_text().splitlines()
+                          if line.startswith("SigCgt:"))
+            if caught >> (signal.SIGTERM - 1) & 1:
+                return
+            time.sleep(0.005)
+        pytest.fail("the handler was never installed")
     while time.monotonic() < end:
         if process.poll() is not None:
             pytest.fail(f"the run ended before reaching {point!r}: {process.stderr.read()}")

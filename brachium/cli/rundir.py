@@ -386,7 +386,8 @@ class RunDirectory:
     def write_bytes(self, name: str, data: bytes) -> Path:
         """Write ``name`` atomically (temporary file, then ``os.replace``); return its path."""
         path = self.file(name)
-        _atomic_write_bytes(path, data)
+        with interrupts.deferred():  # a signal lands after the file, not inside it
+            _atomic_write_bytes(path, data)
         return path
 
     def write_text(self, name: str, text: str) -> Path:
@@ -407,15 +408,16 @@ class RunDirectory:
         return self.write_json(name, obj)
 
     def save_trajectory(self, traj: Trajectory, name: str = "trajectory") -> tuple[Path, Path]:
-        """Save ``traj`` as ``<name>.npz`` + ``<name>.json`` (atomic each; the run id is added
-        to its metadata)."""
+        """Save ``traj`` as ``<name>.npz`` + ``<name>.json`` (atomic each, and a signal arriving
+        meanwhile is handled after both; the run id is added to its metadata)."""
         from dataclasses import replace
 
         self._check_open()
         stamped = replace(traj, metadata={**dict(traj.metadata), "run_id": self.run_id},
                           complete=traj.complete and not self.interrupted)
-        paths = stamped.save(self.file(name))
-        self._trajectories.append(paths[1])
+        with interrupts.deferred():  # the .npz and its .json are written as a pair
+            paths = stamped.save(self.file(name))
+            self._trajectories.append(paths[1])
         return paths
 
     def save_figure(self, name: str, fig: Any, *, dpi: int = 110) -> Path:

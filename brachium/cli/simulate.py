@@ -89,7 +89,7 @@ def initial_state(model: Any, angles_deg: tuple[float, ...] | None) -> np.ndarra
 
     x0 = model.x0.copy()
     if angles_deg:
-        names = [n for n in model.states if n.startswith("theta_")]
+        names = [f"theta_{joint}" for joint in model.joints]
         if len(angles_deg) != len(names):
             raise ParameterError(
                 f"--initial-angles-deg needs {len(names)} values ({', '.join(names)}) for "

@@ -25,12 +25,11 @@ class Layout:
 
 def layout(model: Model) -> Layout:
     """The :class:`Layout` of a two-joint arm with ``hand_force_x/y`` and ``hand_x/y``."""
-    q = [i for i, n in enumerate(model.states) if n.startswith("theta_")]
-    qd = [i for i, n in enumerate(model.states) if n.startswith("omega_")]
-    if len(q) != 2 or len(qd) != 2:
+    q, qd = list(model.coordinates), list(model.speeds)
+    if len(model.joints) != 2 or len(q) != 2 or len(qd) != 2:
         raise ParameterError(
-            f"the stiffness experiment needs a two-joint arm (states theta_*/omega_*); "
-            f"model {model.name!r} has states {list(model.states)}"
+            f"the stiffness experiment needs a two-joint arm; model {model.name!r} has the "
+            f"joints {list(model.joints)}"
         )
     other = [i for i in range(model.nx) if i not in q and i not in qd]
     force = [model.parameter_index("hand_force_x"), model.parameter_index("hand_force_y")]

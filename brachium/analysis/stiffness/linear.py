@@ -37,7 +37,7 @@ def _linearise(model: Model, held: HeldPosture) -> tuple[np.ndarray, np.ndarray,
     """At the held posture: A = ∂f/∂x, B = ∂f/∂(hand force), H = ∂(hand position)/∂x."""
     lay = layout(model)
     x = ca.SX.sym("x", model.nx)
-    p = ca.SX.sym("p", model.np)
+    p = ca.SX.sym("p", model.n_params)
     f = model.dynamics(x, held.u, p)
     hand = model.output_function(x, held.u, p)[list(lay.hand)]
     jac = ca.Function("linearised", [x, p], [ca.jacobian(f, x),
