@@ -204,3 +204,29 @@ def test_reserved_and_unsafe_names_are_refused(tmp_path):
         run.summary(complete=True)
     with pytest.raises(RuntimeError, match="outside"):
         run.write_json("late.json", {})
+
+
+def test_staging_of_a_killed_run_is_cleaned_by_the_next_run(tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    out = tmp_path / "out"
+    stale = tmp_path / ".out.tmp-20000101T000000-000000"
+    stale.mkdir()
+    (stale / "trajectory.npz").write_bytes(b"half")
+    (stale / rundir.OWNER).write_text(f"{socket.gethostname()} {dead.pid}\n")
+    alive = tmp_path / ".out.tmp-20000101T000000-111111"  # a run still going on
+    alive.mkdir()
+    (alive / rundir.OWNER).write_text(f"{socket.gethostname()} {__import__('os').getpid()}\n")
+    _complete_run(out)
+    assert not stale.exists() and alive.exists()
+
+
+def test_parents_created_by_a_run_that_wrote_nothing_are_removed(tmp_path):
+    with pytest.raises(ParameterError), run_directory(tmp_path / "a" / "b" / "out",
+                                                      command="toy"):
+        raise ParameterError("late")
+    assert list(tmp_path.iterdir()) == []

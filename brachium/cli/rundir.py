@@ -41,7 +41,10 @@ Two modes:
       or 143 (SIGTERM);
     - a run that fails with an exception keeps what it wrote as ``<out>.failed-<run_id>`` (with
       the error in ``summary.json``) and re-raises; if it wrote nothing (bad input found late),
-      nothing is left behind.
+      nothing is left behind;
+    - a run killed outright (SIGKILL) leaves its hidden sibling, which names its owner
+      (``.owner``: host and pid); the next run into the same target deletes it once that
+      process is gone.
 
 ``mode="update"`` (incremental, resumable: sweeps, training)
     Files are written straight into the target, each one atomically (a temporary file beside it,
@@ -68,6 +71,7 @@ import json
 import os
 import secrets
 import shutil
+import socket
 import sys
 import tempfile
 from collections.abc import Sequence
@@ -81,6 +85,8 @@ from brachium.trajectory import Trajectory, jsonable
 
 MODES = ("replace", "update")
 SUMMARY = "summary.json"
+#: file in a staging directory naming its owner (``host pid``), removed before the rename
+OWNER = ".owner"
 #: summary.json keys written by RunDirectory itself
 RESERVED = ("run_id", "command", "argv", "brachium_version", "mode", "started_utc",
             "finished_utc", "interrupted", "signal", "in_progress", "destination", "files",
@@ -209,6 +215,35 @@ def _replace_directory(new: Path, target: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def _missing_ancestors(path: Path) -> list[Path]:
+    """The ancestors of ``path`` that do not exist yet, deepest first."""
+    missing = []
+    parent = path.parent
+    while not parent.exists():
+        missing.append(parent)
+        parent = parent.parent
+    return missing
+
+
+def _remove_dead_staging(target: Path) -> None:
+    """Delete staging directories of ``target`` left by runs killed on this host (SIGKILL,
+    power loss): their owner process no longer exists."""
+    host = socket.gethostname()
+    for stage in target.parent.glob(f".{target.name}.tmp-*"):
+        try:
+            owner_host, pid = (stage / OWNER).read_text().split()
+        except (OSError, ValueError):
+            continue
+        if owner_host != host:
+            continue
+        try:
+            os.kill(int(pid), 0)
+        except ProcessLookupError:
+            shutil.rmtree(stage, ignore_errors=True)
+        except (PermissionError, ValueError):
+            continue
+
+
 # ------------------------------------------------------------------------------ the run
 
 
@@ -246,10 +281,13 @@ class RunDirectory:
 
     def __enter__(self) -> RunDirectory:
         with interrupts.shielded():
+            self._created = _missing_ancestors(self.path)
             if self.mode == "replace":
                 self.path.parent.mkdir(parents=True, exist_ok=True)
+                _remove_dead_staging(self.path)
                 self.root = self.path.parent / f".{self.path.name}.tmp-{self.run_id}"
                 self.root.mkdir()
+                (self.root / OWNER).write_text(f"{socket.gethostname()} {os.getpid()}\n")
             else:
                 previous = read_summary(self.path)
                 if previous is not None and previous.get("run_id"):
@@ -296,9 +334,13 @@ class RunDirectory:
             self.destination = self.path
             self._write_summary(complete=complete, interrupted=interrupted, in_progress=False)
             return
+        (self.root / OWNER).unlink(missing_ok=True)
         files = [p for p in self.root.rglob("*") if p.is_file()]
         if failed and not files:
             shutil.rmtree(self.root, ignore_errors=True)
+            for directory in self._created:  # parents this run created, deepest first
+                with contextlib.suppress(OSError):
+                    directory.rmdir()
             return
         if interrupted:
             destination = self._sibling("interrupted")
