@@ -108,6 +108,9 @@ CASES = [
     ("sim-dt-not-dividing", [*SIM, "--duration", "1", "--dt", "0.3"], "does not divide"),
     ("sim-dt-over-duration", [*SIM, "--duration", "0.01", "--dt", "0.02"], "--dt"),
     ("st-dt-not-dividing", [*STIFF, "--dt", "0.003"], "--dt 0.003 s does not divide"),
+    # a feature the scheme cannot honour
+    ("opt-exo-delay-radau", [*OPT, "--scheme", "radau", "--exo-joint", "elbow", "--exo-gain",
+                             "1", "--exo-delay", "0.02"], "scheme 'radau'"),
     # malformed lists
     ("sim-excitation-empty-item", [*SIM, "--excitation", "0.1,,0.2,0.3"], "item 2 is empty"),
     ("sim-excitation-trailing", [*SIM, "--excitation", "0.1,0.2,0.3,0.4,"], "--excitation"),

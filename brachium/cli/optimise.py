@@ -200,7 +200,8 @@ def run(args: argparse.Namespace) -> int:
         run.summary(task=task.name, model=task.model.name,
                     model_options=dict(task.model.options), task_options=dict(task.metadata),
                     scheme=scheme.name, scheme_detail=repr(scheme), nodes=scheme.intervals)
-        print(f"optimise {task.name}: {task.model.name}, {scheme!r}", file=sys.stderr)
+        if not args.quiet:  # the heading of the per-iteration progress
+            print(f"optimise {task.name}: {task.model.name}, {scheme!r}", file=sys.stderr)
         solution = solve(task, scheme, guess=guess, options=options, dynamics=args.dynamics)
         if run.interrupted:  # Ipopt may swallow the signal and report any status
             print(f"interrupted after {solution.iterations} iterations (Ipopt: "

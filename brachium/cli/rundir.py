@@ -281,6 +281,7 @@ class RunDirectory:
 
     def __enter__(self) -> RunDirectory:
         with interrupts.shielded():
+            self._started = _utc_now()
             self._created = _missing_ancestors(self.path)
             if self.mode == "replace":
                 self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -297,7 +298,6 @@ class RunDirectory:
                                           if k not in (*RESERVED, "complete")})
                 self.path.mkdir(parents=True, exist_ok=True)
                 self._write_summary(complete=False, interrupted=False, in_progress=True)
-            self._started = _utc_now()
             self._entered = True
         return self
 
@@ -367,7 +367,7 @@ class RunDirectory:
         data.update({
             "run_id": self.run_id, "command": self.command, "argv": list(self.argv),
             "brachium_version": __version__, "mode": self.mode,
-            "started_utc": getattr(self, "_started", _utc_now()),
+            "started_utc": self._started,
             "finished_utc": None if in_progress else _utc_now(),
             "complete": complete, "interrupted": interrupted,
             "signal": None if not interrupted else _signal_name(self._signal),
