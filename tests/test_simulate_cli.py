@@ -47,6 +47,7 @@ def test_incomplete_run_keeps_what_it_had():
 @pytest.mark.parametrize(("kwargs", "error", "match"), [
     ({"duration": -1.0}, ParameterError, "duration must be positive"),
     ({"dt": 0.0}, ParameterError, "dt must be positive"),
+    ({"duration": 1.0, "dt": 0.3}, ParameterError, "must divide the duration"),
     ({"method": "euler"}, UnknownOptionError, "rk4"),
     ({"excitation": [2.0, 0, 0, 0]}, ParameterError, "control bounds"),
     ({"excitation": [0.1, 0.2]}, ParameterError, "4 entries"),

@@ -94,6 +94,10 @@ def simulate(
     dt = check_positive("dt", dt, "s")
     if dt > duration:
         raise ParameterError(f"dt must not exceed the duration ({duration} s), got {dt} s")
+    if abs(round(duration / dt) * dt - duration) > 1e-9 * max(duration, 1.0):
+        raise ParameterError(
+            f"dt ({dt:g} s) must divide the duration ({duration:g} s) into whole steps, got "
+            f"{duration / dt:.6g} steps")
     if not 0 <= exo_delay < float("inf"):
         raise ParameterError(f"exo_delay must be finite and >= 0 s, got {exo_delay} s")
     if exo_delay > 0 and method != "rk4":
