@@ -25,6 +25,8 @@ import numpy as np
 from brachium.errors import ParameterError, TrajectoryFileError, unknown_option
 
 FORMAT_VERSION = 1
+#: name of the 0-d array holding ``metadata["run_id"]`` in the ``.npz`` (when there is one)
+RUN_ID_KEY = "__run_id__"
 
 
 @dataclass(frozen=True, eq=False)
@@ -89,13 +91,16 @@ class Trajectory:
         The suffixes are appended (``save("d/run.v2")`` writes ``d/run.v2.npz``); a ``stem``
         that already ends in ``.npz`` or ``.json`` has it replaced. Each file is written to a
         temporary file beside it and renamed over the target (``os.replace``), so a reader sees
-        the old file or the new one, never a truncated one. The ``.json`` is written last and
+        the old file or the new one, never a truncated one. A ``run_id`` in the metadata is also
+        stored in the ``.npz`` (array ``__run_id__``). The ``.json`` is written last and
         records the SHA-256 and sample count of the ``.npz``, so :meth:`load` detects a pair
         mixed from two saves.
         """
         npz, js = _paths(stem)
         npz.parent.mkdir(parents=True, exist_ok=True)
         arrays = {name: self[name] for name in self.names}
+        if "run_id" in self.metadata:  # the .npz carries the run id too
+            arrays[RUN_ID_KEY] = np.array(str(self.metadata["run_id"]))
         digest = _atomic_write(npz, lambda f: np.savez_compressed(f, **arrays))
         meta = {
             "format_version": FORMAT_VERSION,

@@ -59,6 +59,8 @@ def test_complete_run_every_file_carries_the_run_id(tmp_path):
     assert extra == {"a": 1.5, "nan": None, "run_id": rid}
     assert (out / "table.md").read_text().rstrip().endswith(f"run_id: {rid}")
     assert Trajectory.load(out / "trajectory").metadata["run_id"] == rid
+    with np.load(out / "trajectory.npz") as data:
+        assert str(data["__run_id__"]) == rid
     assert rid in Image.open(out / "figures" / "line.png").text["Comment"]
     assert _siblings(tmp_path, out) == []  # no staging directory left
 
