@@ -12,7 +12,8 @@ from brachium.analysis.paths import signed_area
 from brachium.models.geometry import (
     PIGEON_MA_BB,
     PIGEON_MA_TB,
-    SHOULDER_MOMENT_ARM,
+    SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0,
+    SHOULDER_MOMENT_ARMS_LINEAR_LENGTHS,
     polynomial_moment_arm,
 )
 from brachium.models.skeleton import TABLE_II, gravity_torque, mass_matrix
@@ -127,7 +128,8 @@ def test_moment_arms_are_minus_length_derivative_and_match_pigeon():
             assert y[idx[m]] == pytest.approx(-deriv, abs=1e-9)
         assert y[idx["BB"]] == pytest.approx(float(pigeon["BB"](th2)), abs=1e-12)
         assert y[idx["TB"]] == pytest.approx(float(pigeon["TB"](th2)), abs=1e-12)
-        assert y[idx["AD"]] == pytest.approx(SHOULDER_MOMENT_ARM, abs=1e-12)
+        assert y[idx["AD"]] == pytest.approx(SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0[0], abs=1e-12)
+        assert y[idx["PD"]] == pytest.approx(-SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0[1], abs=1e-12)
     # the corrected biceps length is monotone over the whole elbow range (the paper's is not)
     lengths = [np.asarray(arm.output_function(arm.state(theta_elbow=t), u,
                                               arm.p_default)).ravel()[len_idx["BB"]]
@@ -170,15 +172,13 @@ def test_section_v_cases_run(case):
 
 
 def test_all_muscle_loops_turning_sense():
-    """Seed 1 reports fig6 counter-clockwise and fig7 clockwise. With the shoulder moment arms
-    its lengths imply (38.2 mm) both steady loops turn clockwise; with the moment arms its
-    torque polynomials give at θ = 0 (AD 10.3 mm, PD 22.6 mm) the paper's senses come back
-    (docs/validation.md)."""
-    from brachium.models.geometry import SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0
-
+    """Seed 1 reports fig6 counter-clockwise and fig7 clockwise. With the default shoulder
+    moment arms, those of its torque polynomials at θ = 0 (AD 10.3 mm, PD 22.6 mm), the paper's
+    senses come out; with the moment arms its linear lengths imply (38.2 mm) both steady loops
+    turn clockwise (docs/validation.md)."""
     arm = models.arm()
-    assert cycle_area(simulate(arm, None, "fig6", 3.0), 1 / 3) < 0
+    assert cycle_area(simulate(arm, None, "fig6", 3.0), 1 / 3) > 0
     assert cycle_area(simulate(arm, None, "fig7", 3.0), 1 / 3) < 0
-    paper = models.arm(shoulder_moment_arms=SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0)
-    assert cycle_area(simulate(paper, None, "fig6", 3.0), 1 / 3) > 0
-    assert cycle_area(simulate(paper, None, "fig7", 3.0), 1 / 3) < 0
+    linear = models.arm(shoulder_moment_arms=SHOULDER_MOMENT_ARMS_LINEAR_LENGTHS)
+    assert cycle_area(simulate(linear, None, "fig6", 3.0), 1 / 3) < 0
+    assert cycle_area(simulate(linear, None, "fig7", 3.0), 1 / 3) < 0

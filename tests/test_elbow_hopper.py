@@ -9,6 +9,7 @@ from scipy.optimize import brentq
 from brachium import models, simulate
 from brachium.errors import ParameterError, UnknownOptionError
 from brachium.models.elbow import D_BIC, D_TRC, L_ARM
+from brachium.models.stepping import safe_rk4_substeps
 
 
 def elbow_output(model, name, theta):
@@ -79,32 +80,64 @@ def test_hopper_locks_to_stimulation_and_ranges():
     assert 0.02 < traj["fibre_length"].min() and traj["fibre_length"].max() < 0.1
 
 
-def test_rk4_equals_cvodes():
-    """RK4 converges to CVODES (tolerances 1e-12/1e-13), to 1e-6 relative:
+def test_hopper_steady_hop_matches_seed_1():
+    """Seed 1's hopper (its released model, same curves) hops at about -0.06 ... 0.06 m with a
+    peak force near 3.8 kN. With the default fibre element (ε = 0.001), after 1 s of the hop
+    pulses: height -0.058 ... 0.069 m, peak 3841 N (with ε = 0.05: -0.088 ... 0.019 m, 3154 N)."""
+    traj = simulate(models.hopper(), None, "hop", 4.0)
+    steady = traj.t >= 1.0
+    height, force = traj["height"][steady], traj["force"][steady]
+    assert height.min() == pytest.approx(-0.06, rel=0.05)
+    assert np.ptp(height) == pytest.approx(0.12, rel=0.08)
+    assert force.max() == pytest.approx(3800.0, rel=0.03)
+    reference = simulate(models.hopper(), None, "hop", 4.0, method="cvodes")
+    assert np.max(np.abs(reference["height"] - traj["height"])) < 1e-4
 
-    - the smooth bare arm at 1 ms steps;
-    - the hopper with the smooth De Groote curves at 62.5 µs, converging at fourth order once
-      the step resolves the fast tendon-force mode of the explicit compliant form (time
-      constants of a few ms: 1.0e-3 at 1 ms, 4.9e-6 at 125 µs, 3.8e-7 at 62.5 µs);
-    - the hopper with seed 1's curves at 31.25 µs (their force–velocity kink at v = 0 slows
-      convergence: 3.3e-5 at 125 µs, 5.3e-6 at 62.5 µs, 5.8e-7 at 31.25 µs).
+
+def test_rk4_equals_cvodes():
+    """RK4 converges to CVODES (tolerances 1e-12), 1 ms control intervals:
+
+    - the smooth bare arm at 1 ms steps, to 1e-6 relative;
+    - the hopper with the smooth De Groote curves, at fourth order once the substeps resolve
+      the fast tendon-force mode of the explicit compliant form (measured: 9.3e-5 at 1/32 ms,
+      7.8e-6 at 1/64 ms);
+    - the hopper with seed 1's curves, whose force–velocity kink at v = 0 slows convergence
+      (measured: 2.1e-5 at 1/32 ms, 3.0e-6 at 1/128 ms).
     """
     bare = models.arm(muscles=False)
     x0 = bare.state(theta_shoulder=0.4, theta_elbow=1.2)
     rk4 = simulate(bare, x0, [0.5, -0.2], 2.0)
+    assert rk4.metadata["n_substeps"] == 1
     ref = simulate(bare, x0, [0.5, -0.2], 2.0, method="cvodes", rtol=1e-12, atol=1e-12)
     assert np.max(np.abs(rk4.x - ref.x) / np.max(np.abs(ref.x), axis=0)) < 1e-6
-    for curves, dts in (("degroote2016", (1.25e-4, 6.25e-5)), ("ko2018", (3.125e-5,))):
+    for curves, substeps, bound in (("degroote2016", (32, 64), 1e-5), ("ko2018", (32, 128), 5e-6)):
         hopper = models.hopper(curves=curves)
-        ref = simulate(hopper, None, "hop", 1.0, method="cvodes", rtol=1e-13, atol=1e-13)
+        ref = simulate(hopper, None, "hop", 1.0, method="cvodes", rtol=1e-12, atol=1e-12)
         scale = np.max(np.abs(ref.x), axis=0)
-        errors = []
-        for dt in dts:
-            rk4 = simulate(hopper, None, "hop", 1.0, dt=dt)
-            errors.append(np.max(np.abs(rk4.x[:: round(1e-3 / dt)] - ref.x) / scale))
-        assert errors[-1] < 1e-6
-        if len(errors) == 2:
-            assert math.log2(errors[0] / errors[1]) > 3.5
+        errors = [np.max(np.abs(simulate(hopper, None, "hop", 1.0, n_substeps=n).x - ref.x)
+                         / scale) for n in substeps]
+        assert errors[-1] < bound
+        order = math.log2(errors[0] / errors[1]) / math.log2(substeps[1] / substeps[0])
+        assert order > (3.4 if curves == "degroote2016" else 0.8)
+
+
+@pytest.mark.parametrize("curves", ["ko2018", "degroote2016", "noorani2025"])
+def test_default_rk4_step_of_the_hopper_is_within_1e3_of_cvodes(curves):
+    """simulate() picks its substeps from the measured table (brachium.models.stepping): the
+    height stays within 1e-3 (relative to its largest value) of CVODES, and half as many
+    substeps as the default would not (the table is the largest step on its ladder)."""
+    hopper = models.hopper(curves=curves)
+    ref = simulate(hopper, None, "hop", 1.0, method="cvodes", rtol=1e-10, atol=1e-10)
+    rk4 = simulate(hopper, None, "hop", 1.0)
+    n = rk4.metadata["n_substeps"]
+    assert n == safe_rk4_substeps(hopper, 1e-3) >= 2
+
+    def error(traj):
+        return np.max(np.abs(traj["height"] - ref["height"])) / np.max(np.abs(ref["height"]))
+
+    assert error(rk4) <= 1e-3
+    assert error(simulate(hopper, None, "hop", 1.0, n_substeps=n // 2)) > 1e-3
+
 
 def test_hopper_explicit_equals_implicit_idas():
     hopper = models.hopper()

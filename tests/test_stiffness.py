@@ -12,6 +12,7 @@ import pytest
 from brachium.analysis import stiffness as st
 from brachium.errors import ParameterError, SolverError, UnknownOptionError
 from brachium.models.arm import arm
+from brachium.models.geometry import SHOULDER_MOMENT_ARMS_LINEAR_LENGTHS
 from brachium.models.simulate import simulate
 
 G0 = {"gravity": 0.0}
@@ -46,9 +47,12 @@ def test_co_contraction_bounds_every_activation(ko_arm):
 
 
 def test_unholdable_posture_raises(ko_arm):
-    # gravity 9.81: the anterior deltoid at l/l_opt ≈ 0.45 cannot lift the arm to 75°
+    # gravity 9.81, the 38.2 mm shoulder moment arms of seed 1's linear lengths: the anterior
+    # deltoid at l/l_opt ≈ 0.45 cannot lift the arm to 75° (the default 10.3 mm arms can)
+    linear = arm(shoulder_moment_arms=SHOULDER_MOMENT_ARMS_LINEAR_LENGTHS)
     with pytest.raises(SolverError, match="cannot be held"):
-        st.hold_posture(ko_arm, np.radians((75, 93)), drift_duration=0.0)
+        st.hold_posture(linear, np.radians((75, 93)), drift_duration=0.0)
+    assert st.hold_posture(ko_arm, np.radians((75, 93)), drift_duration=0.0).residual < 1e-9
     # eating: triceps passive force at 129° exceeds what the short biceps can oppose
     with pytest.raises(SolverError, match=r"82\.0°, 129\.0°"):
         st.hold_posture(ko_arm, np.radians((82, 129)), parameters=G0, drift_duration=0.0)
@@ -86,8 +90,9 @@ def test_analytic_equals_static_secant_and_joint_formula(ko_arm, literature):
     K = ana["K"]
     np.testing.assert_allclose(K, K.T, atol=1e-9)  # conservative at zero hand force
     assert np.all(np.linalg.eigvalsh(K) > 0)
-    # finite static response (Newton on the equilibrium) at 0.01 N: linear to ~1e-4
-    np.testing.assert_allclose(st.static_stiffness(ko_arm, literature, 0.01), K, rtol=1e-4,
+    # finite static response (Newton on the equilibrium) at 1e-4 N: linear to ~1e-5 (one
+    # direction is soft, eigenvalue 3.5 N/m: at 0.01 N the secant is already 6 % off)
+    np.testing.assert_allclose(st.static_stiffness(ko_arm, literature, 1e-4), K, rtol=1e-4,
                                atol=1e-3)
     # K_x = J^-T K_q J^-1 with K_q = -dτ/dq (muscles: moment arm × force–length slope; here
     # a diagonal K_q as every muscle spans one joint)
@@ -101,7 +106,7 @@ def test_perturbation_matches_linearised_protocol_for_smooth_curves():
     """With C∞ curves (De Groote) the 100 ms perturbation at 0.1 N must equal the linearised
     dynamics' prediction (expm) to within 0.1 % (measured 0.024 %: the O(F) nonlinearity);
     the static analytic K is much lower because the 100 ms response has not settled (an
-    overdamped arm: force–velocity damping), measured ratio ≈ 1.8."""
+    overdamped arm: force–velocity damping), measured ratio ≈ 4.6."""
     m = arm(curves="degroote2016")
     held = st.hold_posture(m, np.radians((60, 45)), parameters=G0)
     raw = st.perturb(m, held, [0.1, 2.0])
@@ -110,7 +115,7 @@ def test_perturbation_matches_linearised_protocol_for_smooth_curves():
     assert np.max(np.abs(K - K_lin)) / np.max(np.abs(K_lin)) < 1e-3
     assert r2 > 0.999
     K_static = st.analytic_stiffness(m, held)["K"]
-    assert K[0, 0] / K_static[0, 0] == pytest.approx(1.8, rel=0.1)
+    assert K[0, 0] / K_static[0, 0] == pytest.approx(4.6, rel=0.1)
     # batched RK4 agrees with simulate(cvodes) for one direction
     F = 2.0 * raw.unit[3]
     traj = simulate(m, held.x, held.u, 0.1, dt=1e-3, method="cvodes",
@@ -150,8 +155,8 @@ def test_run_stiffness_writes_outputs_and_is_fast(ko_arm, tmp_path):
     lit = data["postures"]["literature"]
     assert len(lit["levels"]) == 5
     K05 = np.array(lit["levels"][0]["K"])
-    # measured (ko2018, gravity 0): K(0.5 N) ≈ [[375, 200], [267, 510]] N/m
-    np.testing.assert_allclose(K05, [[375.3, 199.9], [267.1, 509.8]], rtol=0.01)
+    # measured (ko2018, gravity 0): K(0.5 N) ≈ [[354, 161], [202, 365]] N/m
+    np.testing.assert_allclose(K05, [[354.3, 160.9], [202.3, 364.7]], rtol=0.01)
     table = (tmp_path / "table.md").read_text().splitlines()
     assert sum(line.startswith("| 0.5 |") for line in table) == 3
     assert len(list((tmp_path / "figures").glob("stiffness_*.png"))) == 3

@@ -2,15 +2,17 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
 
 from brachium.errors import check_choice, check_positive
 from brachium.models.actuation import exoskeleton_torque, joint_limit_torque
+from brachium.models.calibration import calibrate_all, check_geometry, length_function
 from brachium.models.curves import CurveFamily, curve_family
 from brachium.models.geometry import (
-    SHOULDER_MOMENT_ARM,
+    SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0,
     anterior_deltoid_length,
     biceps_length_pigeon,
     posterior_deltoid_length,
@@ -30,6 +32,7 @@ from brachium.models.skeleton import (
     mass_matrix,
     potential_energy,
 )
+from brachium.models.stepping import compliant_max_step
 
 #: Vmax = 8.18 l_opt per second (seed 1: 0.45 m/s over 0.055 m of the hopper muscle)
 VMAX_PER_LOPT = 0.45 / 0.055
@@ -45,6 +48,32 @@ PRESETS = {"table2": TABLE_II, "lan2008": LAN2008}
 #: soft joint limits [rad]: shoulder -90°..180°, elbow 0°..160°
 JOINT_LIMITS = ((-math.pi / 2, math.pi), (0.0, 160.0 * math.pi / 180.0))
 DEFAULT_BODY_MASS = 70.0
+#: ranges of motion [rad] the calibrated geometry is fitted over: shoulder -30°..150° (AD, PD),
+#: elbow 0°..150° (BB, TB)
+CALIBRATION_RANGES = ((-math.pi / 6, 5 * math.pi / 6),) * 2 + ((0.0, 5 * math.pi / 6),) * 2
+
+
+def arm_lengths(theta_shoulder: ca.SX, theta_elbow: ca.SX,
+                shoulder_moment_arms: tuple[float, float]) -> list[ca.SX]:
+    """MTU lengths [m] of AD, PD, BB, TB at the joint angles [rad]."""
+    r_ad, r_pd = shoulder_moment_arms
+    return [
+        anterior_deltoid_length(theta_shoulder, r_ad),
+        posterior_deltoid_length(theta_shoulder, r_pd),
+        biceps_length_pigeon(theta_elbow), triceps_length_pigeon(theta_elbow),
+    ]
+
+
+@functools.cache
+def calibrated_muscles(
+    shoulder_moment_arms: tuple[float, float] = SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0,
+) -> tuple[MuscleParameters, ...]:
+    """Table I's muscles with ``l_opt`` and ``l_slack`` calibrated on the arm's own MTU lengths
+    over :data:`CALIBRATION_RANGES` (:mod:`brachium.models.calibration`)."""
+    theta = ca.SX.sym("theta")
+    lengths = arm_lengths(theta, theta, tuple(shoulder_moment_arms))
+    return calibrate_all(ARM_MUSCLES, [length_function(e, theta) for e in lengths],
+                         CALIBRATION_RANGES)
 
 
 def arm(
@@ -57,7 +86,8 @@ def arm(
     joint_limits: bool | None = None,
     gravity: float = 9.81,
     body_mass: float = DEFAULT_BODY_MASS,
-    shoulder_moment_arms: tuple[float, float] = (SHOULDER_MOMENT_ARM, SHOULDER_MOMENT_ARM),
+    shoulder_moment_arms: tuple[float, float] = SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0,
+    geometry: str = "seed",
 ) -> Model:
     """The planar two-link arm of seed 1 (Tables I–II, eqs. 1–8).
 
@@ -72,10 +102,15 @@ def arm(
             muscles, off for the bare arm).
         gravity: gravitational acceleration [m/s²], the default value of parameter ``gravity``.
         body_mass: body mass [kg] dividing the metabolic power (default 70 kg).
-        shoulder_moment_arms: constant moment arms (AD, PD) [m], both > 0; default 38.2 mm,
-            implied by seed 1's linear shoulder MTU lengths.
-            ``geometry.SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0`` (10.3 and 22.6 mm) are the values of
-            the code's torque polynomials at θ = 0.
+        shoulder_moment_arms: constant moment arms (AD, PD) [m], both > 0; default
+            ``geometry.SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0`` (10.3 and 22.6 mm), the values of
+            seed 1's code's torque polynomials at θ = 0, which reproduce its hand-loop turning
+            senses and let the arm hold postures against gravity;
+            ``geometry.SHOULDER_MOMENT_ARMS_LINEAR_LENGTHS`` (38.2 mm each) is what the code's
+            linear shoulder MTU lengths imply.
+        geometry: ``seed`` (Table I's optimal fibre and tendon slack lengths) or
+            ``calibrated`` (both calibrated so the fibres work in a physiological range over
+            the range of motion, :func:`calibrated_muscles`).
 
     States ``theta_shoulder``, ``theta_elbow`` [rad], ``omega_shoulder``, ``omega_elbow``
     [rad/s], then the muscle states. Parameters: ``gravity``, ``hand_force_x/y`` [N], the
@@ -86,6 +121,7 @@ def arm(
     check_positive("body_mass", body_mass, "kg")
     r_ad = check_positive("shoulder_moment_arms[0] (AD)", shoulder_moment_arms[0], "m")
     r_pd = check_positive("shoulder_moment_arms[1] (PD)", shoulder_moment_arms[1], "m")
+    check_geometry(geometry)
     if joint_limits is None:
         joint_limits = muscles
     family = curve_family(curves)
@@ -107,11 +143,9 @@ def arm(
     tau_hand = jac.T @ force
 
     if muscles:
-        lengths = [
-            anterior_deltoid_length(th1, r_ad), posterior_deltoid_length(th1, r_pd),
-            biceps_length_pigeon(th2), triceps_length_pigeon(th2),
-        ]
-        mtus = [MuscleTendonUnit(m, family, tendon) for m in ARM_MUSCLES]
+        lengths = arm_lengths(th1, th2, (r_ad, r_pd))
+        params = ARM_MUSCLES if geometry == "seed" else calibrated_muscles((r_ad, r_pd))
+        mtus = [MuscleTendonUnit(m, family, tendon) for m in params]
         arms = [moment_arms(length, q) for length in lengths]  # 1 × 2 each
         velocities = [-(r @ qd) for r in arms]
         q0 = ca.DM([0.0, math.pi / 2])
@@ -153,5 +187,7 @@ def arm(
         "model": "arm", "muscles": muscles, "curves": family.name, "tendon": tendon,
         "activation_dynamics": activation_dynamics, "preset": preset,
         "joint_limits": joint_limits, "gravity": gravity, "body_mass": body_mass,
-        "segments": seg.__dict__, "shoulder_moment_arms": [r_ad, r_pd],
+        "segments": seg.__dict__, "shoulder_moment_arms": [r_ad, r_pd], "geometry": geometry,
+        "rk4_max_step": compliant_max_step("arm", family.name, geometry)
+        if muscles and tendon == "compliant" else None,
     })

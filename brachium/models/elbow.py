@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
+import functools
 import math
 
 import casadi as ca
 
 from brachium.errors import check_positive
 from brachium.models.actuation import exoskeleton_torque, joint_limit_torque
+from brachium.models.calibration import calibrate_all, check_geometry, length_function
 from brachium.models.curves import CurveFamily, curve_family
 from brachium.models.geometry import law_of_cosines_length
 from brachium.models.model import Model, ModelBuilder
@@ -15,6 +17,7 @@ from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles, moment_arms
 from brachium.models.skeleton import TABLE_II
+from brachium.models.stepping import compliant_max_step
 
 #: seed 2 Table I: Fmax 300 N, l_o, tendon slack, vmax
 ELBOW_MUSCLES = (
@@ -25,6 +28,20 @@ ELBOW_MUSCLES = (
 L_ARM, D_BIC, D_TRC = 0.32, 0.082, 0.041
 #: soft joint limits [rad]: 0°..150° (the task range of seed 2 is 0°..135°)
 JOINT_LIMITS = (0.0, 150.0 * math.pi / 180.0)
+#: range of motion [rad] the calibrated geometry is fitted over: seed 2's task range 0°..135°
+CALIBRATION_RANGE = (0.0, 135.0 * math.pi / 180.0)
+
+
+@functools.cache
+def calibrated_muscles(upper_arm_length: float = L_ARM, d_biceps: float = D_BIC,
+                       d_triceps: float = D_TRC) -> tuple[MuscleParameters, ...]:
+    """Seed 2's muscles with ``l_opt`` and ``l_slack`` calibrated on the elbow's own MTU
+    lengths over :data:`CALIBRATION_RANGE` (:mod:`brachium.models.calibration`)."""
+    theta = ca.SX.sym("theta")
+    lengths = [law_of_cosines_length(upper_arm_length, d_biceps, theta, flexor=True),
+               law_of_cosines_length(upper_arm_length, d_triceps, theta, flexor=False)]
+    return calibrate_all(ELBOW_MUSCLES, [length_function(e, theta) for e in lengths],
+                         (CALIBRATION_RANGE,) * 2)
 
 
 def elbow(
@@ -41,6 +58,7 @@ def elbow(
     forearm_com: float = TABLE_II.r2,
     forearm_inertia: float = TABLE_II.i2,
     body_mass: float = 70.0,
+    geometry: str = "seed",
 ) -> Model:
     """The elbow of seed 2: law-of-cosines muscle paths, moment arm ``-dL/dθ``.
 
@@ -58,6 +76,9 @@ def elbow(
             elbow [m] and inertia about its COM [kg m²]; seed 2 gives none, so seed 1 Table II's
             forearm is used.
         body_mass: [kg] dividing the metabolic power.
+        geometry: ``seed`` (Table I's optimal fibre and tendon slack lengths) or
+            ``calibrated`` (both calibrated so the fibres work in a physiological range over
+            0°–135°, :func:`calibrated_muscles`).
 
     States ``theta_elbow`` [rad] (flexion, 0 = extended), ``omega_elbow`` [rad/s], then the
     muscle states.
@@ -67,6 +88,7 @@ def elbow(
                         ("forearm_com", forearm_com), ("forearm_inertia", forearm_inertia),
                         ("body_mass", body_mass)):
         check_positive(name, value)
+    check_geometry(geometry)
     family = curve_family(curves)
     inertia = forearm_inertia + forearm_mass * forearm_com**2
     b = ModelBuilder("elbow")
@@ -83,7 +105,9 @@ def elbow(
     velocities = [-r * w for r in arms]
     th0 = ca.DM(math.pi / 4)
     initial = [float(ca.substitute(length, th, th0)) for length in lengths]
-    mtus = [MuscleTendonUnit(m, family, tendon) for m in ELBOW_MUSCLES]
+    params = ELBOW_MUSCLES if geometry == "seed" else \
+        calibrated_muscles(upper_arm_length, d_biceps, d_triceps)
+    mtus = [MuscleTendonUnit(m, family, tendon) for m in params]
     muscle_states = add_muscles(b, mtus, lengths, velocities, initial, activation_dynamics,
                                 body_mass)
     forces = [st.force for st in muscle_states]
@@ -104,4 +128,7 @@ def elbow(
         "activation_dynamics": activation_dynamics, "gravity": gravity,
         "joint_limits": joint_limits, "d_biceps": d_biceps, "d_triceps": d_triceps,
         "upper_arm_length": upper_arm_length, "forearm_inertia_about_elbow": inertia,
+        "geometry": geometry,
+        "rk4_max_step": compliant_max_step("elbow", family.name, geometry)
+        if tendon == "compliant" else None,
     })

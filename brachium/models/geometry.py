@@ -30,7 +30,12 @@ SHOULDER_L0_PD = 0.180
 SHOULDER_MOMENT_ARM = 0.080 / (120.0 * DEG)
 #: The moment arms of seed 1's digitised Holzbaur polynomials at θ = 0 [m] (AD 10.3 mm,
 #: PD 22.6 mm), which its code used for the joint torques while its lengths imply 38.2 mm.
+#: The arm's default: it reproduces seed 1's hand-loop turning senses and holds postures
+#: against gravity.
 SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0 = (0.0103, 0.0226)
+#: The constant moment arms (AD, PD) [m] that seed 1's code's linear shoulder MTU lengths imply
+#: (38.2 mm each), the alternative to the default.
+SHOULDER_MOMENT_ARMS_LINEAR_LENGTHS = (SHOULDER_MOMENT_ARM, SHOULDER_MOMENT_ARM)
 
 
 def polynomial_moment_arm(coefficients: Sequence[float], theta: Sym) -> Sym:

@@ -8,6 +8,7 @@ from brachium.models.model import Model, ModelBuilder
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles
+from brachium.models.stepping import compliant_max_step
 
 #: L0 0.055 m, Fmax 6000 N, |Vmax| 0.45 m/s, tendon slack 0.237 m, kT 1.8e5 N/m
 HOPPER_MUSCLE = MuscleParameters("M", 6000.0, 0.055, 0.237, 0.45, 1.8e5)
@@ -60,4 +61,6 @@ def hopper(
         "fibre_length": st.fibre_length, "tendon_length": st.tendon_length,
     })
     return b.build({"model": "hopper", "curves": family.name, "tendon": tendon,
-                    "activation_dynamics": activation_dynamics, "mass": mass, "lever": lever})
+                    "activation_dynamics": activation_dynamics, "mass": mass, "lever": lever,
+                    "rk4_max_step": compliant_max_step("hopper", family.name)
+                    if tendon == "compliant" else None})

@@ -35,7 +35,7 @@ from brachium.models.muscle import MuscleParameters
 
 TENDON_MODELS = ("rigid", "compliant")
 #: strength of the parallel velocity element of the compliant fibre [-]
-FIBRE_DAMPING = 0.05
+FIBRE_DAMPING = 0.001
 #: the explicit form never asks for more than this force–velocity multiplier [-]
 FV_CLAMP_HIGH = 1.8
 

@@ -27,6 +27,7 @@ import numpy as np
 from brachium.errors import ParameterError, check_choice, check_positive
 from brachium.models.excitation import SquareWave, Waveform, as_waveform
 from brachium.models.model import Model
+from brachium.models.stepping import check_substeps, safe_rk4_substeps
 from brachium.trajectory import Trajectory
 
 METHODS = ("rk4", "cvodes", "idas")
@@ -70,6 +71,7 @@ def simulate(
     *,
     dt: float = 1e-3,
     method: str = "rk4",
+    n_substeps: int | None = None,
     parameters: ParameterSpec | None = None,
     exo_delay: float = 0.0,
     rtol: float = 1e-8,
@@ -85,8 +87,12 @@ def simulate(
         excitation: controls: a case name (``fig6``, ``hop``...), a :class:`SquareWave`, a
             callable ``t -> (len(t), nu)``, a constant vector or an (n_steps, nu) array.
         duration: simulated time [s].
-        dt: output grid and RK4 step [s].
+        dt: output grid and control interval [s]; each interval is ``n_substeps`` RK4 steps.
         method: ``rk4``, ``cvodes`` or ``idas``.
+        n_substeps: RK4 steps per ``dt`` interval; None (default) takes
+            :func:`~brachium.models.stepping.safe_rk4_substeps`, the fewest that keep the
+            step within the model's measured stable and accurate step
+            (``model.options["rk4_max_step"]``).
         parameters: parameter values by name, constants or callables of time [s].
         exo_delay: exoskeleton delay δ [s] (``rk4`` only); 0 uses the current joint angle.
         rtol, atol: tolerances of the adaptive integrators.
@@ -110,6 +116,8 @@ def simulate(
     if exo_delay > 0 and method != "rk4":
         raise ParameterError(f"exo_delay > 0 needs method='rk4', got method={method!r}")
     x0 = model.check_state(model.x0 if x0 is None else x0)
+    n_substeps = safe_rk4_substeps(model, dt) if n_substeps is None else \
+        check_substeps(n_substeps)
     n_steps = int(round(duration / dt))
     t = dt * np.arange(n_steps + 1)
     waveform = as_waveform(excitation, model.nu, dt)
@@ -123,14 +131,15 @@ def simulate(
 
     error = None
     if exo_delay > 0:
-        x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay, backend)
+        x, error = _rk4_delayed(model, x0, u_steps, p_steps, t, dt, exo_delay, backend,
+                                n_substeps)
     elif backend == "compiled":
         from brachium.models.export import compile_rollout
 
-        rollout = compile_rollout(model, dt=dt, n_steps=n_steps)
+        rollout = compile_rollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps)
         x = roll_compiled(rollout, x0, u_steps, p_steps)  # includes x0
     elif method == "rk4":
-        roll = rk4_step(model, dt).mapaccum(n_steps)
+        roll = rk4_step(model, dt, n_substeps).mapaccum(n_steps)
         x = np.vstack([x0, np.asarray(roll(x0, u_steps.T, p_steps.T)).T])
     else:
         x, error = _sundials(model, method, x0, u_steps, p_steps, t, rtol, atol)
@@ -151,6 +160,7 @@ def simulate(
         np.zeros((0, len(model.outputs)))
     meta = {
         "model": model.name, "model_options": dict(model.options), "method": method, "dt": dt,
+        "n_substeps": n_substeps if method == "rk4" else None,
         "duration": duration, "exo_delay": exo_delay, "backend": backend,
         "parameters": dict(zip(model.parameters, p_steps[0].tolist(), strict=True)),
         **dict(metadata or {}),
@@ -170,15 +180,15 @@ def roll_compiled(rollout: Any, x0: np.ndarray, u_steps: np.ndarray, p_steps: np
 
 
 def _rk4_delayed(model: Model, x0: np.ndarray, u_steps: np.ndarray, p_steps: np.ndarray,
-                 t: np.ndarray, dt: float, delay: float, backend: str = "symbolic"
-                 ) -> tuple[np.ndarray, str | None]:
+                 t: np.ndarray, dt: float, delay: float, backend: str = "symbolic",
+                 n_substeps: int = 1) -> tuple[np.ndarray, str | None]:
     """Step by step with θ(t - δ) from the state history (method of steps)."""
     if backend == "compiled":
         from brachium.models.export import compile_model
 
-        step = compile_model(model, dt=dt).step
+        step = compile_model(model, dt=dt, n_substeps=n_substeps).step
     else:
-        step = rk4_step(model, dt)
+        step = rk4_step(model, dt, n_substeps)
     joints = [j for j in ("shoulder", "elbow") if f"exo_delayed_{j}" in model.parameters]
     if not joints:
         raise ParameterError(f"model {model.name!r} has no exoskeleton to delay")

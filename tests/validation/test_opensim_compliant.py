@@ -11,8 +11,8 @@ Settings the comparison needs (see docs/validation-engines.md):
   activation, so both engines get an excitation floor ``A_MIN`` = 0.01 and start at it;
 - OpenSim's explicit tendon leaves ``fiber_damping`` out of that solve (it only adds to the
   reported fibre force), so brachium's parallel element ε (fv − 1) cannot be matched there;
-  the tight comparison sets brachium's ``FIBRE_DAMPING`` to 0 for the test (monkeypatched), and
-  the default ε = 0.05 is compared separately with a loose bound;
+  the exact comparison sets brachium's ``FIBRE_DAMPING`` to 0 for the test (monkeypatched);
+  the default ε = 0.001 stays within 1 mm RMS, the former default ε = 0.05 does not;
 - ``activation_dynamics_smoothing`` = 10 (brachium's tanh steepness; OpenSim's default 0.1);
 - the start x0 = 0.0165 m gives the MTU length of the paper's hopper at 0.05 m (0.2755 m):
   with lever 1 the MTU is slack at 0.05 m (fibre 0.09 l_opt) and OpenSim cannot equilibrate.
@@ -48,6 +48,8 @@ DT = 1e-3
 A_MIN = 0.01
 #: initial height [m]: MTU length 0.2755 m, the paper's hopper (lever 0.33) at x = 0.05 m
 X0 = LEVER * 0.05
+#: the former default strength of the parallel fibre element [-]
+EPS_FORMER = 0.05
 #: fv'(0) of the De Groote curve; OpenSim damping ε fv'(0) is brachium's ε (fv − 1) to first order
 FV_SLOPE0 = dg.FV_D1 * dg.FV_D2 / math.sqrt(1.0 + dg.FV_D3**2)
 FIGURE = Path(__file__).resolve().parents[2] / "docs" / "figures" / "engine_opensim_compliant.png"
@@ -148,6 +150,7 @@ def test_compliant_matches_opensim(tmp_path):
     t = osim["t"]
     bare = run_brachium(0.0)
     default = run_brachium()
+    former = run_brachium(EPS_FORMER)
     free = run_brachium(0.0, unclamped=True)
     assert np.allclose(bare.t, t)
     # identical initial state: same equilibrium tendon force and fibre length
@@ -159,13 +162,15 @@ def test_compliant_matches_opensim(tmp_path):
     early = differences({k: osim[k][:first] for k in osim}, _head(bare, first))
     whole = differences(osim, bare)
     with_eps = differences(osim, default)
+    with_former = differences(osim, former)
     exact = differences(osim, free)
     f_range = float(np.ptp(osim["tendon_force"]))
     print(f"\nfirst clamp at t = {t[first]:.3f} s, {clamp.mean():.1%} of samples beyond v_max")
     print(f"eps=0, t < {t[first]:.3f} s: {early}")
     print(f"eps=0, whole run: {whole}")
     print(f"eps=0 unclamped, whole run: {exact}")
-    print(f"eps=0.05, whole run: {with_eps}")
+    print(f"eps={mtu_module.FIBRE_DAMPING} (default), whole run: {with_eps}")
+    print(f"eps={EPS_FORMER}, whole run: {with_former}")
     print(f"height range {np.ptp(osim['height']):.4g} m, force range {f_range:.4g} N")
     # without the clamp brachium's explicit tendon is OpenSim's: agreement to the integrators'
     # tolerances (CVODES 1e-10, Runge-Kutta-Merson 1e-9) over the whole run
@@ -180,10 +185,16 @@ def test_compliant_matches_opensim(tmp_path):
     assert whole["height"][0] < 1.5e-3 and whole["height"][1] < 3e-3
     assert whole["fibre_length"][0] < 1.5e-3 and whole["fibre_length"][1] < 3e-3
     assert whole["tendon_force"][0] < 0.02 * f_range
-    # brachium's default ε = 0.05, five times a fl at the activation floor, is a different
+    # brachium's default ε = 0.001, a tenth of a fl at the activation floor: within 1 mm RMS
+    # (measured: height RMS 0.96 mm, max 2.3 mm; fibre RMS 0.87 mm; force RMS 35 N)
+    assert mtu_module.FIBRE_DAMPING == 0.001
+    assert with_eps["height"][0] < 1e-3 and with_eps["fibre_length"][0] < 1e-3
+    assert with_eps["height"][1] < 3e-3
+    assert with_eps["tendon_force"][0] < 0.02 * f_range
+    # the former default ε = 0.05, five times a fl at the activation floor, is a different
     # model at low activation (measured: height RMS 11 mm, max 20 mm)
-    assert with_eps["height"][1] < 3e-2
-    assert with_eps["height"][0] > 5 * whole["height"][0]
+    assert with_former["height"][1] < 3e-2
+    assert with_former["height"][0] > 5 * whole["height"][0]
 
 
 def _head(traj, n: int):
@@ -201,7 +212,7 @@ def make_figure(path: Path = FIGURE) -> dict:
 
     with tempfile.TemporaryDirectory() as tmp:
         osim = run_opensim(Path(tmp), 0.0)
-    bare, default = run_brachium(0.0), run_brachium()
+    bare, default, former = run_brachium(0.0), run_brachium(), run_brachium(EPS_FORMER)
     t = osim["t"]
     fig, axes = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     rows = (("height", "height", 1e3, "height x [mm]"),
@@ -210,13 +221,17 @@ def make_figure(path: Path = FIGURE) -> dict:
     for ax, (key, bkey, scale, label) in zip(axes[:3], rows, strict=False):
         ax.plot(t, scale * osim[key], "k-", lw=2.2, label="OpenSim DeGrooteFregly2016Muscle")
         ax.plot(t, scale * bare[bkey], "C1--", lw=1.4, label="brachium, ε = 0")
-        ax.plot(t, scale * default[bkey], "C0:", lw=1.4, label="brachium, ε = 0.05 (default)")
+        ax.plot(t, scale * default[bkey], "C0:", lw=1.4,
+                label=f"brachium, ε = {mtu_module.FIBRE_DAMPING:g} (default)")
+        ax.plot(t, scale * former[bkey], "C3-.", lw=1.0, label=f"brachium, ε = {EPS_FORMER:g}")
         ax.set_ylabel(label)
     axes[0].legend(fontsize=8, loc="lower right")
     clamp = beyond_vmax(osim)
     axes[3].plot(t, 1e3 * (bare["height"] - osim["height"]), "C1", label="height, ε = 0 [mm]")
     axes[3].plot(t, 1e3 * (bare["fibre_length"] - osim["fibre_length"]), "C2",
                  label="fibre length, ε = 0 [mm]")
+    axes[3].plot(t, 1e3 * (default["height"] - osim["height"]), "C0:",
+                 label=f"height, ε = {mtu_module.FIBRE_DAMPING:g} [mm]")
     axes[3].fill_between(t, -3, 3, where=clamp, color="0.85", label="OpenSim beyond v_max")
     axes[3].set_ylim(-3, 3)
     axes[3].set_ylabel("brachium − OpenSim")
@@ -225,7 +240,8 @@ def make_figure(path: Path = FIGURE) -> dict:
     axes[0].set_title("Compliant tendon lifting 35 kg: hop pulses 2.5 Hz, 10 % duty")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
-    return {"eps0": differences(osim, bare), "eps005": differences(osim, default)}
+    return {"eps0": differences(osim, bare), "default": differences(osim, default),
+            "former": differences(osim, former)}
 
 
 if __name__ == "__main__":
