@@ -77,7 +77,7 @@ def convergence() -> dict:
         dts = [2e-3, 1e-3, 5e-4, 2.5e-4, 1.25e-4, 6.25e-5, 3.125e-5]
         errs = []
         for dt in dts:
-            traj = simulate(model, x0, exc, 1.0, dt=dt)
+            traj = simulate(model, x0, exc, 1.0, dt=dt, n_substeps=1)
             errs.append(float(np.max(np.abs(traj.x[:: round(1e-3 / dt)] - ref.x) / scale))
                         if dt <= 1e-3 else float(np.max(np.abs(traj.x - ref.x[::2]) / scale)))
         result[label] = dict(zip([str(d) for d in dts], errs, strict=True))
@@ -93,10 +93,49 @@ def convergence() -> dict:
     return result
 
 
+def fibre_ranges() -> dict:
+    """Normalised fibre length (rigid tendon) of each muscle over its joint's range, seed vs
+    calibrated geometry (arm: shoulder -30°..150°, elbow 0°..150°; elbow model 0°..135°)."""
+    fig, axes = plt.subplots(1, 3, figsize=(13, 4), sharey=True)
+    numbers: dict = {}
+    cases = (
+        (axes[0], "arm", "theta_shoulder", ("AD", "PD"), (-30.0, 150.0)),
+        (axes[1], "arm", "theta_elbow", ("BB", "TB"), (0.0, 150.0)),
+        (axes[2], "elbow", "theta_elbow", ("BIC", "TRC"), (0.0, 135.0)),
+    )
+    for ax, name, joint, muscles, (lo, hi) in cases:
+        deg = np.linspace(lo, hi, 181)
+        for geometry, style in (("seed", "--"), ("calibrated", "-")):
+            model = models.MODELS[name](geometry=geometry)
+            x = np.tile(model.x0, (len(deg), 1))
+            x[:, model.state_index(joint)] = np.radians(deg)
+            u = np.zeros((len(deg), model.nu))
+            p = np.tile(model.p_default, (len(deg), 1))
+            y = np.asarray(model.output_function.map(len(deg))(x.T, u.T, p.T)).T
+            for k, m in enumerate(muscles):
+                l_norm = 1.0 + y[:, model.output_index(f"fibre_strain_{m}")]
+                ax.plot(deg, l_norm, style, color=f"C{k}", label=f"{m} {geometry}")
+                numbers[f"{name} {m} {geometry}"] = [round(float(l_norm.min()), 3),
+                                                      round(float(l_norm.max()), 3)]
+        ax.axhspan(0.5, 1.5, color="0.93", zorder=0)
+        ax.axhline(1.0, color="0.6", lw=0.8)
+        ax.set(xlabel=f"{joint.replace('_', ' ')} [°]", title=f"{name}: {', '.join(muscles)}")
+        ax.legend(fontsize=8)
+    axes[0].set(ylabel="fibre length / l_opt (rigid tendon)")
+    axes[1].axvline(129.0, color="C3", lw=0.8, ls=":")
+    axes[1].text(129.0, 0.25, " Eating", color="C3", fontsize=8)
+    fig.suptitle("Fibre operating range: seed lengths (dashed) vs calibrated (solid)")
+    fig.tight_layout()
+    fig.savefig(OUT / "fibre_operating_range.png", dpi=100)
+    plt.close(fig)
+    return numbers
+
+
 def main() -> None:
     OUT.mkdir(exist_ok=True)
     numbers = {"hopper": hopper(), "loops_signed_area_m2": loops(),
-               "rk4_convergence": convergence(), "natural_frequencies": natural_frequencies()}
+               "rk4_convergence": convergence(), "natural_frequencies": natural_frequencies(),
+               "fibre_ranges": fibre_ranges()}
     print(json.dumps(numbers, indent=1))
 
 

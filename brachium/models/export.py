@@ -67,6 +67,7 @@ from brachium.errors import (
 )
 from brachium.models.model import Model
 from brachium.models.simulate import rk4_step as simulate_rk4
+from brachium.models.stepping import safe_rk4_substeps
 
 __all__ = [
     "BACKENDS",
@@ -578,7 +579,7 @@ def compile_model(
     model: Model,
     *,
     dt: float,
-    n_substeps: int = 1,
+    n_substeps: int | None = None,
     outputs: Sequence[str] | None = None,
     batch: int | None = None,
     backend: str = "auto",
@@ -588,7 +589,9 @@ def compile_model(
     Args:
         model: the symbolic model.
         dt: time advanced by one :meth:`CompiledModel.step` [s].
-        n_substeps: fixed RK4 steps of ``dt / n_substeps`` [s] per call.
+        n_substeps: fixed RK4 steps of ``dt / n_substeps`` [s] per call; None (default):
+            :func:`brachium.models.stepping.safe_rk4_substeps`, the fewest within the model's
+            measured safe step (1 for rigid tendons).
         outputs: names of outputs for :meth:`CompiledModel.outputs`, also returned at the new
             state by :meth:`CompiledModel.step_outputs`; None: all outputs for ``outputs()``
             and a stepper without outputs.
@@ -607,6 +610,8 @@ def compile_model(
         MissingExtraError: ``backend="c"`` without a C compiler.
         CompilationError: ``backend="c"`` and the compiler failed.
     """
+    if n_substeps is None:
+        n_substeps = safe_rk4_substeps(model, check_positive("dt", dt, "s"))
     return CompiledModel(model, dt=dt, n_substeps=n_substeps, outputs=outputs, batch=batch,
                          backend=backend)
 
@@ -660,7 +665,7 @@ class CompiledRollout:
             self._lock.release()
 
 
-def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 1,
+def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int | None = None,
                     backend: str = "auto") -> CompiledRollout:
     """Compile ``n_steps`` RK4 steps of ``dt`` [s] into one function (one C call per rollout).
 
@@ -668,12 +673,14 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 
         model: the symbolic model.
         dt: step size [s].
         n_steps: number of steps per rollout (the horizon is ``n_steps * dt`` s).
-        n_substeps: RK4 substeps per step.
+        n_substeps: RK4 substeps per step; None (default): as for :func:`compile_model`.
         backend: as for :func:`compile_model`.
 
     Returns:
         A :class:`CompiledRollout` ``(x0, U, p=None) -> X`` of shape (n_steps + 1, nx).
     """
+    if n_substeps is None:
+        n_substeps = safe_rk4_substeps(model, check_positive("dt", dt, "s"))
     return CompiledRollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps,
                            backend=backend)
 

@@ -139,8 +139,12 @@ def simulate(
         rollout = compile_rollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps)
         x = roll_compiled(rollout, x0, u_steps, p_steps)  # includes x0
     elif method == "rk4":
-        roll = rk4_step(model, dt, n_substeps).mapaccum(n_steps)
-        x = np.vstack([x0, np.asarray(roll(x0, u_steps.T, p_steps.T)).T])
+        # one substep rolled over every substep (not n substeps unrolled into one expression)
+        n = n_substeps
+        roll = rk4_step(model, dt / n).mapaccum(n_steps * n)
+        x_all = np.asarray(roll(x0, np.repeat(u_steps, n, axis=0).T,
+                                np.repeat(p_steps, n, axis=0).T)).T
+        x = np.vstack([x0, x_all[n - 1:: n]])
     else:
         x, error = _sundials(model, method, x0, u_steps, p_steps, t, rtol, atol)
 

@@ -23,7 +23,9 @@ from brachium.models.model import Model
 
 #: Largest RK4 step [s], stable and within 1e-3 of CVODES, measured by
 #: ``docs/measure_rk4_steps.py`` on a ladder 1 ms / 2^k, keyed by (model, curves, geometry),
-#: for compliant tendons. Steps are powers-of-two fractions of 1 ms.
+#: for compliant tendons. Steps are powers-of-two fractions of 1 ms. The compliant elbow with
+#: seed 1's curves (its absolute tendon stiffness makes the 300 N muscles' tendons strain 0.9 %
+#: at F_max) misses 1e-3 even at the ladder's smallest step, 1 ms / 512, which it gets.
 RK4_MAX_STEP_COMPLIANT: dict[tuple[str, str, str], float] = {
     ("hopper", "ko2018", "seed"): 0.0005,
     ("elbow", "ko2018", "seed"): 3.90625e-06,
@@ -34,6 +36,12 @@ RK4_MAX_STEP_COMPLIANT: dict[tuple[str, str, str], float] = {
     ("hopper", "noorani2025", "seed"): 0.0005,
     ("elbow", "noorani2025", "seed"): 3.125e-05,
     ("arm", "noorani2025", "seed"): 7.8125e-06,
+    ("elbow", "ko2018", "calibrated"): 1e-3 / 512,
+    ("arm", "ko2018", "calibrated"): 7.8125e-06,
+    ("elbow", "degroote2016", "calibrated"): 3.125e-05,
+    ("arm", "degroote2016", "calibrated"): 3.125e-05,
+    ("elbow", "noorani2025", "calibrated"): 3.125e-05,
+    ("arm", "noorani2025", "calibrated"): 3.125e-05,
 }
 #: used for a compliant model that the table does not list (the smallest measured step) [s]
 RK4_MAX_STEP_FALLBACK = min(RK4_MAX_STEP_COMPLIANT.values())
