@@ -122,6 +122,9 @@ def simulate(
     t = dt * np.arange(n_steps + 1)
     waveform = as_waveform(excitation, model.nu, dt)
     u_steps = np.asarray(waveform(t[:-1]), dtype=float)
+    if not np.all(np.isfinite(u_steps)):
+        k = int(np.argmax(~np.all(np.isfinite(u_steps), axis=-1)))
+        raise ParameterError(f"excitation must be finite, got {u_steps[k]} at t = {t[k]:.6g} s")
     if np.any(u_steps < model.u_lb - 1e-12) or np.any(u_steps > model.u_ub + 1e-12):
         raise ParameterError(
             f"excitation outside the control bounds [{model.u_lb.min()}, {model.u_ub.max()}]: "
