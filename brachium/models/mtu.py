@@ -8,10 +8,12 @@ No pennation (none of the seed models has any). With ``l`` the normalised fibre 
 - **compliant** tendon, state ``f_T = F_T / F_max`` (De Groote et al. 2016):
   ``l_T = l_T(f_T)`` from the family's tendon curve, ``l_M = L_MTU - l_T``;
   the fibre carries, beside ``a fl fv + fp``, a small velocity-dependent parallel element
-  ``ε (fv(v) - 1)`` with ``ε = 0.05`` (zero when isometric, monotone in v; near v = 0 a damping of
-  about 0.05 fv'(0) = 0.12 F_max per v_max for the De Groote curve, close to Millard et al.
-  2013's β = 0.1). It removes the singularity of the
-  explicit form at zero activation, where ``a fl fv`` vanishes for every velocity;
+  ``ε (fv(v) - 1)`` with ``ε = 0.001`` (zero when isometric, monotone in v; near v = 0 a damping
+  of 0.001 fv'(0) = 0.0025 F_max per v_max for the De Groote curve). It removes the singularity
+  of the explicit form at zero activation, where ``a fl fv`` vanishes for every velocity, and is
+  small enough to leave seed 1's hopper and OpenSim's compliant muscle as they are (the former
+  0.05 cost the hopper 17 % of its peak force; docs/models.md §4.2). It makes the explicit form
+  stiff where ``a fl`` is small: :mod:`brachium.models.stepping` picks RK4 substeps for it;
   - *explicit*: the equilibrium ``f_T = a fl fv + fp + ε (fv - 1)`` solved for ``fv`` in closed
     form, ``fv = (f_T - fp + ε) / (a fl + ε)``, clamped into the curve's invertible range and
     inverted, ``v_M = v_max fv^-1(fv)``; then ``df_T/dt = (dL_MTU/dt - v_M) / (dl_T/df_T)``;
@@ -34,7 +36,7 @@ from brachium.models.curves.base import Sym, clamp
 from brachium.models.muscle import MuscleParameters
 
 TENDON_MODELS = ("rigid", "compliant")
-#: strength of the parallel velocity element of the compliant fibre [-]
+#: strength of the parallel velocity element of the compliant fibre [-] (was 0.05)
 FIBRE_DAMPING = 0.001
 #: the explicit form never asks for more than this force–velocity multiplier [-]
 FV_CLAMP_HIGH = 1.8
