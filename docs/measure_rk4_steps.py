@@ -21,7 +21,7 @@ import numpy as np
 
 from brachium import models, simulate
 from brachium.models.excitation import SquareWave, case
-from brachium.models.simulate import rk4_step
+from brachium.models.integrators import rk4_step
 
 DT = 1e-3
 DURATION = 1.0

@@ -116,10 +116,10 @@ def test_four_postures_held_against_gravity_only_when_calibrated():
 def test_circle_tracked_with_de_groote_curves_when_calibrated():
     """With the seed lengths De Groote's force–length leaves the circle 9.9 mm RMS off; with
     the calibrated geometry it is tracked to 0.13 mm RMS (Hermite–Simpson, 100 intervals)."""
-    from brachium import ocp
+    from brachium import ocp, tasks
 
     model = models.arm(curves="degroote2016", geometry="calibrated", activation_dynamics=True)
-    sol = ocp.solve(ocp.circle(model), ocp.transcription("hermite-simpson", 100))
+    sol = ocp.solve(tasks.circle(model), ocp.transcription("hermite-simpson", 100))
     assert sol.success
     assert sol.metrics["rms_tracking_error_m"] < 1e-3
     assert sol.metrics["max_tracking_error_m"] < 1e-3

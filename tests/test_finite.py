@@ -37,7 +37,7 @@ def batched(model) -> ca.Function:
     """``(X, U, P) -> (dX, Y)`` column-wise: the model's dynamics and outputs."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", model.np)
+    p = ca.SX.sym("p", model.n_params)
     return ca.Function("f", [x, u, p], [model.dynamics(x, u, p),
                                         model.output_function(x, u, p)])
 

@@ -8,17 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from brachium import compile as compile_model
-from brachium import models, simulate
+from brachium import compile_model, models, simulate
 from brachium.errors import ParameterError
-from brachium.models.stepping import RK4_MAX_STEP_COMPLIANT, safe_rk4_substeps
+from brachium.models.stepping import (
+    RK4_MAX_STEP_COMPLIANT,
+    RK4_MAX_STEP_RIGID,
+    safe_rk4_substeps,
+)
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 
 
 def test_rigid_models_take_one_step_and_compliant_ones_substeps():
-    assert models.arm().options["rk4_max_step"] is None
+    assert models.arm().options["rk4_max_step"] == RK4_MAX_STEP_RIGID == 1e-3
     assert safe_rk4_substeps(models.arm(), 1e-3) == 1
+    assert safe_rk4_substeps(models.arm(), 1e-2) == 10
     assert safe_rk4_substeps(models.elbow(), 1e-3) == 1
     assert safe_rk4_substeps(models.hopper(), 1e-3) == 2
     assert safe_rk4_substeps(models.hopper(), 2.5e-4) == 1
@@ -30,6 +34,15 @@ def test_rigid_models_take_one_step_and_compliant_ones_substeps():
     assert safe_rk4_substeps(cal, 1e-3) == 32
     with pytest.raises(ParameterError, match="n_substeps"):
         simulate(models.hopper(), None, "hop", 0.01, n_substeps=0)
+
+
+def test_rl_environment_defaults_to_the_safe_substeps():
+    from brachium.rl.core import Batch, make_config
+
+    core = Batch(make_config("reach"), 1, backend="casadi")
+    assert core.n_substeps == 10  # 10 ms control interval, rigid elbow: 1 ms steps
+    core = Batch(make_config("reach", substep_dt=5e-3), 1, backend="casadi")
+    assert core.n_substeps == 2
 
 
 def test_compile_defaults_to_the_safe_substeps():

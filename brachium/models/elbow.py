@@ -12,12 +12,12 @@ from brachium.models.actuation import exoskeleton_torque, joint_limit_torque
 from brachium.models.calibration import calibrate_all, check_geometry, length_function
 from brachium.models.curves import CurveFamily, curve_family
 from brachium.models.geometry import law_of_cosines_length
-from brachium.models.model import Model, ModelBuilder
+from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles, moment_arms
 from brachium.models.skeleton import TABLE_II
-from brachium.models.stepping import compliant_max_step
+from brachium.models.stepping import RK4_MAX_STEP_RIGID, compliant_max_step
 
 #: seed 2 Table I: Fmax 300 N, l_o, tendon slack, vmax
 ELBOW_MUSCLES = (
@@ -44,6 +44,7 @@ def calibrated_muscles(upper_arm_length: float = L_ARM, d_biceps: float = D_BIC,
                          (CALIBRATION_RANGE,) * 2)
 
 
+@recorded
 def elbow(
     *,
     curves: str | CurveFamily = "noorani2025",
@@ -92,8 +93,8 @@ def elbow(
     family = curve_family(curves)
     inertia = forearm_inertia + forearm_mass * forearm_com**2
     b = ModelBuilder("elbow")
-    th = b.state("theta_elbow", 0.0, 135.0 * math.pi / 180.0, math.pi / 4)
-    w = b.state("omega_elbow", -30.0, 30.0, 0.0)
+    th = b.state("theta_elbow", 0.0, 135.0 * math.pi / 180.0, math.pi / 4, "coordinate")
+    w = b.state("omega_elbow", -30.0, 30.0, 0.0, "speed")
     g = b.parameter("gravity", gravity)
     delay_on = b.parameter("exo_delay_on", 0.0)
     tau_exo = exoskeleton_torque(b, "elbow", th, delay_on)
@@ -130,5 +131,5 @@ def elbow(
         "upper_arm_length": upper_arm_length, "forearm_inertia_about_elbow": inertia,
         "geometry": geometry,
         "rk4_max_step": compliant_max_step("elbow", family.name, geometry)
-        if tendon == "compliant" else None,
+        if tendon == "compliant" else RK4_MAX_STEP_RIGID,
     })

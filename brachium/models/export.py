@@ -65,20 +65,21 @@ from brachium.errors import (
     check_choice,
     check_positive,
 )
+from brachium.models.integrators import rk4_step as rk4_function
 from brachium.models.model import Model
-from brachium.models.simulate import rk4_step as simulate_rk4
 from brachium.models.stepping import safe_rk4_substeps
 
 __all__ = [
     "BACKENDS",
     "CFLAGS",
     "CompilationError",
+    "CompiledFunction",
     "CompiledModel",
     "CompiledRollout",
     "cache_dir",
+    "compile_function",
     "compile_model",
     "compile_rollout",
-    "rk4_step",
 ]
 
 #: Accepted values of the ``backend`` argument.
@@ -317,13 +318,13 @@ def _c_name(name: str) -> str:
     return re.sub(r"\W", "_", name)
 
 
-def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Symbolic RK4 stepper: ``(x, u, p, x_next)`` SX of ``n_substeps`` steps of ``dt/n`` [s],
-    the expression of :func:`brachium.models.simulate.rk4_step`."""
+def _rk4_symbols(model: Model, dt: float, n_substeps: int
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``(x, u, p, x_next)`` SX of :func:`brachium.models.integrators.rk4_step`."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", model.np)
-    return x, u, p, ca.densify(simulate_rk4(model, dt, n_substeps)(x, u, p))
+    p = ca.SX.sym("p", model.n_params)
+    return x, u, p, rk4_function(model, dt, n_substeps)(x, u, p)
 
 
 def _mapped(fn: ca.Function, n: int) -> ca.Function:
@@ -404,7 +405,7 @@ class CompiledModel:
         idx = [model.output_index(n) for n in self.output_names]  # UnknownOptionError
 
         prefix = f"brachium_{_c_name(model.name)}"
-        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
         y_all = model.output_function(x, u, p)
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
         self._dyn_fn = ca.Function(f"{prefix}_dynamics", [x, u, p],
@@ -490,9 +491,9 @@ class CompiledModel:
         if P is None:
             P = self._p
         P = np.asarray(P, dtype=float)
-        if P.shape not in ((m.np,), (n, m.np)):
-            raise ParameterError(f"P of model {m.name!r} must have shape ({m.np},) or "
-                                 f"({n}, {m.np}), got {P.shape}")
+        if P.shape not in ((m.n_params,), (n, m.n_params)):
+            raise ParameterError(f"P of model {m.name!r} must have shape ({m.n_params},) or "
+                                 f"({n}, {m.n_params}), got {P.shape}")
         kernel = self._batch_kernel(n)
         if not self._lock.acquire(blocking=False):
             raise RuntimeError("CompiledModel called from two threads at once; use one "
@@ -502,7 +503,7 @@ class CompiledModel:
             # C-order (N, nx) rows are the columns of CasADi's column-major (nx, N) matrix
             xb.reshape(n, m.nx)[:] = X
             ub.reshape(n, m.nu)[:] = U
-            pb.reshape(n, m.np)[:] = P
+            pb.reshape(n, m.n_params)[:] = P
             kernel.p_default = False
             kernel()
         finally:
@@ -634,12 +635,12 @@ class CompiledRollout:
         compiler = _resolve_backend(backend)
         self.model, self.dt, self.n_steps, self.n_substeps = model, dt, n_steps, n_substeps
         prefix = f"brachium_{_c_name(model.name)}"
-        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
         step = ca.Function(f"{prefix}_rstep", [x, u, p], [x_next])
         acc = step.mapaccum(f"{prefix}_acc", n_steps)
         x0 = ca.MX.sym("x0", model.nx)
         U = ca.MX.sym("U", model.nu, n_steps)
-        pm = ca.MX.sym("p", model.np)
+        pm = ca.MX.sym("p", model.n_params)
         X = ca.horzcat(x0, acc(x0, U, ca.repmat(pm, 1, n_steps)))
         fn = ca.Function(f"{prefix}_rollout{n_steps}", [x0, U, pm], [X], ["x0", "U", "p"], ["X"])
         (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
@@ -684,3 +685,50 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int | 
     return CompiledRollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps,
                            backend=backend)
 
+
+
+# --------------------------------------------------------------------------- any function
+
+
+class CompiledFunction:
+    """Any dense CasADi Function compiled to C (same cache and fallback as
+    :func:`compile_model`), called on rows of numpy arrays.
+
+    For a function mapped over N columns (``fn.map(N)``), :meth:`rows` takes each input as
+    an (N, k) array (row i is column i of CasADi's column-major matrix) and returns each output
+    as an (N, k) array. The same thread-safety rule as :class:`CompiledModel`.
+    """
+
+    def __init__(self, fn: ca.Function, backend: str = "auto") -> None:
+        compiler = _resolve_backend(backend)
+        (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
+        self.function = fn
+        self._lock = threading.Lock()
+
+    def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """Evaluate on row-stacked inputs; return row-stacked outputs (copies)."""
+        kernel = self._kernel
+        if len(inputs) != len(kernel.inputs):
+            raise ParameterError(f"{self.function.name()} takes {len(kernel.inputs)} inputs, "
+                                 f"got {len(inputs)}")
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledFunction called from two threads at once")
+        try:
+            for i, (buf, value) in enumerate(zip(kernel.inputs, inputs, strict=True)):
+                value = np.asarray(value, dtype=float)
+                if value.size != buf.size:
+                    raise ParameterError(
+                        f"input {self.function.name_in(i)!r} of {self.function.name()} must "
+                        f"have {buf.size} entries, got shape {value.shape}")
+                buf[:] = value.reshape(-1)
+            kernel()
+            n_rows = [self.function.size2_out(i) for i in range(self.function.n_out())]
+            return [out.reshape(n, -1).copy() for out, n in zip(kernel.outputs, n_rows,
+                                                                  strict=True)]
+        finally:
+            self._lock.release()
+
+
+def compile_function(fn: ca.Function, backend: str = "auto") -> CompiledFunction:
+    """Compile a dense CasADi Function (see :class:`CompiledFunction`)."""
+    return CompiledFunction(fn, backend)

@@ -1,14 +1,14 @@
-"""The single-muscle hopper of seed 1 (after the course "virtual hopper", SEED-NOTES §1)."""
+"""The single-muscle hopper of seed 1 (after the course "virtual hopper"; docs/models.md)."""
 
 from __future__ import annotations
 
 from brachium.errors import check_positive
 from brachium.models.curves import CurveFamily, curve_family
-from brachium.models.model import Model, ModelBuilder
+from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles
-from brachium.models.stepping import compliant_max_step
+from brachium.models.stepping import RK4_MAX_STEP_RIGID, compliant_max_step
 
 #: L0 0.055 m, Fmax 6000 N, |Vmax| 0.45 m/s, tendon slack 0.237 m, kT 1.8e5 N/m
 HOPPER_MUSCLE = MuscleParameters("M", 6000.0, 0.055, 0.237, 0.45, 1.8e5)
@@ -17,6 +17,7 @@ MTU_LENGTH_AT_ZERO = 0.292
 LEVER = 0.33
 
 
+@recorded
 def hopper(
     *,
     curves: str | CurveFamily = "ko2018",
@@ -46,8 +47,8 @@ def hopper(
     check_positive("lever", lever)
     family = curve_family(curves)
     b = ModelBuilder("hopper")
-    x = b.state("height", -0.3, 0.3, 0.05)
-    v = b.state("velocity", -5.0, 5.0, 0.0)
+    x = b.state("height", -0.3, 0.3, 0.05, "coordinate")
+    v = b.state("velocity", -5.0, 5.0, 0.0, "speed")
     g = b.parameter("gravity", gravity)
     l_mtu = MTU_LENGTH_AT_ZERO - lever * x
     mtu = MuscleTendonUnit(HOPPER_MUSCLE, family, tendon)
@@ -63,4 +64,4 @@ def hopper(
     return b.build({"model": "hopper", "curves": family.name, "tendon": tendon,
                     "activation_dynamics": activation_dynamics, "mass": mass, "lever": lever,
                     "rk4_max_step": compliant_max_step("hopper", family.name)
-                    if tendon == "compliant" else None})
+                    if tendon == "compliant" else RK4_MAX_STEP_RIGID})

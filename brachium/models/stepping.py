@@ -7,11 +7,12 @@ With the faithful ``ε`` this is stiff for short, stiff tendons (the arm's poste
 classical RK4 at 1 ms then blows up. The physics stays as it is; the integrator takes substeps.
 
 Each model stores in ``model.options["rk4_max_step"]`` the largest RK4 step [s] that was
-measured stable and within 1e-3 of CVODES (relative to each state's range) on its reference
-movement (``docs/measure_rk4_steps.py``, table in ``docs/validation.md``), or None where no
-limit applies (rigid tendons: 1 ms is within 1e-3). :func:`safe_rk4_substeps` turns it into a
-number of substeps for a given control interval; :func:`brachium.simulate` and
-:func:`brachium.compile` use it by default.
+measured stable and within 1e-3 of CVODES (in the positions, relative to their largest value)
+on its reference movement (``docs/measure_rk4_steps.py``, table in ``docs/validation.md``):
+for rigid tendons 1 ms (:data:`RK4_MAX_STEP_RIGID`, the longest step considered; every rigid
+model is within 2.5e-4 there). :func:`safe_rk4_substeps` turns it into a number of substeps
+for a given control interval; :func:`brachium.simulate`, :func:`brachium.compile_model` and the RL
+environments (``substep_dt=None``) use it by default.
 """
 
 from __future__ import annotations
@@ -43,6 +44,9 @@ RK4_MAX_STEP_COMPLIANT: dict[tuple[str, str, str], float] = {
     ("elbow", "noorani2025", "calibrated"): 3.125e-05,
     ("arm", "noorani2025", "calibrated"): 3.125e-05,
 }
+#: the step of every rigid-tendon model (and the bare arm) [s]: within 2.5e-4 of CVODES in the
+#: positions on the reference movements
+RK4_MAX_STEP_RIGID = 1e-3
 #: used for a compliant model that the table does not list (the smallest measured step) [s]
 RK4_MAX_STEP_FALLBACK = min(RK4_MAX_STEP_COMPLIANT.values())
 
