@@ -20,7 +20,14 @@ from brachium.models.arm import arm as arm_model
 from brachium.models.model import Model
 from brachium.models.skeleton import Segments, hand_jacobian, inverse_kinematics, reach_error
 from brachium.tasks import costs
-from brachium.tasks.task import Exoskeleton, Task, make_spec, parameter_schedule
+from brachium.tasks.task import (
+    Exoskeleton,
+    Task,
+    effort_terms,
+    exoskeleton_metadata,
+    make_spec,
+    parameter_schedule,
+)
 
 NAME = "circle"
 INSTANCE = ("phase",)
@@ -153,11 +160,8 @@ def build(
 
     n = len(INSTANCE)
     terms = [costs.hand_tracking(model, lambda t, c: reference(t, c), tracking_weight, n),
-             costs.effort(model, effort_weight, effort_kind, n)]
-    if smoothness_weight > 0:
-        terms.append(costs.smoothness(smoothness_weight))
-    if metabolic_weight > 0:
-        terms.append(costs.metabolic(model, metabolic_weight, n_instance=n))
+             *effort_terms(model, n, effort_weight, effort_kind, smoothness_weight,
+                           metabolic_weight)]
     initial: dict[str, float] = {}
     if not periodic:
         q0 = q_probe[0]
@@ -176,6 +180,5 @@ def build(
                   "period_s": period, "revolutions": revolutions, "periodic": periodic,
                   "preset": preset, "tracking_weight": tracking_weight,
                   "effort_weight": effort_weight, "effort_kind": effort_kind,
-                  **({} if exo is None else {"exo_joint": exo.joint, "exo_gain": exo.gain,
-                                             "exo_delay_s": exo.delay})},
+                  **exoskeleton_metadata(exo)},
     )

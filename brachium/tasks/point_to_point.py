@@ -19,9 +19,16 @@ from brachium.errors import ParameterError, check_positive
 from brachium.models.model import Model
 from brachium.models.musculature import equilibrate_tendons
 from brachium.models.skeleton import hand_position, inverse_kinematics, reach_error
-from brachium.tasks import costs
 from brachium.tasks.circle import check_joint_range, default_model, segments
-from brachium.tasks.task import Exoskeleton, Target, Task, make_spec, parameter_schedule
+from brachium.tasks.task import (
+    Exoskeleton,
+    Target,
+    Task,
+    effort_terms,
+    exoskeleton_metadata,
+    make_spec,
+    parameter_schedule,
+)
 
 NAME = "point-to-point"
 INSTANCE = ("target_x", "target_y")
@@ -108,11 +115,8 @@ def build(
     path = ca.Function("joint_path", [t, c],
                        [ca.DM(q[0]) + (q_end - ca.DM(q[0])) * (10 * s**3 - 15 * s**4 + 6 * s**5)],
                        ["t", "c"], ["q"])
-    terms = [costs.effort(model, effort_weight, effort_kind, n)]
-    if smoothness_weight > 0:
-        terms.append(costs.smoothness(smoothness_weight))
-    if metabolic_weight > 0:
-        terms.append(costs.metabolic(model, metabolic_weight, n_instance=n))
+    terms = effort_terms(model, n, effort_weight, effort_kind, smoothness_weight,
+                         metabolic_weight)
     exo = None if exo_joint is None else Exoskeleton(exo_joint, exo_gain, exo_delay)
     return Task(
         name=NAME, model=model, duration=duration, terms=tuple(terms),
@@ -125,8 +129,7 @@ def build(
         exoskeleton=exo, guess_activation=None, spec=spec,
         metadata={"task": NAME, "start_m": list(start), "end_m": list(end),
                   "duration_s": duration,
-                  **({} if exo is None else {"exo_joint": exo.joint, "exo_gain": exo.gain,
-                                             "exo_delay_s": exo.delay})},
+                  **exoskeleton_metadata(exo)},
     )
 
 

@@ -18,8 +18,15 @@ from brachium.errors import ParameterError, check_positive, check_range
 from brachium.models.elbow import elbow as elbow_model
 from brachium.models.model import Model
 from brachium.models.musculature import equilibrate_tendons
-from brachium.tasks import costs
-from brachium.tasks.task import Exoskeleton, Target, Task, make_spec, parameter_schedule
+from brachium.tasks.task import (
+    Exoskeleton,
+    Target,
+    Task,
+    effort_terms,
+    exoskeleton_metadata,
+    make_spec,
+    parameter_schedule,
+)
 
 NAME = "reach"
 INSTANCE = ("target_angle",)
@@ -111,11 +118,8 @@ def build(
     initial = dict(zip(model.states, start.tolist(), strict=True))
     final = {"theta_elbow": th1, "omega_elbow": 0.0}
     n = len(INSTANCE)
-    terms = [costs.effort(model, effort_weight, effort_kind, n)]
-    if smoothness_weight > 0:
-        terms.append(costs.smoothness(smoothness_weight))
-    if metabolic_weight > 0:
-        terms.append(costs.metabolic(model, metabolic_weight, n_instance=n))
+    terms = effort_terms(model, n, effort_weight, effort_kind, smoothness_weight,
+                         metabolic_weight)
     t, c = ca.SX.sym("t"), ca.SX.sym("c", n)
     joint_reference = ca.Function("joint_reference", [t, c], [c[0] + 0 * t], ["t", "c"], ["q"])
     s = ca.fmin(ca.fmax(t / max(duration - hold, 1e-9), 0), 1)
@@ -136,6 +140,5 @@ def build(
                   "target_rad": th1, "duration_s": duration, "hold_s": hold,
                   "minimum_time": minimum_time, "effort_weight": effort_weight,
                   "effort_kind": effort_kind,
-                  **({} if exo is None else {"exo_joint": exo.joint, "exo_gain": exo.gain,
-                                             "exo_delay_s": exo.delay})},
+                  **exoskeleton_metadata(exo)},
     )

@@ -22,6 +22,7 @@ import numpy as np
 
 from brachium.errors import BrachiumError, ParameterError, check_choice
 from brachium.models.model import Model
+from brachium.tasks import costs
 from brachium.tasks.costs import CostTerm
 
 EXO_JOINTS = ("shoulder", "elbow")
@@ -253,6 +254,25 @@ def parameter_schedule(model: Model, parameters: Mapping[str, float] | None,
         p[model.parameter_index(f"exo_ref_{joint}")] = joint_reference(t, c)[
             model.joints.index(joint)]
     return ca.Function("parameters", [t, c], [p], ["t", "c"], ["p"])
+
+
+def effort_terms(model: Model, n_instance: int, effort_weight: float, effort_kind: str,
+                 smoothness_weight: float, metabolic_weight: float) -> list[CostTerm]:
+    """The terms every family shares: effort, then smoothness and metabolic energy where their
+    weights are > 0."""
+    terms = [costs.effort(model, effort_weight, effort_kind, n_instance)]
+    if smoothness_weight > 0:
+        terms.append(costs.smoothness(smoothness_weight))
+    if metabolic_weight > 0:
+        terms.append(costs.metabolic(model, metabolic_weight, n_instance=n_instance))
+    return terms
+
+
+def exoskeleton_metadata(exo: Exoskeleton | None) -> dict[str, Any]:
+    """The exoskeleton's entries of a task's metadata."""
+    if exo is None:
+        return {}
+    return {"exo_joint": exo.joint, "exo_gain": exo.gain, "exo_delay_s": exo.delay}
 
 
 def with_exoskeleton(task: Task, joint: str, gain: float, delay: float = 0.0) -> Task:
