@@ -27,6 +27,7 @@ import numpy as np
 from brachium.errors import ParameterError, check_choice, check_positive, unknown_option
 from brachium.models.export import CompiledFunction, compile_function
 from brachium.models.integrators import rk4_expression
+from brachium.models.model import Model
 from brachium.models.stepping import safe_rk4_substeps
 from brachium.tasks import Family, Task, family
 
@@ -104,6 +105,15 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
 
 
 # --------------------------------------------------------------------------- compiled step
+
+
+def substeps_of(config: EnvConfig, model: Model) -> int:
+    """RK4 substeps per control interval: ``control_dt / substep_dt``, or with
+    ``substep_dt=None`` the model's safe number
+    (:func:`brachium.models.stepping.safe_rk4_substeps`)."""
+    if config.substep_dt is None:
+        return safe_rk4_substeps(model, config.control_dt)
+    return int(round(config.control_dt / config.substep_dt))
 
 
 def step_function(task: Task, control_dt: float, n_substeps: int,
@@ -185,9 +195,7 @@ class Batch:
         if self.n_steps < 1:
             raise ParameterError(f"the episode ({self.task.duration} s) is shorter than one "
                                  f"control interval ({config.control_dt} s)")
-        self.n_substeps = (safe_rk4_substeps(model, config.control_dt)
-                           if config.substep_dt is None
-                           else int(round(config.control_dt / config.substep_dt)))
+        self.n_substeps = substeps_of(config, model)
         self.running_terms = tuple(t for t in self.task.terms if t.integrand is not None)
         self.rate_terms = tuple(t for t in self.task.terms if t.control_rate)
         self.weights = np.array([t.weight for t in self.running_terms])
