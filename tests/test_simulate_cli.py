@@ -128,13 +128,10 @@ def test_excitation_array_of_one_row_per_step_is_accepted():
     assert np.array_equal(a.x, b.x) and np.array_equal(a.x, c.x)
 
 
-def test_diverged_integration_is_incomplete_and_names_the_step(tmp_path):
+def test_diverged_integration_is_incomplete_and_names_the_step():
     with pytest.warns(RuntimeWarning, match="incomplete"):
-        traj = simulate(models.arm(), None, None, 0.12, dt=0.03)
+        traj = simulate(models.arm(), None, None, 0.12, dt=0.03, n_substeps=1)
     assert not traj.complete and "dt = 0.03 s" in traj.metadata["error"]
-    out = tmp_path / "diverged"
-    with pytest.warns(RuntimeWarning):
-        assert main(["simulate", "--duration", "0.12", "--dt", "0.03", "--out", str(out)]) == 1
-    summary = json.loads((out / "summary.json").read_text())
-    assert not summary["complete"] and "step is probably too large" in summary["error"]
-    assert summary["n_samples"] == len(Trajectory.load(out / "trajectory")) < 5
+    assert "step is probably too large" in traj.metadata["error"] and len(traj) < 5
+    with pytest.warns(RuntimeWarning, match="0.015 s: dt = 0.03 s in 2 substeps"):
+        simulate(models.arm(), None, None, 0.6, dt=0.03, n_substeps=2)

@@ -23,7 +23,7 @@ import numpy as np
 from brachium import ocp
 from brachium.errors import ParameterError, unknown_option
 from brachium.rl import ENVIRONMENTS
-from brachium.rl.core import make_config
+from brachium.rl.core import make_config, substeps_of
 from brachium.tasks import FAMILIES
 from brachium.trajectory import Trajectory
 
@@ -53,7 +53,7 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
     base = family.build(**dict(config.task_options), **dict(config.fixed))
     n_steps = int(round(base.duration / config.control_dt))
     scheme = ocp.transcription("multiple-shooting", n_steps,
-                               substeps=int(round(config.control_dt / config.substep_dt)))
+                               substeps=substeps_of(config, base.model))
     rng = np.random.default_rng(seed)
     demos: list[Trajectory] = []
     previous: Trajectory | str = "task"

@@ -77,7 +77,10 @@ def perturb(model: Model, held: HeldPosture, forces: Sequence[float], directions
     P = np.tile(held.p, (n, 1))
     P[:, list(lay.force)] = cases
     names = [model.outputs[i] for i in (*lay.hand, *lay.limit)]
-    stepper = compile_model(model, dt=dt, outputs=names, batch=n, backend=backend)
+    # one RK4 step of dt per step, as the protocol has always been computed (not the
+    # model's safe substeps: a step too large then shows as a diverged perturbation)
+    stepper = compile_model(model, dt=dt, n_substeps=1, outputs=names, batch=n,
+                            backend=backend)
     X = np.tile(held.x, (n, 1))
     U = np.tile(held.u, (n, 1))
     hand = np.empty((n, n_steps, 2))
