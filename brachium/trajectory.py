@@ -7,21 +7,19 @@ simulations and RL rollouts are all Trajectories. Saved as ``<stem>.npz`` (array
 
 from __future__ import annotations
 
-import contextlib
 import hashlib
 import io
 import json
 import math
-import os
-import tempfile
 import zipfile
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 
+from brachium import atomic
 from brachium.errors import ParameterError, TrajectoryFileError, unknown_option
 
 FORMAT_VERSION = 1
@@ -101,7 +99,7 @@ class Trajectory:
         arrays = {name: self[name] for name in self.names}
         if "run_id" in self.metadata:  # the .npz carries the run id too
             arrays[RUN_ID_KEY] = np.array(str(self.metadata["run_id"]))
-        digest = _atomic_write(npz, lambda f: np.savez_compressed(f, **arrays))
+        digest = atomic.write_file(npz, lambda f: np.savez_compressed(f, **arrays))
         meta = {
             "format_version": FORMAT_VERSION,
             "complete": self.complete,
@@ -113,7 +111,7 @@ class Trajectory:
             "metadata": jsonable(self.metadata),
         }
         text = json.dumps(meta, indent=2).encode()
-        _atomic_write(js, lambda f: f.write(text))
+        atomic.write_file(js, text)
         return npz, js
 
     @classmethod
@@ -173,24 +171,6 @@ def _paths(stem: str | Path) -> tuple[Path, Path]:
     if stem.suffix in (".npz", ".json"):
         stem = stem.with_suffix("")
     return stem.parent / (stem.name + ".npz"), stem.parent / (stem.name + ".json")
-
-
-def _atomic_write(path: Path, write: Callable[[BinaryIO], object]) -> str:
-    """Write ``path`` through a temporary file in its directory and ``os.replace``; return the
-    SHA-256 of what was written. The temporary file is removed on any failure."""
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        digest = hashlib.sha256(Path(tmp).read_bytes()).hexdigest()
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    return digest
 
 
 def _read_meta(js: Path) -> dict[str, Any]:

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from brachium import Trajectory
+from brachium import Trajectory, atomic
 from brachium.cli import rundir
 from brachium.cli.rundir import check_output_directory, holds_complete_result, run_directory
 from brachium.errors import Interrupted, OutputDirectoryError, ParameterError
@@ -73,7 +73,7 @@ def test_rerun_replaces_everything_no_stale_file(tmp_path, monkeypatch):
     assert json.loads((out / "summary.json").read_text())["run_id"] == second.run_id
     assert first.run_id != second.run_id
     # the same without renameat2(RENAME_EXCHANGE): two renames
-    monkeypatch.setattr(rundir, "_exchange", lambda a, b: False)
+    monkeypatch.setattr(atomic, "exchange", lambda a, b: False)
     third = _complete_run(out, "p2p.png")
     assert sorted(p.name for p in out.iterdir()) == [
         "p2p.png", "summary.json", "trajectory.json", "trajectory.npz"]

@@ -64,8 +64,6 @@ option, and nothing is created.
 from __future__ import annotations
 
 import contextlib
-import ctypes
-import ctypes.util
 import datetime
 import json
 import os
@@ -73,12 +71,12 @@ import secrets
 import shutil
 import socket
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+from brachium import atomic
 from brachium.cli import interrupts
 from brachium.errors import OutputDirectoryError, ParameterError, check_choice
 from brachium.trajectory import Trajectory, jsonable
@@ -165,54 +163,6 @@ def check_output_directory(path: str | Path, *, option: str = "--out", mode: str
 
 
 # ------------------------------------------------------------------------------ file writes
-
-
-def _atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write ``path`` through a temporary file beside it and ``os.replace``."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-
-
-_RENAME_EXCHANGE = 2
-_AT_FDCWD = -100
-
-
-def _exchange(a: Path, b: Path) -> bool:
-    """Swap two paths atomically with Linux ``renameat2(RENAME_EXCHANGE)``; False if the
-    platform or file system does not offer it."""
-    if not sys.platform.startswith("linux"):
-        return False
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        fn = libc.renameat2
-    except (OSError, AttributeError):
-        return False
-    fn.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
-    return fn(_AT_FDCWD, os.fsencode(a), _AT_FDCWD, os.fsencode(b), _RENAME_EXCHANGE) == 0
-
-
-def _replace_directory(new: Path, target: Path) -> None:
-    """Put directory ``new`` at ``target``, replacing whatever directory is there."""
-    if not target.exists():
-        os.rename(new, target)
-        return
-    if _exchange(new, target):  # target now holds the new run, `new` the old one
-        shutil.rmtree(new, ignore_errors=True)
-        return
-    old = new.with_name(new.name + ".old")
-    os.rename(target, old)
-    os.rename(new, target)
-    shutil.rmtree(old, ignore_errors=True)
 
 
 def _missing_ancestors(path: Path) -> list[Path]:
@@ -353,7 +303,7 @@ class RunDirectory:
         self.destination = destination
         self._write_summary(complete=complete, interrupted=interrupted, in_progress=False)
         if destination == self.path:
-            _replace_directory(self.root, self.path)
+            atomic.replace_directory(self.root, self.path)
         else:
             os.rename(self.root, destination)
 
@@ -380,7 +330,7 @@ class RunDirectory:
         data["files"] = sorted(str(p.relative_to(self.root)) for p in self.root.rglob("*")
                                if p.is_file() and not p.name.startswith(".")
                                and p.name != SUMMARY)
-        _atomic_write_bytes(self.root / SUMMARY, json.dumps(jsonable(data), indent=2).encode())
+        atomic.write_file(self.root / SUMMARY, json.dumps(jsonable(data), indent=2).encode())
 
     # ------------------------------------------------------------------ status
 
@@ -429,7 +379,7 @@ class RunDirectory:
         """Write ``name`` atomically (temporary file, then ``os.replace``); return its path."""
         path = self.file(name)
         with interrupts.deferred():  # a signal lands after the file, not inside it
-            _atomic_write_bytes(path, data)
+            atomic.write_file(path, data)
         return path
 
     def write_text(self, name: str, text: str) -> Path:
@@ -500,7 +450,7 @@ def _mark_incomplete(js: Path) -> None:
         return
     if meta.get("complete") is not False:
         meta["complete"] = False
-        _atomic_write_bytes(js, json.dumps(meta, indent=2).encode())
+        atomic.write_file(js, json.dumps(meta, indent=2).encode())
 
 
 def _signal_name(signum: int | None) -> str | None:
