@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the stiffness protocol; write summary.json, table.md and figures; print a table."""
     from brachium.analysis.stiffness import (
         POSTURES_DEG,
+        FailedPosture,
         parse_postures,
         run_stiffness,
         stiffness_table,
@@ -77,7 +78,7 @@ def run(args: argparse.Namespace) -> int:
         done: dict[str, Any] = {"postures": {}, "failed": {}}
 
         def record(label: str, result: Any) -> None:
-            group = "failed" if hasattr(result, "error") else "postures"
+            group = "failed" if isinstance(result, FailedPosture) else "postures"
             done[group][label] = result.to_json()
             run.summary(model=model.name, postures=done["postures"], failed=done["failed"])
             signum = interrupts.received()
