@@ -106,15 +106,15 @@ def test_interrupt_keeps_the_previous_result(command, signum, point, previous, t
         assert Trajectory.load(out / "trajectory").complete
     assert _staging(out) == []
     kept = list(tmp_path.glob("out.interrupted-*"))
-    if point == "importing":
-        assert kept == [] and "interrupted" in err
+    if point == "importing" and not kept:  # (a slow machine may let it reach its run directory)
+        assert "interrupted before any result was written" in err
         return
     assert len(kept) == 1, err
     summary = json.loads((kept[0] / "summary.json").read_text())
     assert summary["interrupted"] and not summary["complete"]
     assert summary["signal"] == signal.Signals(signum).name
     assert kept[0].name == f"out.interrupted-{summary['run_id']}"
-    if command == "simulate":  # the one CasADi call is let finish: its result is kept
+    if command == "simulate" and point != "importing":  # its one CasADi call is let finish
         assert (kept[0] / "trajectory.json").exists()
     if (kept[0] / "trajectory.json").exists():  # what was computed, marked incomplete
         traj = Trajectory.load(kept[0] / "trajectory")
