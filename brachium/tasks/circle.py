@@ -40,8 +40,9 @@ def default_model(preset: str = "table2") -> Model:
     The De Groote curves are smoother, but with Table II's muscles and the Pigeon lengths the
     biceps works at 0.54 l_opt when the elbow passes 90°, where De Groote's force–length curve
     gives a third of ko2018's force: the arm then cannot flex the elbow far enough to follow
-    the default circle (9.8 mm RMS error at full biceps excitation, against 0.13 mm with
-    ko2018)."""
+    the default circle (9.87 mm RMS error at full biceps excitation, against 0.13 mm with
+    ko2018). ``arm(geometry="calibrated", curves="degroote2016")`` tracks it to 0.13 mm
+    (docs/models.md)."""
     return arm_model(curves="ko2018", activation_dynamics=True, preset=preset)
 
 
