@@ -118,3 +118,19 @@ def test_bad_options_are_refused():
         make_vec_env("brachium/ElbowReech-v0", 2)
     with pytest.raises(UnknownOptionError, match="Did you mean 'target_deg'"):
         TaskEnv("reach", target_dg=100)
+
+
+def test_many_substeps_run_as_a_loop_with_the_same_numbers(monkeypatch):
+    """Beyond UNROLL_SUBSTEPS the interval is a mapaccum loop (compliant tendons need hundreds
+    of substeps): the same arithmetic as the flat expression."""
+    import brachium.rl.core as core
+
+    task = tasks.reach(metabolic_weight=1.0)
+    flat = core.step_function(task, 0.01, 12, ())
+    monkeypatch.setattr(core, "UNROLL_SUBSTEPS", 4)
+    loop = core.step_function(task, 0.01, 12, ())
+    args = (task.model.state(**task.initial_state), [0.3, 0.6], task.model.p_default, 0.05,
+            task.instance, [0.0])
+    for a, b in zip(flat(*args), loop(*args), strict=True):
+        assert np.allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-15)
+    assert np.asarray(flat(*args)[1]).size == 2  # effort and metabolic integrals

@@ -43,6 +43,8 @@ DWELL_STEPS = 10
 DISTANCE_WEIGHT = 1.0  # per second, on the distance normalised by DISTANCE_SCALE
 SUCCESS_BONUS = 1.0
 FAILURE_PENALTY = 1.0
+#: substeps up to which one control interval is one flat expression (beyond: a loop)
+UNROLL_SUBSTEPS = 16
 #: the scale [rad or m] of the normalised target distance, by target kind
 DISTANCE_SCALE = {"state": 1.0, "output": 0.1}
 
@@ -151,14 +153,32 @@ def step_function(task: Task, control_dt: float, n_substeps: int,
         xz, p = z[: model.nx], params(t)
         return ca.vertcat(model.dynamics(xz, u, p), *[L(t, xz, u, p, c) for L in running])
 
-    z = rk4_expression(rhs, ca.vertcat(x, ca.SX.zeros(len(running))), t0, control_dt,
-                       n_substeps)
-    x_next = z[: model.nx]
-    y_all = model.output_function(x_next, u, params(t0 + control_dt))
-    y = ca.vertcat(*[y_all[model.output_index(n)] for n in outputs])
-    r = references(task, t0 + control_dt, c)
-    return ca.Function("env_step", [x, u, p0, t0, c, d], [x_next, z[model.nx:], y, r],
-                       ["x", "u", "p0", "t0", "c", "d"], ["x_next", "q", "y", "r"])
+    z0 = ca.vertcat(x, ca.SX.zeros(len(running)))
+    names_in, names_out = ["x", "u", "p0", "t0", "c", "d"], ["x_next", "q", "y", "r"]
+    x_end, t_end = ca.SX.sym("x_end", model.nx), ca.SX.sym("t_end")
+    y_all = model.output_function(x_end, u, params(t_end))
+    finish = ca.Function("finish", [x_end, u, p0, t_end, c, d],
+                         [ca.vertcat(*[y_all[model.output_index(n)] for n in outputs]),
+                          references(task, t_end, c)])
+    if n_substeps <= UNROLL_SUBSTEPS:  # one flat expression: the fastest code
+        z = rk4_expression(rhs, z0, t0, control_dt, n_substeps)
+        y, r = finish(z[: model.nx], u, p0, t0 + control_dt, c, d)
+        return ca.Function("env_step", [x, u, p0, t0, c, d], [z[: model.nx], z[model.nx:], y, r],
+                           names_in, names_out)
+    # many substeps (stiff compliant tendons): a loop over one substep in the generated code,
+    # which compiles in seconds where the unrolled expression takes minutes
+    h = control_dt / n_substeps
+    zs, ts = ca.SX.sym("z", z0.shape[0]), ca.SX.sym("t")
+    one = ca.Function("substep", [zs, ts, u, p0, c, d], [rk4_expression(rhs, zs, ts, h, 1),
+                                                         ts + h])
+    loop = one.mapaccum("substeps", n_substeps, [0, 1], [0, 1])
+    xm, um, pm, tm, cm, dm = (ca.MX.sym(n, v.sparsity()) for n, v in
+                              zip(names_in, (x, u, p0, t0, c, d), strict=True))
+    zz, _ = loop(ca.vertcat(xm, ca.MX.zeros(len(running))), tm, um, pm, cm, dm)
+    z_end = zz[:, -1]
+    y, r = finish(z_end[: model.nx], um, pm, tm + control_dt, cm, dm)
+    return ca.Function("env_step", [xm, um, pm, tm, cm, dm],
+                       [z_end[: model.nx], z_end[model.nx:], y, r], names_in, names_out)
 
 
 def references(task: Task, t: Any, c: Any) -> Any:
