@@ -12,6 +12,7 @@ import numpy as np
 
 from brachium.cli.args import integer, naming, real, real_list
 from brachium.cli.rundir import check_output_directory, run_directory
+from brachium.cli.simulate import TENDONS
 from brachium.errors import ParameterError, check_choice
 
 TASK_NAMES = ("circle", "reach", "point-to-point")
@@ -19,7 +20,6 @@ DYNAMICS = ("explicit", "implicit")
 HESSIANS = ("exact", "limited-memory")
 GUESSES = ("task", "bounds", "simulation")
 EFFORTS = ("excitation2", "activation2", "activation3")
-TENDONS = ("rigid", "compliant")
 PRESETS = ("table2", "lan2008")
 #: the largest cost weight accepted (a larger one only spoils the NLP's scaling)
 MAX_WEIGHT = 1e12
@@ -43,6 +43,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "compliant tendon)")
     p.add_argument("--curves", help="muscle curve family of the model")
     p.add_argument("--tendon", help="rigid or compliant")
+    p.add_argument("--geometry", help="muscle geometry: seed (default) or calibrated "
+                   "(docs/models.md)")
     p.add_argument("--preset", default="table2", help="arm preset: table2 or lan2008")
     p.add_argument("--centre", type=real_list(2, low=-10.0, high=10.0, unit="m"),
                    help="circle centre x,y [m] (default 0.30,-0.30)")
@@ -103,6 +105,10 @@ def check_choices(args: argparse.Namespace) -> None:
         from brachium.models import FAMILIES
 
         check_choice("--curves", args.curves, FAMILIES)
+    if args.geometry:
+        from brachium.models.calibration import GEOMETRIES
+
+        check_choice("--geometry", args.geometry, GEOMETRIES)
 
 
 def build_task(args: argparse.Namespace) -> Any:
@@ -122,6 +128,8 @@ def build_task(args: argparse.Namespace) -> Any:
         model_opts["curves"] = args.curves
     if args.tendon:
         model_opts["tendon"] = args.tendon
+    if args.geometry:
+        model_opts["geometry"] = args.geometry
     if args.task == "reach":
         model_opts.setdefault("curves", "degroote2016")
         task = reach(models.elbow(**model_opts), initial_deg=args.initial_deg,

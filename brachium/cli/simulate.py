@@ -32,6 +32,9 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                      help="bare two-link arm (arm only)")
     sim.add_argument("--curves", help="curve family: ko2018, noorani2025, degroote2016")
     sim.add_argument("--tendon", help="rigid or compliant")
+    sim.add_argument("--geometry", help="muscle geometry of the arm or elbow: seed (default) or "
+                     "calibrated (tendon slack and optimal fibre lengths fitted to the range of "
+                     "motion, docs/models.md)")
     sim.add_argument("--activation-dynamics", dest="activation_dynamics", default=None,
                      action=argparse.BooleanOptionalAction,
                      help="excitation -> activation dynamics (default: the model's)")
@@ -76,6 +79,12 @@ def build_model(args: argparse.Namespace) -> Any:
         common["tendon"] = check_choice("--tendon", args.tendon, TENDONS)
     if args.activation_dynamics is not None:
         common["activation_dynamics"] = args.activation_dynamics
+    if args.geometry:
+        from brachium.models.calibration import GEOMETRIES
+
+        if args.model == "hopper":
+            raise ParameterError("--geometry applies to --model arm or elbow, not hopper")
+        common["geometry"] = check_choice("--geometry", args.geometry, GEOMETRIES)
     if args.model == "arm":
         return models.arm(muscles=args.muscles, **common)
     if not args.muscles:

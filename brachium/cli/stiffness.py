@@ -42,6 +42,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                     help="gravity [m/s²] (default 0: horizontal-plane protocol)")
     sp.add_argument("--curves", help="curve family: ko2018, noorani2025, degroote2016")
     sp.add_argument("--tendon", help="rigid or compliant")
+    sp.add_argument("--geometry", help="muscle geometry: seed (default) or calibrated "
+                    "(docs/models.md)")
     sp.add_argument("--dt", type=real(0.0, 0.01, low_open=True, unit="s"), default=DEFAULT_DT,
                     help="RK4 step [s]; must divide --duration")
     sp.add_argument("--no-figures", dest="figures", action="store_false")
@@ -71,6 +73,10 @@ def run(args: argparse.Namespace) -> int:
         kwargs["curves"] = check_choice("--curves", args.curves, FAMILIES)
     if args.tendon:
         kwargs["tendon"] = check_choice("--tendon", args.tendon, TENDONS)
+    if args.geometry:
+        from brachium.models.calibration import GEOMETRIES
+
+        kwargs["geometry"] = check_choice("--geometry", args.geometry, GEOMETRIES)
     with naming("--posture"):
         postures = parse_postures(args.posture or list(POSTURES_DEG))
     model = arm(**kwargs)
