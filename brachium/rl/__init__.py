@@ -1,11 +1,16 @@
-"""Reinforcement learning on the compiled models (gymnasium environments, an SB3 VecEnv).
+"""Reinforcement learning on the compiled models (gymnasium environments, an SB3 VecEnv,
+agents, training runs, rollouts and behaviour cloning from OCP solutions).
 
 The environments are registered with gymnasium when brachium is imported (if gymnasium is
-installed: the ``rl`` extra).
+installed: the ``rl`` extra). The training side (:func:`train`, :func:`evaluate`,
+:func:`load_policy`, :func:`rollout`, :func:`demonstration_pairs`, :func:`behaviour_clone`)
+is imported on first use, so ``import brachium`` does not import torch.
 """
 
 from __future__ import annotations
 
+import sys
+import types
 from typing import Any
 
 #: registered environment ids: (family, default options)
@@ -40,4 +45,47 @@ def make_vec_env(env_id: str, n_envs: int, seed: int | None = None, **options: A
     return venv
 
 
-__all__ = ["ENVIRONMENTS", "make_vec_env", "register"]
+#: lazily imported names: name -> module
+_LAZY = {"train": "brachium.rl.train", "evaluate": "brachium.rl.evaluate",
+         "load_policy": "brachium.rl.evaluate", "rollout": "brachium.rl.evaluate",
+         "TrainedPolicy": "brachium.rl.evaluate", "demonstration_pairs": "brachium.rl.imitation",
+         "behaviour_clone": "brachium.rl.imitation", "ALGOS": "brachium.rl.agents",
+         "DoubleDQN": "brachium.rl.agents", "hyperparameters": "brachium.rl.agents"}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        import importlib
+
+        return getattr(importlib.import_module(_LAZY[name]), name)
+    raise AttributeError(f"module 'brachium.rl' has no attribute {name!r}")
+
+
+class _Package(types.ModuleType):
+    """``brachium.rl.train`` and ``brachium.rl.evaluate`` are the functions, also after their
+    modules (of the same names) were imported, which would otherwise bind the modules over
+    them. Import the modules' other names with ``from brachium.rl.train import ...``."""
+
+    @property
+    def train(self) -> Any:
+        return __getattr__("train")
+
+    @train.setter
+    def train(self, value: Any) -> None:  # the import system binding the submodule
+        pass
+
+    @property
+    def evaluate(self) -> Any:
+        return __getattr__("evaluate")
+
+    @evaluate.setter
+    def evaluate(self, value: Any) -> None:
+        pass
+
+
+sys.modules[__name__].__class__ = _Package
+
+
+__all__ = ["ALGOS", "ENVIRONMENTS", "DoubleDQN", "TrainedPolicy", "behaviour_clone",
+           "demonstration_pairs", "evaluate", "hyperparameters", "load_policy", "make_vec_env",
+           "register", "rollout", "train"]

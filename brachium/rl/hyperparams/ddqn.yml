@@ -1,0 +1,27 @@
+# Double DQN (van Hasselt et al. 2016) with seed 2's settings (Noorani et al. 2025): two hidden
+# layers of 64, learning rate 2e-4, a soft target update every 4 steps, ε from 1 to 0.01
+# decayed by 0.998 per episode, the `increment` actions (nothing, biceps ±0.5 %, triceps ±0.5 %).
+# Not given by the paper, so SB3's / the cited DQN tutorial's values: τ = 1e-3 per soft update,
+# a 1e5 replay buffer, batches of 64, γ = 0.99. SB3 counts train_freq and
+# target_update_interval in calls of the VecEnv: with 4 rows, one gradient step per 4
+# transitions (seed 2: one every 4 steps) and a soft update every call (= 4 transitions).
+default:
+  n_envs: 4
+  n_timesteps: !!float 3e5
+  policy: MlpPolicy
+  normalize: false
+  env_kwargs: {action_mode: increment}
+  learning_rate: !!float 2e-4
+  buffer_size: 100000
+  learning_starts: 1000
+  batch_size: 64
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  target_update_interval: 4
+  tau: 0.001
+  exploration_initial_eps: 1.0
+  exploration_final_eps: 0.01
+  exploration_decay: 0.998
+  policy_kwargs: {net_arch: [64, 64]}
+  n_eval_episodes: 20
