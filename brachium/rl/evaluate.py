@@ -115,11 +115,15 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     duration (an episode that leaves the joint range stops there).
 
     Each Trajectory has ``metadata``: ``instance``, ``source`` (``brachium.rl``), ``env_id``,
-    ``algo``, ``return`` (sum of rewards), ``is_success``, ``terminated``, ``model``, ``task``;
+    ``algo``, ``return`` (sum of rewards; past the success dwell the success bonus counts at
+    every step in the band), ``is_success`` (the environment's success, which ends a training
+    episode: DWELL_STEPS consecutive steps in the target band at some time; the circle: RMS
+    error < 1 cm over the episode), ``held_at_end`` (target tasks: in the band over the last
+    DWELL_STEPS steps, stricter), ``terminated``, ``model``, ``task``;
     ``complete`` is False for an episode that left the joint range.
     """
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.core import Batch, make_config
+    from brachium.rl.core import DWELL_STEPS, Batch, make_config
 
     if not instances:
         raise ParameterError("rollout needs at least one instance")
@@ -138,12 +142,15 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     length = np.full(n, batch.n_steps)
     success = np.zeros(n, dtype=bool)
     terminated_any = np.zeros(n, dtype=bool)
+    reached = np.zeros(n, dtype=bool)
+    has_target = batch.task.target is not None
     for k in range(batch.n_steps):
         actions = policy.predict(batch.observe(rows), deterministic=deterministic)
         _, reward, terminated, truncated, infos = batch.step(actions)
         us.append(batch.u.copy())
         xs.append(batch.x.copy())
         returns += np.where(alive, reward, 0.0)
+        reached |= alive & (batch.dwell >= DWELL_STEPS)
         for i in np.nonzero(alive & (terminated | truncated))[0]:
             length[i] = k + 1
             success[i] = bool(infos[i].get("is_success", False))
@@ -167,7 +174,10 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
                 "instance_vector": c.tolist(), "source": "brachium.rl", "env_id": policy.env_id,
                 "env_options": dict(policy.env_options), "algo": policy.algo,
                 "deterministic": deterministic, "return": float(returns[i]),
-                "is_success": bool(success[i]), "terminated": bool(terminated_any[i])}
+                "is_success": bool(reached[i] if has_target else success[i]),
+                "terminated": bool(terminated_any[i])}
+        if has_target:
+            meta["held_at_end"] = bool(success[i])
         out.append(Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
                               model.controls, model.outputs, meta,
                               complete=not terminated_any[i]))
@@ -175,14 +185,16 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
 
 
 def trajectory_metrics(task: Task, traj: Trajectory) -> dict[str, float]:
-    """The figures of one rollout: ``return``, ``success``, the task's metrics (final error,
-    tracking errors), every cost term (``cost_<name>``, unweighted, trapezoidal rule as for
-    OCP solutions), ``effort`` (∫Σu² dt [s]), ``metabolic_cost_w_per_kg`` (mean metabolic
-    power [W/kg]), ``metabolic_energy_j_per_kg`` and ``max_fibre_strain`` [-]."""
+    """The figures of one rollout: ``return``, ``success``, ``held_at_end``, the task's metrics
+    (final error, tracking errors), every cost term (``cost_<name>``, unweighted, trapezoidal
+    rule as for OCP solutions), ``effort`` (∫Σu² dt [s]), ``metabolic_cost_w_per_kg`` (mean
+    metabolic power [W/kg]), ``metabolic_energy_j_per_kg`` and ``max_fibre_strain`` [-]."""
     c = np.asarray(traj.metadata.get("instance_vector", task.instance), dtype=float)
     p = _output_parameters(task, traj.t, c, traj.x)
     out: dict[str, float] = {"return": float(traj.metadata.get("return", math.nan)),
                              "success": float(bool(traj.metadata.get("is_success", False)))}
+    if "held_at_end" in traj.metadata:
+        out["held_at_end"] = float(bool(traj.metadata["held_at_end"]))
     out.update(task_metrics(task, traj, c))
     for term in task.terms:
         out[f"cost_{term.name}"] = term.evaluate(traj, p, c)
@@ -245,6 +257,7 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
     metrics = {"run_dir": str(run_dir), "env_id": policy.env_id, "algo": policy.algo,
                "episodes": int(episodes), "seed": int(seed),
                "success_rate": stats.get("success", {}).get("mean", 0.0),
+               "held_at_end_rate": stats.get("held_at_end", {}).get("mean"),
                "metrics": stats, "episodes_detail": per_episode, "instances": instances}
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     rollout_figures(policy.task, trajectories, out / "figures")
