@@ -8,9 +8,10 @@ reward; one step = control_dt / substep_dt = 10 RK4 substeps) of the single envi
 [--timesteps N] [--hp key=value ...] [--out DIR]``: one training run (``brachium.rl.train``),
 then 100 deterministic episodes on random instances drawn with seed 12345
 (``brachium.rl.evaluate``), with the wall time and the success rate. ``--teacher-ocp M`` solves
-M reach OCPs (random start and target, ``hold`` 0.3 s so that the target is held for the
-success dwell) and behaviour-clones the policy on their replay before training; the OCP time is
-reported separately.
+M reach OCPs (random start and target drawn with seed 777, ``hold`` 0.3 s so that the target
+is held for the success dwell; cached beside the run directory in ``teachers-M/``) and
+behaviour-clones the policy on their replay before training; the OCP time is reported
+separately.
 
 Torch uses one thread per process (``torch.set_num_threads(1)``), the runs are meant for two
 cores shared with other work: wall times are upper bounds.
@@ -77,14 +78,22 @@ def throughput(seconds: float = 2.0) -> None:
                  / (time.perf_counter() - t0))
 
 
-def teachers(env_id: str, m: int, seed: int, duration: float) -> tuple[list[Any], float]:
-    """M reach OCP solutions (random instances, hold 0.3 s) and the wall time to solve them."""
+def teachers(env_id: str, m: int, duration: float, cache: Path | None = None
+             ) -> tuple[list[Any], float]:
+    """M reach OCP solutions (instances drawn with seed 777, hold 0.3 s) and the wall time to
+    solve them; cached as Trajectories in ``cache`` (the time of the first solve is kept)."""
     from brachium import ocp, tasks
     from brachium.tasks import FAMILIES
+    from brachium.trajectory import Trajectory
 
     if env_id != ENVS["elbow"]:
         raise SystemExit("--teacher-ocp is implemented here for the elbow reach only")
-    rng = np.random.default_rng(seed + 777)
+    if cache is not None and (cache / "time.json").exists():
+        stems = sorted(cache.glob("teacher_*.json"))[:m]
+        if len(stems) == m:
+            seconds = json.loads((cache / "time.json").read_text())["ocp_time_s"]
+            return [Trajectory.load(p) for p in stems], seconds
+    rng = np.random.default_rng(777)
     model = tasks.reach().model
     t0 = time.perf_counter()
     out = []
@@ -96,7 +105,12 @@ def teachers(env_id: str, m: int, seed: int, duration: float) -> tuple[list[Any]
         sol = ocp.solve(task, scheme)
         if sol.success:
             out.append(sol.trajectory)
-    return out, time.perf_counter() - t0
+    seconds = time.perf_counter() - t0
+    if cache is not None:
+        for i, traj in enumerate(out):
+            traj.save(cache / f"teacher_{i:03d}")
+        (cache / "time.json").write_text(json.dumps({"ocp_time_s": seconds, "m": m}))
+    return out, seconds
 
 
 def learn(args: argparse.Namespace) -> None:
@@ -111,9 +125,10 @@ def learn(args: argparse.Namespace) -> None:
     hp = parse_assignments(args.hp)
     options = parse_assignments(args.option, "--option")
     demos, ocp_time = None, 0.0
-    if args.teacher_ocp:
-        demos, ocp_time = teachers(env_id, args.teacher_ocp, args.seed, 1.0)
     out = Path(args.out or tempfile.mkdtemp(prefix="brachium-rl-"))
+    if args.teacher_ocp:
+        demos, ocp_time = teachers(env_id, args.teacher_ocp, 1.0,
+                                   out.parent / f"teachers-{args.teacher_ocp}")
     t0 = time.perf_counter()
     train(env_id, algo=args.algo, out=out, timesteps=args.timesteps, seed=args.seed, hp=hp,
           demonstrations=demos, progress=False, **options)

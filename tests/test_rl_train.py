@@ -17,7 +17,7 @@ import brachium  # noqa: F401 - registers the environments
 from brachium import ocp, tasks
 from brachium.errors import BrachiumError
 from brachium.rl import behaviour_clone, demonstration_pairs, load_policy, rollout, train
-from brachium.rl.agents import DoubleDQN, hyperparameters, parse_assignments
+from brachium.rl.agents import DoubleDQN, hyperparameters, parse_assignments, schedule
 from brachium.rl.commands import add_train_arguments, run_train
 from brachium.rl.env import TaskEnv
 from brachium.rl.train import RunDirectoryError, latest_checkpoint, read_progress
@@ -154,6 +154,7 @@ def test_hyperparameters_from_the_packaged_files_with_overrides():
     assert over["policy_kwargs"]["log_std_init"] == -0.5  # merged, not replaced
     with pytest.raises(BrachiumError, match="Did you mean 'learning_rate'"):
         hyperparameters(ELBOW, "ppo", {"learning_rat": 1.0})
+    assert schedule("lin_1e-3")(0.25) == pytest.approx(2.5e-4) and schedule(0.1) == 0.1
 
 
 # --------------------------------------------------------------------------- training runs

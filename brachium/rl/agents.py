@@ -192,6 +192,19 @@ def parse_assignments(items: list[str] | None, what: str = "--hp") -> dict[str, 
     return out
 
 
+def schedule(value: Any) -> Any:
+    """rl-zoo3's ``lin_<v>``: a linear schedule from ``v`` at the start to 0 at the end
+    (SB3 calls it with the remaining progress, 1 → 0); anything else unchanged."""
+    if isinstance(value, str) and value.startswith("lin_"):
+        start = float(value.removeprefix("lin_"))
+
+        def linear(progress_remaining: float) -> float:
+            return progress_remaining * start
+
+        return linear
+    return value
+
+
 def policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
     """``policy_kwargs`` from YAML: ``activation_fn`` by name (relu, tanh, elu, leaky_relu)."""
     out = dict(raw or {})
@@ -203,4 +216,4 @@ def policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
 
 __all__ = ["ACCEPTS", "ALGOS", "TRAIN_KEYS", "AlgorithmError", "DoubleDQN", "algorithm",
            "check_action_space", "hyperparameters", "parse_assignments", "parse_value",
-           "policy_kwargs"]
+           "policy_kwargs", "schedule"]

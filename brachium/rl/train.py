@@ -308,7 +308,7 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
     from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from brachium.rl.agents import policy_kwargs
+    from brachium.rl.agents import policy_kwargs, schedule
 
     cls = algorithm(algo)
     off_policy = issubclass(cls, OffPolicyAlgorithm)
@@ -319,6 +319,9 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
               if k not in ("n_envs", "n_timesteps", "policy", "normalize", "eval_freq",
                            "n_eval_episodes", "checkpoint_freq", "bc_epochs", "bc_lr",
                            "bc_batch_size", "policy_kwargs")}
+    for key in ("learning_rate", "clip_range"):
+        if key in kwargs:
+            kwargs[key] = schedule(kwargs[key])
 
     out.mkdir(parents=True, exist_ok=True)
     started = time.time()
@@ -360,7 +363,10 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
                               eval_freq=max(eval_freq // n_envs_, 1),
                               log_path=str(out / "eval"), best_model_save_path=str(out / "eval"),
                               deterministic=True, verbose=0)
-    _restore_evaluations(evaluation, out / "eval" / "evaluations.npz")
+    if checkpoint is not None:
+        _restore_evaluations(evaluation, out / "eval" / "evaluations.npz")
+    else:  # a new start: an interrupted first session's evaluations are stale
+        (out / "eval" / "evaluations.npz").unlink(missing_ok=True)
     checkpoints = _callbacks(out, int(hparams.get("checkpoint_freq", max(total // 5, n_envs_))),
                              off_policy)
     extra = [] if callback is None else (list(callback) if isinstance(callback, list | tuple)
