@@ -18,7 +18,12 @@ from brachium import ocp, tasks
 from brachium.errors import BrachiumError
 from brachium.rl import behaviour_clone, demonstration_pairs, load_policy, rollout, train
 from brachium.rl.agents import DoubleDQN, hyperparameters, parse_assignments, schedule
-from brachium.rl.commands import add_train_arguments, run_train
+from brachium.rl.commands import (
+    add_evaluate_arguments,
+    add_train_arguments,
+    run_evaluate,
+    run_train,
+)
 from brachium.rl.env import TaskEnv
 from brachium.rl.train import RunDirectoryError, latest_checkpoint, read_progress
 from brachium.tasks import FAMILIES
@@ -275,6 +280,27 @@ def test_cli_train_exit_status_and_another_run_refused(tmp_path, runs, capsys):
     path = runs["ppo-continuous"][0]
     with pytest.raises(RunDirectoryError, match="holds another run"):
         train(ELBOW, algo="ppo", out=path, timesteps=5000, progress=False)
+
+
+def test_cli_evaluate_writes_trajectories_metrics_and_figures(tmp_path, runs, capsys):
+    parser = argparse.ArgumentParser()
+    add_evaluate_arguments(parser)
+    out = tmp_path / "eval"
+    args = parser.parse_args([str(runs["ppo-continuous"][0]), "--episodes", "4", "--seed",
+                              "2", "--out", str(out)])
+    assert run_evaluate(args) == 0
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["episodes"] == 4 and len(metrics["episodes_detail"]) == 4
+    for key in ("final_angle_error_deg", "effort", "metabolic_cost_w_per_kg",
+                "max_fibre_strain", "return", "success"):
+        assert set(metrics["metrics"][key]) >= {"mean", "std"}, key
+    assert 0 <= metrics["success_rate"] <= 1
+    assert len(list((out / "trajectories").glob("*.npz"))) == 4
+    assert {p.name for p in (out / "figures").iterdir()} >= {"joint_angles.png",
+                                                             "excitations.png"}
+    again = parser.parse_args([str(tmp_path / "nothing"), "--out", str(tmp_path / "e2")])
+    assert run_evaluate(again) == 2
+    assert "no finished training run" in capsys.readouterr().err
 
 
 # --------------------------------------------------------------------------- imitation
