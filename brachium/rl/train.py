@@ -142,7 +142,7 @@ def save_checkpoint(model: Any, out: Path, steps: int | None = None) -> Path:
     return files["model"]
 
 
-def _callbacks(out: Path, freq: int, off_policy: bool) -> Any:
+def _checkpoint_callback(out: Path, freq: int, off_policy: bool) -> Any:
     from stable_baselines3.common.callbacks import BaseCallback
 
     class Checkpoints(BaseCallback):
@@ -367,8 +367,8 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
         _restore_evaluations(evaluation, out / "eval" / "evaluations.npz")
     else:  # a new start: an interrupted first session's evaluations are stale
         (out / "eval" / "evaluations.npz").unlink(missing_ok=True)
-    checkpoints = _callbacks(out, int(hparams.get("checkpoint_freq", max(total // 5, n_envs_))),
-                             off_policy)
+    checkpoint_freq = int(hparams.get("checkpoint_freq", max(total // 5, n_envs_)))
+    checkpoints = _checkpoint_callback(out, checkpoint_freq, off_policy)
     extra = [] if callback is None else (list(callback) if isinstance(callback, list | tuple)
                                          else [callback])
     callbacks = CallbackList([evaluation, checkpoints, *extra])
