@@ -4,28 +4,31 @@ One symbolic CasADi model per system (``brachium.models``) feeds forward simulat
 (:func:`simulate`), compiled numeric functions (:func:`compile_model`), and the tasks
 (``brachium.tasks``) that trajectory optimisation (``brachium.ocp``) and reinforcement learning
 (``brachium.rl``) solve with the same cost functions.
+
+The names below are imported on first use (PEP 562), so that ``import brachium.cli`` is quick
+and the commands install their signal handlers before CasADi, NumPy and SciPy load.
 """
 
 from __future__ import annotations
 
-from brachium import models, tasks
-from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
-from brachium.models.excitation import SquareWave
-from brachium.models.export import compile_model
-from brachium.models.model import Model
-from brachium.models.simulate import simulate
-from brachium.trajectory import Trajectory
+import importlib
+from typing import TYPE_CHECKING, Any
 
 __version__ = "0.1.0"
 
-try:  # the environments are registered with gymnasium on import, when the rl extra is there
-    import gymnasium as _gymnasium  # noqa: F401
-except ImportError:  # pragma: no cover - without the rl extra
-    pass
-else:
-    from brachium.rl import register as _register
-
-    _register()
+#: public name -> (module, attribute); attribute None: the module itself
+_LAZY: dict[str, tuple[str, str | None]] = {
+    "BrachiumError": ("brachium.errors", "BrachiumError"),
+    "Model": ("brachium.models.model", "Model"),
+    "ParameterError": ("brachium.errors", "ParameterError"),
+    "SquareWave": ("brachium.models.excitation", "SquareWave"),
+    "Trajectory": ("brachium.trajectory", "Trajectory"),
+    "UnknownOptionError": ("brachium.errors", "UnknownOptionError"),
+    "compile_model": ("brachium.models.export", "compile_model"),
+    "models": ("brachium.models", None),
+    "simulate": ("brachium.models.simulate", "simulate"),
+    "tasks": ("brachium.tasks", None),
+}
 
 __all__ = [
     "BrachiumError",
@@ -39,3 +42,38 @@ __all__ = [
     "simulate",
     "tasks",
 ]
+
+if TYPE_CHECKING:
+    from brachium import models, tasks
+    from brachium.errors import BrachiumError, ParameterError, UnknownOptionError
+    from brachium.models.excitation import SquareWave
+    from brachium.models.export import compile_model
+    from brachium.models.model import Model
+    from brachium.models.simulate import simulate
+    from brachium.trajectory import Trajectory
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module, attribute = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'brachium' has no attribute {name!r}") from None
+    value = importlib.import_module(module)
+    if attribute is not None:
+        value = getattr(value, attribute)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted([*globals(), *_LAZY])
+
+
+try:  # the environments are registered with gymnasium on import, when the rl extra is there
+    import gymnasium as _gymnasium  # noqa: F401
+except ImportError:  # pragma: no cover - without the rl extra
+    pass
+else:
+    from brachium.rl import register as _register
+
+    _register()
