@@ -6,7 +6,9 @@ environment's control grid. The OCP is transcribed by multiple shooting with one
 control step and ``control_dt / substep_dt`` RK4 substeps, which is exactly the environment's
 integrator: replaying a demonstration's excitations through the environment reproduces it
 (to the solver's tolerance), so the (observation, action) pairs behaviour cloning learns from
-are the optimum's own. Each solve is warm-started from the previous instance's solution.
+are the optimum's own. Each solve is warm-started from the previous instance's solution. A
+reach holds its target for the last ``DWELL_STEPS × control_dt`` seconds (unless the options
+set ``hold``), so that the demonstrations show the dwell an RL success needs.
 
 This lives above ``ocp`` and ``rl`` (it needs both); ``brachium.rl.train(...,
 demonstrations=...)`` consumes the result.
@@ -23,7 +25,7 @@ import numpy as np
 from brachium import ocp
 from brachium.errors import ParameterError, unknown_option
 from brachium.rl import ENVIRONMENTS
-from brachium.rl.core import make_config, substeps_of
+from brachium.rl.core import DWELL_STEPS, make_config, substeps_of
 from brachium.tasks import FAMILIES
 from brachium.trajectory import Trajectory
 
@@ -50,7 +52,10 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
     family_name, defaults = ENVIRONMENTS[env_id]
     config = make_config(family_name, **{**defaults, **env_options})
     family = FAMILIES[family_name]
-    base = family.build(**dict(config.task_options), **dict(config.fixed))
+    task_options = dict(config.task_options)
+    if family_name == "reach":  # hold the target for the dwell that makes an RL success
+        task_options.setdefault("hold", DWELL_STEPS * config.control_dt)
+    base = family.build(**task_options, **dict(config.fixed))
     n_steps = int(round(base.duration / config.control_dt))
     scheme = ocp.transcription("multiple-shooting", n_steps,
                                substeps=substeps_of(config, base.model))
@@ -59,7 +64,7 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
     previous: Trajectory | str = "task"
     for i in range(int(m)):
         options = family.sample(rng, base.model, dict(config.fixed))
-        task = family.build(**dict(config.task_options), **options)
+        task = family.build(**task_options, **options)
         x0, _ = family.start(task, options)
         # the environment's start state, exactly (a periodic circle would start elsewhere)
         task = dataclasses.replace(task, initial_state=dict(zip(task.model.states,

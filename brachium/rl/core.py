@@ -286,6 +286,7 @@ class Batch:
         self.y = np.zeros((n, len(self.outputs)))
         self.r = np.zeros((n, self._references.size1_out(0)))
         self.dwell = np.zeros(n, dtype=np.int64)
+        self.succeeded = np.zeros(n, dtype=bool)
         self.sq_err = np.zeros(n)
         self.history = np.zeros((n, self.delay_steps + 1, len(m.delays)))
         self.instances: list[dict[str, Any]] = [{} for _ in range(n)]
@@ -314,6 +315,7 @@ class Batch:
             self.t[i] = 0.0
             self.k[i] = 0
             self.dwell[i] = 0
+            self.succeeded[i] = False
             self.sq_err[i] = 0.0
             self.history[i] = self._delayed_now(i)
             self.r[i] = np.asarray(self._references(0.0, c)).ravel()
@@ -389,8 +391,11 @@ class Batch:
         out_of_range = ~finite | np.any((q_now < self._lo) | (q_now > self._hi), axis=1)
         distance, in_band = self._target_distance()
         self.dwell = np.where(in_band, self.dwell + 1, 0)
-        success = self.dwell >= DWELL_STEPS if self.task.target is not None else \
-            np.zeros(self.n, dtype=bool)
+        # success: the step on which the dwell first reaches DWELL_STEPS (its bonus is paid
+        # once, also when the episode runs on); `succeeded` remembers it for is_success
+        success = (self.dwell == DWELL_STEPS) & ~self.succeeded if self.task.target is not \
+            None else np.zeros(self.n, dtype=bool)
+        self.succeeded |= success
         tracking = self._tracking_error()
         if tracking is not None:
             self.sq_err += tracking**2
@@ -414,9 +419,7 @@ class Batch:
                 info["tracking_error_m"] = float(tracking[i])
             if done[i]:
                 if self.task.target is not None:
-                    info["is_success"] = bool(success[i] or (in_band[i] and not cfg.
-                                                             terminate_on_success
-                                                             and self.dwell[i] >= DWELL_STEPS))
+                    info["is_success"] = bool(self.succeeded[i])
                 else:
                     rms = math.sqrt(self.sq_err[i] / max(self.k[i], 1))
                     info["rms_tracking_error_m"] = rms
@@ -468,7 +471,8 @@ class Batch:
             err = distance
             omega = self.x[:, self.model.state_index("omega_elbow")]
             r = -0.1 * err**2 - 0.1 * omega**2 + 1.0 * in_band
-            return r + 50.0 * success - 10.0 * (failed | ((self.k >= self.n_steps) & ~success))
+            timeout = (self.k >= self.n_steps) & ~self.succeeded
+            return r + 50.0 * success - 10.0 * (failed | timeout)
         # ko2018: seed 1's released code
         q = self.x[:, self._coords]
         q_ref = self._joint_reference()

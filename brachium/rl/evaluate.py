@@ -115,8 +115,7 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     duration (an episode that leaves the joint range stops there).
 
     Each Trajectory has ``metadata``: ``instance``, ``source`` (``brachium.rl``), ``env_id``,
-    ``algo``, ``return`` (sum of rewards; past the success dwell the success bonus counts at
-    every step in the band), ``is_success`` (the environment's success, which ends a training
+    ``algo``, ``return`` (sum of rewards; the success bonus is paid once), ``is_success`` (the environment's success, which ends a training
     episode: DWELL_STEPS consecutive steps in the target band at some time; the circle: RMS
     error < 1 cm over the episode), ``held_at_end`` (target tasks: in the band over the last
     DWELL_STEPS steps, stricter), ``terminated``, ``model``, ``task``;
@@ -153,7 +152,8 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
         reached |= alive & (batch.dwell >= DWELL_STEPS)
         for i in np.nonzero(alive & (terminated | truncated))[0]:
             length[i] = k + 1
-            success[i] = bool(infos[i].get("is_success", False))
+            success[i] = bool(batch.dwell[i] >= DWELL_STEPS) if has_target else \
+                bool(infos[i].get("is_success", False))
             terminated_any[i] = bool(terminated[i])
         alive &= ~(terminated | truncated)
         if not alive.any():
