@@ -15,15 +15,11 @@ from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 import brachium  # noqa: F401 - registers the environments
 from brachium import ocp, tasks
+from brachium.cli.evaluate import add_evaluate_arguments, run_evaluate
+from brachium.cli.train import add_train_arguments, run_train
 from brachium.errors import BrachiumError
 from brachium.rl import behaviour_clone, demonstration_pairs, load_policy, rollout, train
 from brachium.rl.agents import DoubleDQN, hyperparameters, parse_assignments, schedule
-from brachium.rl.commands import (
-    add_evaluate_arguments,
-    add_train_arguments,
-    run_evaluate,
-    run_train,
-)
 from brachium.rl.env import TaskEnv
 from brachium.rl.train import RunDirectoryError, latest_checkpoint, read_progress
 from brachium.tasks import FAMILIES
@@ -272,11 +268,14 @@ def test_cli_train_exit_status_and_another_run_refused(tmp_path, runs, capsys):
     assert run_train(args) == 2
     assert "cannot take the MultiDiscrete" in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
-    args = parser.parse_args([ELBOW, "--algo", "ppo", "--teacher-ocp", "3", "--hp",
-                              "n_steps=64", "--option", "target_deg=100", "--out",
-                              str(tmp_path / "y")])
-    with pytest.raises(NotImplementedError, match="wired by the CLI layer"):
-        run_train(args)
+    args = parser.parse_args([ELBOW, "--algo", "ppo", "--teacher-ocp", "2", "--timesteps",
+                              "256", "--n-envs", "2", "--hp", "n_steps=64", "batch_size=64",
+                              "--option", "target_deg=100", "duration=0.3", "--no-progress",
+                              "--out", str(tmp_path / "y")])
+    assert run_train(args) == 0  # two OCP teachers solved, cloned, then PPO
+    config = json.loads((tmp_path / "y" / "config.json").read_text())
+    cloning = config["status"]["behaviour_cloning"]
+    assert cloning["n_demonstrations"] == 2 and cloning["wall_time_s"] > 0
     path = runs["ppo-continuous"][0]
     with pytest.raises(RunDirectoryError, match="holds another run"):
         train(ELBOW, algo="ppo", out=path, timesteps=5000, progress=False)

@@ -21,10 +21,11 @@ from typing import Any
 
 import numpy as np
 
+from brachium.atomic import write_file
 from brachium.errors import BrachiumError, ParameterError
 from brachium.tasks import Task, task_metrics
 from brachium.tasks.costs import metabolic
-from brachium.trajectory import Trajectory
+from brachium.trajectory import Trajectory, jsonable
 
 
 class RunNotFoundError(BrachiumError, FileNotFoundError):
@@ -115,11 +116,12 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     duration (an episode that leaves the joint range stops there).
 
     Each Trajectory has ``metadata``: ``instance``, ``source`` (``brachium.rl``), ``env_id``,
-    ``algo``, ``return`` (sum of rewards; the success bonus is paid once), ``is_success`` (the environment's success, which ends a training
-    episode: DWELL_STEPS consecutive steps in the target band at some time; the circle: RMS
-    error < 1 cm over the episode), ``held_at_end`` (target tasks: in the band over the last
-    DWELL_STEPS steps, stricter), ``terminated``, ``model``, ``task``;
-    ``complete`` is False for an episode that left the joint range.
+    ``algo``, ``return`` (sum of rewards; the success bonus is paid once), ``is_success``
+    (the environment's success, which ends a training episode: DWELL_STEPS consecutive steps
+    in the target band at some time; the circle: RMS error < 1 cm over the episode),
+    ``held_at_end`` (target tasks: in the band over the last DWELL_STEPS steps, stricter),
+    ``terminated``, ``model``, ``task``; ``complete`` is False for an episode that left the
+    joint range.
     """
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.core import DWELL_STEPS, Batch, make_config
@@ -259,7 +261,7 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
                "success_rate": stats.get("success", {}).get("mean", 0.0),
                "held_at_end_rate": stats.get("held_at_end", {}).get("mean"),
                "metrics": stats, "episodes_detail": per_episode, "instances": instances}
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
+    write_file(out / "metrics.json", json.dumps(jsonable(metrics), indent=2).encode())
     rollout_figures(policy.task, trajectories, out / "figures")
     return metrics
 

@@ -32,8 +32,9 @@ from typing import Any
 
 import numpy as np
 
+from brachium.atomic import write_file
 from brachium.errors import BrachiumError, ParameterError, unknown_option
-from brachium.trajectory import Trajectory
+from brachium.trajectory import Trajectory, jsonable
 
 CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip$")
 #: checkpoints kept in checkpoints/ (older ones are deleted)
@@ -65,8 +66,8 @@ def _positive_int(name: str, value: Any) -> int:
 
 
 def _jsonable(value: Any) -> Any:
-    return json.loads(json.dumps(value, default=lambda o: o.item() if hasattr(o, "item")
-                                 else str(o)))
+    """Plain JSON (Trajectory's conversion; other objects, e.g. classes, by their str)."""
+    return json.loads(json.dumps(jsonable(value), default=str))
 
 
 def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | None = None,
@@ -467,9 +468,7 @@ def _finish(out: Path, config: dict[str, Any], model: Any, started: float, *,
 
 
 def _write_json(path: Path, data: Mapping[str, Any]) -> None:
-    tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(_jsonable(data), indent=2))
-    tmp.replace(path)
+    write_file(path, json.dumps(_jsonable(data), indent=2).encode())
 
 
 __all__ = ["RunDirectoryError", "latest_checkpoint", "learning_curve_figure", "plan",

@@ -1,12 +1,10 @@
-"""The ``brachium train`` and ``brachium evaluate`` subcommands, for the CLI layer to wire:
+"""``brachium train ENV --algo A --out DIR``: train an agent on an environment.
 
-    p = subparsers.add_parser("train"); add_train_arguments(p); ... run_train(args)
-    p = subparsers.add_parser("evaluate"); add_evaluate_arguments(p); ... run_evaluate(args)
-
-``run_*`` return the exit status: 0 done, 2 bad input (one line on stderr, nothing written),
-130 interrupted (a checkpoint saved; the same command resumes). ``--teacher-ocp M`` needs the OCP
-solutions of M teacher instances, which ``rl`` cannot compute (it does not import ``ocp``): the
-CLI layer solves them and passes them as ``args.demonstrations`` (a list of Trajectories).
+Exit status: 0 done, 2 bad input (one line on stderr, nothing written), 130 interrupted (a
+checkpoint saved; the same command resumes to the same total). ``--teacher-ocp M`` solves the
+OCP of M instances drawn from the environment's distribution
+(:func:`brachium.compare.teacher.teacher_demonstrations`) and behaviour-clones the policy on
+them before training; everything is validated before the first solve.
 """
 
 from __future__ import annotations
@@ -19,6 +17,16 @@ from typing import Any
 from brachium.errors import BrachiumError
 
 ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn")
+
+
+def add_parser(sub: Any) -> argparse.ArgumentParser:
+    """Add ``train`` to the subcommands."""
+    parser = sub.add_parser("train", help="train an RL agent on an environment",
+                            description="Train PPO, SAC, DQN or double DQN on a brachium "
+                            "environment; a rerun into the same --out resumes.")
+    add_train_arguments(parser)
+    parser.set_defaults(func=run_train)
+    return parser
 
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
@@ -71,11 +79,15 @@ def run_train(args: argparse.Namespace) -> int:
         if args.teacher_ocp < 0:
             raise BrachiumError(f"--teacher-ocp must be >= 0, got {args.teacher_ocp}")
         if args.teacher_ocp and demonstrations is None:
+            from brachium.compare.teacher import teacher_demonstrations
+
             plan(args.env, **{k: v for k, v in kwargs.items() if k not in ("out", "progress")})
-            raise NotImplementedError(
-                "--teacher-ocp needs the OCP solutions of the teacher instances, which "
-                "brachium.rl cannot solve (it does not import brachium.ocp): this is wired by "
-                "the CLI layer, which passes them as args.demonstrations")
+            env_options = {k: v for k, v in kwargs.items()
+                           if k not in ("algo", "out", "timesteps", "n_envs", "seed", "hp",
+                                        "progress")}
+            print(f"brachium train: solving {args.teacher_ocp} teacher OCPs", file=sys.stderr)
+            demonstrations = teacher_demonstrations(args.env, args.teacher_ocp, seed=args.seed,
+                                                    verbose=True, **env_options)
         out = train(args.env, demonstrations=demonstrations, **kwargs)
     except BrachiumError as error:
         print(f"brachium train: error: {error}", file=sys.stderr)
@@ -88,33 +100,4 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``brachium evaluate``."""
-    parser.add_argument("run_dir", metavar="DIR", help="a training run directory")
-    parser.add_argument("--episodes", type=int, default=100, help="episodes (100)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the instances (0)")
-    parser.add_argument("--out", required=True, metavar="DIR2", help="output directory")
-
-
-def run_evaluate(args: argparse.Namespace) -> int:
-    """Run ``brachium evaluate``: 0 done, 2 bad input."""
-    from brachium.rl.evaluate import evaluate
-
-    try:
-        metrics = evaluate(args.run_dir, episodes=args.episodes, seed=args.seed, out=args.out)
-    except BrachiumError as error:
-        print(f"brachium evaluate: error: {error}", file=sys.stderr)
-        return 2
-    stats = metrics["metrics"]
-    parts = [f"success {100 * metrics['success_rate']:.0f} %"]
-    for key in ("final_angle_error_deg", "final_hand_error_m", "rms_tracking_error_m",
-                "effort", "return"):
-        if key in stats:
-            parts.append(f"{key} {stats[key]['mean']:.4g} ± {stats[key]['std']:.2g}")
-    print(f"{metrics['episodes']} episodes: " + ", ".join(parts))
-    print(Path(args.out) / "metrics.json")
-    return 0
-
-
-__all__ = ["add_evaluate_arguments", "add_train_arguments", "run_evaluate", "run_train",
-           "train_options"]
+__all__ = ["add_parser", "add_train_arguments", "run_train", "train_options"]
