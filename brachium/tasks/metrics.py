@@ -44,3 +44,33 @@ def final_error(task: Task, traj: Trajectory, c: np.ndarray | None = None) -> di
 def task_metrics(task: Task, traj: Trajectory, c: np.ndarray | None = None) -> dict[str, float]:
     """The task-specific figures: tracking errors and final error."""
     return {**tracking_errors(task, traj, c), **final_error(task, traj, c)}
+
+
+def target_distance(task: Task, traj: Trajectory, c: np.ndarray | None = None
+                    ) -> np.ndarray | None:
+    """Distance from the target at every sample (rad or m, the target's unit), or None
+    without a target."""
+    target = task.target
+    if target is None:
+        return None
+    goal = target.values(task.instance if c is None else c)
+    values = np.column_stack([traj[name] for name in target.names])
+    return np.linalg.norm(values - goal, axis=1)
+
+
+def time_to_target(task: Task, traj: Trajectory, c: np.ndarray | None = None
+                   ) -> dict[str, float]:
+    """``time_to_target_s``: the first time [s] the trajectory is within the target's
+    tolerance (NaN if never); ``success``: 1.0 if it is within the tolerance at the final time
+    with every speed in ``target.speed_names`` below ``target.speed_tolerance``, else 0.0.
+    Empty without a target."""
+    distance = target_distance(task, traj, c)
+    if distance is None:
+        return {}
+    target = task.target
+    inside = np.flatnonzero(distance <= target.tolerance)
+    first = float(traj.t[inside[0]] - traj.t[0]) if inside.size else math.nan
+    slow = all(abs(float(traj[name][-1])) <= target.speed_tolerance
+               for name in target.speed_names)
+    reached = bool(distance[-1] <= target.tolerance and slow)
+    return {"time_to_target_s": first, "success": 1.0 if reached else 0.0}

@@ -45,13 +45,19 @@ class TaskSpec:
         out = dict(self.options)
         if out.get("model") is not None:
             out["model"] = out["model"].build()
+        if out.get("parameters") is not None:  # stored as sorted (name, value) pairs
+            out["parameters"] = dict(out["parameters"])
         return out
 
     def replace(self, **options: Any) -> TaskSpec:
         """The spec with some options replaced."""
         merged = dict(self.options)
         for key, value in options.items():
-            merged[key] = value.spec if isinstance(value, Model) else value
+            if isinstance(value, Model):
+                value = value.spec
+            elif key == "parameters" and isinstance(value, Mapping):
+                value = tuple(sorted(value.items()))
+            merged[key] = value
         return TaskSpec(self.family, tuple(sorted(merged.items())))
 
 

@@ -1,0 +1,80 @@
+"""Atomic files for resumable runs: every file is written under a temporary name in its own
+directory and moved into place with :func:`os.replace`, so a reader (or a rerun after a crash
+or Ctrl-C) sees either the complete old file, the complete new one, or none."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from brachium.trajectory import Trajectory
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy types made plain and NaN/inf turned into None (strict JSON)."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write ``text`` to ``path`` atomically (temporary file + ``os.replace``)."""
+    return write_bytes(path, text.encode("utf-8"))
+
+
+def write_bytes(path: str | Path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` atomically."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def write_json(path: str | Path, data: Any) -> Path:
+    """Write ``data`` as indented strict JSON (NaN as null) atomically."""
+    return write_text(path, json.dumps(jsonable(data), indent=2) + "\n")
+
+
+def read_json(path: str | Path) -> Any:
+    """The JSON document at ``path``."""
+    return json.loads(Path(path).read_text())
+
+
+def save_trajectory(traj: Trajectory, stem: str | Path) -> Path:
+    """Save ``traj`` as ``<stem>.npz`` + ``<stem>.json``, each moved into place atomically
+    (the ``.json`` last: a Trajectory whose ``.json`` exists is complete)."""
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    tmp = stem.parent / f".{stem.name}-{os.getpid()}-tmp"
+    npz, js = traj.save(tmp)
+    os.replace(npz, stem.with_suffix(".npz"))
+    os.replace(js, stem.with_suffix(".json"))
+    return stem
+
+
+__all__ = ["jsonable", "read_json", "save_trajectory", "write_bytes", "write_json",
+           "write_text"]
