@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Any
 
 from brachium.compare import storage
-from brachium.compare.executors import Runner, parse_executor
+from brachium.compare.executors import Runner, parse_executor, require_distributed
 from brachium.errors import BrachiumError, ParameterError, check_choice
 from brachium.tasks import FAMILIES, TaskSpec
 from brachium.tasks.task import EXO_JOINTS
@@ -399,6 +399,8 @@ def run_sweep(
         if name in options:
             raise ParameterError(f"task option {name!r} is set by the sweep's own options")
     runner_spec = parse_executor(executor)
+    if runner_spec.kind == "dask":
+        require_distributed()  # a missing extra fails before anything is written
     if with_rl:
         if int(timesteps) != timesteps or timesteps < 1:
             raise ParameterError(f"--timesteps must be a positive integer, got {timesteps}")
