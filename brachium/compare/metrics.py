@@ -43,7 +43,13 @@ DEFINITIONS: dict[str, str] = {
     "mean_fibre_strain": "time average of the mean |l_M − l_opt|/l_opt over muscles [-]",
     "excitation_smoothness": "∫ Σ |du/dt|² dt, from consecutive samples [1/s]",
     "excitation_variation": "total variation Σ_k Σ_m |u_m(t_k+1) − u_m(t_k)| [-]",
+    "metabolic_cost_per_muscle_w_per_kg": "metabolic_cost_w_per_kg divided by the number of "
+                                          "muscles: the mean over muscles, one reading of "
+                                          "seed 1's 'averaged across all muscles' [W/kg]",
     "peak_tau_muscle_<joint>_nm": "largest |muscle torque| at a joint [N m]",
+    "peak_tau_exo_<joint>_nm": "largest |exoskeleton torque| at a joint [N m]",
+    "exo_work_<joint>_j": "net work of the exoskeleton on the arm, ∫ τ_exo ω dt [J] (> 0: "
+                          "energy put in)",
     "violation_initial_state": "largest |x(0) − x0| over the task's fixed initial states, "
                                "each divided by its bound scale [-]",
     "violation_final_state": "as above for the fixed final states [-]",
@@ -129,14 +135,20 @@ def muscle_figures(traj: Trajectory) -> dict[str, float]:
                       ("umberger_cost_w_per_kg", "umberger_power")):
         if name in traj:
             out[key] = _time_average(traj, traj[name])
+    n_muscles = sum(n.startswith("metabolic_power_") for n in traj.output_names)
+    if "metabolic_cost_w_per_kg" in out and n_muscles:
+        out["metabolic_cost_per_muscle_w_per_kg"] = out["metabolic_cost_w_per_kg"] / n_muscles
     strains = [n for n in traj.output_names if n.startswith("fibre_strain_")]
     if strains:
         eps = np.column_stack([traj[n] for n in strains])
         out["peak_fibre_strain"] = float(np.max(eps))
         out["mean_fibre_strain"] = _time_average(traj, np.abs(eps).mean(axis=1))
     for name in traj.output_names:
-        if name.startswith("tau_muscle_"):
+        if name.startswith(("tau_muscle_", "tau_exo_")):
             out[f"peak_{name}_nm"] = float(np.max(np.abs(traj[name])))
+        if name.startswith("tau_exo_") and f"omega_{name[8:]}" in traj:
+            power = traj[name] * traj[f"omega_{name[8:]}"]
+            out[f"exo_work_{name[8:]}_j"] = float(np.trapezoid(power, t))
     return out
 
 

@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 
 from brachium.compare import storage
+from brachium.compare.progress import bar as progress_bar
 from brachium.compare.report import Comparison, score, write_comparison
 from brachium.errors import ParameterError, check_choice
 from brachium.tasks import FAMILIES, Task, replace_instance
@@ -86,8 +87,6 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     solution has the same instance, task and scheme, otherwise solved (warm-started from the
     nearest instance solved so far, from the task's own guess if that fails) and stored.
     Returns the trajectories, their statuses and the number solved now."""
-    from tqdm import tqdm
-
     from brachium import ocp
     from brachium.ocp.solution import SolverOptions
 
@@ -106,7 +105,7 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     solved = 0
     todo = [i for i, t in enumerate(trajectories) if t is None]
     settings = SolverOptions(max_iter=max_iter)
-    for i in tqdm(todo, desc="ocp", unit="instance", disable=not progress, leave=False):
+    for i in progress_bar(todo, desc="ocp", unit="instance", enabled=progress):
         done = [j for j, t in enumerate(trajectories) if t is not None]
         guess: Trajectory | str = "task"
         if done:

@@ -35,6 +35,7 @@ from typing import Any
 
 from brachium.compare import storage
 from brachium.compare.executors import Runner, parse_executor, require_distributed
+from brachium.compare.progress import bar as progress_bar
 from brachium.errors import BrachiumError, ParameterError, check_choice
 from brachium.tasks import FAMILIES, TaskSpec
 from brachium.tasks.task import EXO_JOINTS
@@ -455,13 +456,11 @@ def run_sweep(
 def _execute(out: Path, jobs: dict[str, PointJob], spec: Any, total: int, progress: bool
              ) -> tuple[int, int, bool]:
     """Run ``jobs``, storing each as it finishes; (computed, failed, interrupted)."""
-    from tqdm import tqdm
-
     attempts = dict.fromkeys(jobs, 0)
     pending = dict(jobs)
     computed = failed = 0
-    bar = tqdm(total=total, initial=total - len(jobs), desc="sweep", unit="point",
-               disable=not progress, leave=False)
+    bar = progress_bar(total=total, initial=total - len(jobs), desc="sweep", unit="point",
+                       enabled=progress)
     runner = Runner(spec)
     try:
         while pending:

@@ -149,6 +149,13 @@ def answer(rows: Sequence[Mapping[str, Any]]) -> str:
         sentence += (f" The {lower} exoskeleton lowers the metabolic cost more "
                      f"({_value(best[lower]['best'], key):.3f} against "
                      f"{_value(best[higher]['best'], key):.3f} W/kg).")
+    per_muscle = {j: info["best"].get("metabolic_cost_per_muscle_w_per_kg")
+                  for j, info in best.items()}
+    if all(v is not None for v in per_muscle.values()):
+        sentence += (" Divided by the number of muscles (the mean over muscles, one reading of "
+                     "seed 1's 'averaged across all muscles'), the lowest costs are "
+                     + " and ".join(f"{v:.3f} W/kg ({j})" for j, v in per_muscle.items())
+                     + ".")
     sentence += (" Seed 1 reports 0.19–0.21 W/kg with a shoulder exoskeleton against "
                  "0.26–0.30 W/kg with an elbow one (RL policies on the Lan 2008 arm).")
     return sentence
@@ -192,15 +199,17 @@ def write_sweep_report(out: str | Path, rows: Sequence[Mapping[str, Any]],
                     continue
                 table.append([f"{joint}: {what}", float(r["exo_gain"]),
                               1000 * float(r["exo_delay_s"]),
-                              r.get("metabolic_cost_w_per_kg"), r.get("umberger_cost_w_per_kg"),
+                              r.get("metabolic_cost_w_per_kg"),
+                              r.get("metabolic_cost_per_muscle_w_per_kg"),
+                              r.get(f"exo_work_{joint}_j"), r.get("umberger_cost_w_per_kg"),
                               r.get("mean_activation"),
                               None if r.get("peak_fibre_strain") is None
                               else 100 * r["peak_fibre_strain"],
                               None if r.get("rms_tracking_error_m") is None
                               else 1000 * r["rms_tracking_error_m"]])
         doc.table(["point", "gain [N m/rad]", "delay [ms]", "metabolic [W/kg]",
-                   "Umberger [W/kg]", "mean activation", "peak strain [%]",
-                   "RMS error [mm]"], table)
+                   "per muscle [W/kg]", "exo work [J]", "Umberger [W/kg]", "mean activation",
+                   "peak strain [%]", "RMS error [mm]"], table)
         curves = gain_curves(group)
         if curves is not None:
             doc.figure("metabolic_vs_gain" + (f"_{suffix}" if suffix else ""), curves,
