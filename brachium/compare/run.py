@@ -13,6 +13,7 @@ Layout of the output directory::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -24,7 +25,7 @@ from brachium.compare import storage
 from brachium.compare.progress import bar as progress_bar
 from brachium.compare.report import Comparison, score, write_comparison
 from brachium.errors import ParameterError, check_choice
-from brachium.tasks import FAMILIES, Task, replace_instance
+from brachium.tasks import FAMILIES, Family, Task, replace_instance
 from brachium.trajectory import Trajectory
 
 #: the task families ``compare`` accepts
@@ -79,6 +80,20 @@ def _stored_solutions(*folders: Path | None) -> list[tuple[Path, dict[str, Any]]
     return found
 
 
+def from_start(family: Family, task: Task, options: Mapping[str, Any]) -> Task:
+    """``task`` with the instance's start state fixed (what an environment's reset gives)
+    and no periodicity: the problem a rollout of the instance solves."""
+    x0, _ = family.start(task, options)
+    return dataclasses.replace(task, initial_state=dict(zip(task.model.states, x0.tolist(),
+                                                            strict=True)), periodic=())
+
+
+def _key(task: Task) -> dict[str, Any]:
+    """What a stored solution must match besides its instance options and scheme."""
+    return storage.jsonable({**dict(task.metadata), "initial_state": dict(task.initial_state),
+                             "periodic": list(task.periodic)})
+
+
 def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]], out: Path,
                     *, scheme: str = "hermite-simpson", nodes: int = 100,
                     max_iter: int = 1000, ocp_dir: Path | None = None,
@@ -95,7 +110,7 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     trajectories: list[Trajectory | None] = [None] * len(tasks)
     statuses = [""] * len(tasks)
     for i, (task, opts) in enumerate(zip(tasks, options, strict=True)):
-        meta = storage.jsonable(dict(task.metadata))
+        meta = _key(task)
         for folder, info in stored:
             if info.get("scheme") == repr(transcription) and info.get("task") == meta and \
                     _same(info.get("options", {}), opts):
@@ -121,7 +136,7 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
         status = "ok" if solution.success else f"solver-failed: {solution.status}"
         storage.write_json(folder / "instance.json", {
             "options": dict(options[i]), "scheme": repr(transcription),
-            "task": dict(tasks[i].metadata), "status": status})
+            "task": _key(tasks[i]), "status": status})
         trajectories[i] = solution.trajectory
         statuses[i] = status
         solved += 1
@@ -135,6 +150,9 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
             fixed: Mapping[str, Any] | None = None, figure_instances: int = 1,
             progress: bool = True) -> Comparison:
     """Compare a policy with the optimum on ``instances`` instances of ``task_family``.
+
+    Each instance's OCP starts from the instance's start state (``Family.start``: the state an
+    environment's reset gives) with no periodicity, so that both sides solve the same problem.
 
     Args:
         task_family: ``reach``, ``circle`` or ``point-to-point``.
@@ -187,7 +205,7 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
         raise ParameterError(f"--ocp {ocp_dir}: no such directory")
     rng = np.random.default_rng(seed)
     drawn = [family.sample(rng, base.model, fixed) for _ in range(int(instances))]
-    tasks = [replace_instance(base, **opts) for opts in drawn]
+    tasks = [from_start(family, replace_instance(base, **opts), opts) for opts in drawn]
     settings = {"task": task_family, "seed": seed, "instances": int(instances),
                 "scheme": scheme, "nodes": int(nodes), "fixed": fixed,
                 "policy": None if policy_run_dir is None else str(policy_run_dir),
