@@ -109,7 +109,7 @@ def test_bad_options_are_refused():
     with pytest.raises(UnknownOptionError, match="task family"):
         TaskEnv("reech")
     with pytest.raises(ParameterError, match="multiple of substep_dt"):
-        TaskEnv("reach", control_dt=0.0105)
+        TaskEnv("reach", control_dt=0.0105, substep_dt=1e-3)
     with pytest.raises(ParameterError, match="target_deg must lie in"):
         TaskEnv("reach", target_deg=170)
     with pytest.raises(ParameterError, match="noorani2025"):

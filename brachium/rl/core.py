@@ -27,6 +27,8 @@ import numpy as np
 from brachium.errors import ParameterError, check_choice, check_positive, unknown_option
 from brachium.models.export import CompiledFunction, compile_function
 from brachium.models.integrators import rk4_expression
+from brachium.models.model import Model
+from brachium.models.stepping import safe_rk4_substeps
 from brachium.tasks import Family, Task, family
 
 ACTION_MODES = ("continuous", "increment", "levels")
@@ -54,7 +56,9 @@ class EnvConfig:
         action_mode: ``continuous``, ``increment`` or ``levels``.
         reward: ``task``, ``noorani2025`` or ``ko2018``.
         control_dt: control interval [s].
-        substep_dt: RK4 step inside one control interval [s].
+        substep_dt: RK4 step inside one control interval [s]; None: the fewest substeps within
+            the model's measured safe step (:func:`brachium.models.stepping.safe_rk4_substeps`:
+            1 ms for rigid tendons, shorter for compliant ones).
         fixed: instance options held fixed (the others drawn at every reset).
         task_options: the remaining options of the family's builder (duration, weights,
             exoskeleton...).
@@ -65,25 +69,26 @@ class EnvConfig:
     action_mode: str
     reward: str
     control_dt: float
-    substep_dt: float
+    substep_dt: float | None
     fixed: tuple[tuple[str, Any], ...]
     task_options: tuple[tuple[str, Any], ...]
     terminate_on_success: bool = True
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
-                control_dt: float = 0.01, substep_dt: float = 1e-3,
+                control_dt: float = 0.01, substep_dt: float | None = None,
                 terminate_on_success: bool = True, **options: Any) -> EnvConfig:
     """Validate options into an :class:`EnvConfig` (clear errors naming the option)."""
     fam = family(family_name)
     check_choice("action_mode", action_mode, ACTION_MODES)
     check_choice("reward", reward, REWARDS)
     control_dt = check_positive("control_dt", control_dt, "s")
-    substep_dt = check_positive("substep_dt", substep_dt, "s")
-    n_sub = control_dt / substep_dt
-    if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
-        raise ParameterError(f"control_dt ({control_dt} s) must be a whole multiple of "
-                             f"substep_dt ({substep_dt} s)")
+    if substep_dt is not None:
+        substep_dt = check_positive("substep_dt", substep_dt, "s")
+        n_sub = control_dt / substep_dt
+        if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
+            raise ParameterError(f"control_dt ({control_dt} s) must be a whole multiple of "
+                                 f"substep_dt ({substep_dt} s)")
     if reward == "noorani2025" and family_name != "reach":
         raise ParameterError("reward='noorani2025' (seed 2) is defined for the reach task "
                              f"(brachium/ElbowReach-v0), not {family_name!r}")
@@ -100,6 +105,15 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
 
 
 # --------------------------------------------------------------------------- compiled step
+
+
+def substeps_of(config: EnvConfig, model: Model) -> int:
+    """RK4 substeps per control interval: ``control_dt / substep_dt``, or with
+    ``substep_dt=None`` the model's safe number
+    (:func:`brachium.models.stepping.safe_rk4_substeps`)."""
+    if config.substep_dt is None:
+        return safe_rk4_substeps(model, config.control_dt)
+    return int(round(config.control_dt / config.substep_dt))
 
 
 def step_function(task: Task, control_dt: float, n_substeps: int,
@@ -181,7 +195,7 @@ class Batch:
         if self.n_steps < 1:
             raise ParameterError(f"the episode ({self.task.duration} s) is shorter than one "
                                  f"control interval ({config.control_dt} s)")
-        self.n_substeps = int(round(config.control_dt / config.substep_dt))
+        self.n_substeps = substeps_of(config, model)
         self.running_terms = tuple(t for t in self.task.terms if t.integrand is not None)
         self.rate_terms = tuple(t for t in self.task.terms if t.control_rate)
         self.weights = np.array([t.weight for t in self.running_terms])
