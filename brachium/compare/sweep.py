@@ -165,24 +165,47 @@ def solve_point(job: PointJob) -> dict[str, Any]:
 
 
 def _rl_point(job: PointJob, task: Any, optimum: Any) -> dict[str, Any]:
-    """Train, roll out and score a policy on the point's task (``rl_*`` columns)."""
+    """Train a policy on the point's environment, roll it out on the point's instance and
+    score it against the optimum of the same problem (the instance's start state fixed, no
+    periodicity: what a rollout solves), as ``rl_*``, ``ocp_start_*`` and ``ratio_*``
+    columns."""
+    import inspect
+
+    from brachium import ocp
     from brachium.compare.metrics import ratio, trajectory_metrics
-    from brachium.compare.run import require_rl
+    from brachium.compare.run import from_start, require_rl
 
     rl = require_rl()
-    assert job.rl is not None and job.rl_dir is not None  # set together by run_sweep
-    fixed = {name: task.spec.kwargs()[name] for name in FAMILIES[job.family].instance_options
-             if name in task.spec.kwargs()}
-    env_options = {"exo_joint": job.point.exo_joint, "exo_gain": job.point.exo_gain,
-                   "exo_delay": job.point.exo_delay, **fixed}
+    if not hasattr(rl, "train"):
+        raise NotImplementedError("--with-rl needs brachium.rl.train, which this "
+                                  "installation does not have")
+    if job.rl is None or job.rl_dir is None:
+        raise ValueError("an RL point needs its RL settings and run directory")
+    family = FAMILIES[job.family]
+    options = task.spec.kwargs()
+    fixed = {name: options[name] for name in family.instance_options if name in options}
+    env_options: dict[str, Any] = {"exo_joint": job.point.exo_joint,
+                                   "exo_gain": job.point.exo_gain,
+                                   "exo_delay": job.point.exo_delay, **fixed}
+    if "duration" in options:  # the environment's default episode may differ from the task's
+        env_options["duration"] = options["duration"]
+    if dict(job.point.parameters):
+        env_options["parameters"] = dict(job.point.parameters)
+    if "seed" in inspect.signature(rl.train).parameters:
+        env_options["seed"] = job.rl.seed
     rl.train(ENV_IDS[job.family], algo=job.rl.algo, timesteps=job.rl.timesteps,
-             out=job.rl_dir, seed=job.rl.seed, **env_options)
+             out=job.rl_dir, **env_options)
     policy = rl.load_policy(job.rl_dir)
     (rollout,) = rl.rollout(policy, [fixed], deterministic=True)
-    ocp_metrics = trajectory_metrics(task, optimum)
-    rl_metrics = trajectory_metrics(task, rollout)
+    start_task = from_start(family, task, fixed)
+    reference = ocp.solve(start_task, ocp.transcription(job.scheme, job.nodes),
+                          guess=optimum).trajectory
+    ocp_metrics = trajectory_metrics(start_task, reference)
+    rl_metrics = trajectory_metrics(start_task, rollout)
     out: dict[str, Any] = {f"rl_{k}": v for k, v in rl_metrics.items()}
-    for key in ("objective", "effort", "metabolic_cost_w_per_kg", "rms_tracking_error_m"):
+    out.update({f"ocp_start_{k}": v for k, v in ocp_metrics.items()})
+    for key in ("objective", "effort", "metabolic_cost_w_per_kg", "rms_tracking_error_m",
+                "final_angle_error_deg"):
         if key in rl_metrics:
             out[f"ratio_{key}"] = ratio(rl_metrics[key], ocp_metrics[key])
     return out

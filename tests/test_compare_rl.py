@@ -1,0 +1,43 @@
+"""RL against the optimum: a briefly trained elbow policy compared with the OCP on the same
+instances (skipped while ``brachium.rl`` has no ``train``/``load_policy``/``rollout``)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from brachium.compare import compare
+
+rl = pytest.importorskip("brachium.rl")
+if not all(hasattr(rl, name) for name in ("train", "load_policy", "rollout")):
+    pytest.skip("brachium.rl has no train/load_policy/rollout yet", allow_module_level=True)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    rl.train("brachium/ElbowReach-v0", algo="ppo", timesteps=2048, out=out)
+    return out
+
+
+def test_a_policy_against_the_optimum(run_dir, tmp_path):
+    comparison = compare("reach", run_dir, instances=2, seed=3, out=tmp_path,
+                         scheme="trapezoidal", nodes=50, progress=False)
+    summary = comparison.summary()
+    assert comparison.labels[0] == "OCP" and len(comparison.scores) == 2
+    # the optimum reaches every target and satisfies its constraints; the rollout is scored
+    # by the same functions on the same instances
+    assert summary["success"]["reference_mean"] == 1.0
+    assert summary["max_constraint_violation"]["reference_max"] < 1e-6
+    for score in comparison.scores:
+        assert score.reference["violation_initial_state"] < 1e-9
+        assert score.candidate["violation_initial_state"] < 1e-6  # same start state
+        assert math.isfinite(score.candidate["objective"])
+    assert math.isfinite(summary["effort"]["ratio"])
+    text = (tmp_path / "report.md").read_text()
+    assert "against OCP" in text and "Ratios" in text
+    # a rerun reuses the stored optima
+    again = compare("reach", run_dir, instances=2, seed=3, out=tmp_path,
+                    scheme="trapezoidal", nodes=50, progress=False)
+    assert again.settings["ocp_solved"] == 0
