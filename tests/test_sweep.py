@@ -225,3 +225,38 @@ def test_a_killed_pool_worker_breaks_the_pool_but_loses_no_point(tmp_path):
     assert result.computed == 16
     for key, mtime in seen.items():
         assert (points / f"{key}.json").stat().st_mtime_ns == mtime
+
+
+def test_ctrl_c_leaves_every_finished_point_on_disk(tmp_path):
+    """SIGINT to a sweep running in another process: it stops, exits non-zero, and every
+    point it finished is on disk and in results.csv."""
+    import signal
+    import subprocess
+    import sys
+
+    script = (
+        "from brachium.compare.sweep import run_sweep\n"
+        "if __name__ == '__main__':\n"
+        f"    run_sweep(out={str(tmp_path)!r}, executor='local:1', task='reach',\n"
+        "              exo_joints='elbow', exo_gains='0,2,4,6,8,10', exo_delays='0,0.0125',\n"
+        "              scheme='trapezoidal', nodes=40, progress=False)\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH",
+                                                                               "")])}
+    process = subprocess.Popen([sys.executable, "-c", script], env=env,
+                               stderr=subprocess.PIPE, text=True)
+    points = tmp_path / "points"
+    deadline = time.monotonic() + 60
+    while time.monotonic() < deadline and process.poll() is None:
+        if points.is_dir() and list(points.glob("*.json")):
+            break
+        time.sleep(0.005)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=60)
+    assert process.returncode != 0 and "KeyboardInterrupt" in stderr
+    stored = sorted(p.stem for p in points.glob("*.json"))
+    assert 0 < len(stored) < 12
+    for key in stored:
+        record = json.loads((points / f"{key}.json").read_text())
+        assert record["status"] == "ok"
+        assert (points / key / "trajectory.npz").exists()
+    assert sorted(table(tmp_path)) == stored

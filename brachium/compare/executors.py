@@ -100,9 +100,15 @@ class Runner:
         self.executor = self._open()
 
     def close(self, cancel: bool = False) -> None:
-        """Shut the executor down; ``cancel`` drops the jobs that have not finished."""
+        """Shut the executor down; ``cancel`` drops the jobs that have not finished (and
+        stops the pool's workers at once)."""
         if self.spec.kind == "local":
+            # the running points too: ProcessPoolExecutor has no public way to stop its
+            # workers before Python 3.14 (terminate_workers), so take them from the pool
+            running = list(getattr(self.executor, "_processes", {}).values()) if cancel else []
             self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
+            for process in running:
+                process.terminate()
         else:
             self.executor.shutdown(wait=not cancel)
             if self._client is not None:

@@ -88,16 +88,18 @@ def gain_curves(rows: Sequence[Mapping[str, Any]], key: str = "metabolic_cost_w_
         return None
     fig, ax = plt.subplots(figsize=(6.5, 3.8))
     styles = {"shoulder": "-", "elbow": "--"}
+    delays = sorted({float(r["exo_delay_s"]) for r in good})
     for joint in dict.fromkeys(r["exo_joint"] for r in good):
-        for delay in sorted({float(r["exo_delay_s"]) for r in good}):
+        for k, delay in enumerate(delays):
             line = sorted((float(r["exo_gain"]), _value(r, key)) for r in good
                           if r["exo_joint"] == joint and float(r["exo_delay_s"]) == delay)
             if line:
                 g, v = zip(*line, strict=True)
-                ax.plot(g, v, styles.get(joint, "-"), marker="o", ms=3,
+                ax.plot(g, v, styles.get(joint, "-"), color=f"C{k % 10}", marker="o", ms=3,
                         label=f"{joint}, {1000 * delay:g} ms")
     for joint, (lo, hi) in PAPER_W_PER_KG.items():
-        ax.axhspan(lo, hi, alpha=0.12, color="C0" if joint == "shoulder" else "C3")
+        ax.axhspan(lo, hi, alpha=0.12, color="0.3" if joint == "shoulder" else "C3",
+                   label=f"seed 1, {joint}")
     ax.set_xlabel("exoskeleton gain [N m/rad]")
     ax.set_ylabel("metabolic cost [W/kg]")
     ax.set_title("metabolic cost against gain (bands: seed 1's reported minima)")
