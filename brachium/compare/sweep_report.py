@@ -97,12 +97,23 @@ def gain_curves(rows: Sequence[Mapping[str, Any]], key: str = "metabolic_cost_w_
                 g, v = zip(*line, strict=True)
                 ax.plot(g, v, styles.get(joint, "-"), color=f"C{k % 10}", marker="o", ms=3,
                         label=f"{joint}, {1000 * delay:g} ms")
-    for joint, (lo, hi) in PAPER_W_PER_KG.items():
-        ax.axhspan(lo, hi, alpha=0.12, color="0.3" if joint == "shoulder" else "C3",
-                   label=f"seed 1, {joint}")
+    per = [r.get("metabolic_cost_per_muscle_w_per_kg") for r in good]
+    n_muscles = round(_value(good[0], key) / per[0]) if per[0] else 1
+    values = [_value(r, key) for r in good]
+    low = min(min(values), n_muscles * min(lo for lo, _ in PAPER_W_PER_KG.values()))
+    high = max(max(values), n_muscles * max(hi for _, hi in PAPER_W_PER_KG.values()))
+    margin = 0.05 * (high - low)
+    ax.set_ylim(low - margin, high + margin)
+    for joint, (lo, hi) in PAPER_W_PER_KG.items():  # on the per-muscle scale
+        ax.axhspan(n_muscles * lo, n_muscles * hi, alpha=0.12,
+                   color="0.3" if joint == "shoulder" else "C3",
+                   label=f"seed 1, {joint} (right scale)")
     ax.set_xlabel("exoskeleton gain [N m/rad]")
-    ax.set_ylabel("metabolic cost [W/kg]")
-    ax.set_title("metabolic cost against gain (bands: seed 1's reported minima)")
+    ax.set_ylabel("metabolic cost, all muscles [W/kg]")
+    right = ax.twinx()
+    right.set_ylim(*(v / n_muscles for v in ax.get_ylim()))
+    right.set_ylabel(f"per muscle (÷ {n_muscles}) [W/kg]")
+    ax.set_title("metabolic cost against gain; bands: seed 1's minima per muscle")
     ax.legend(fontsize=7, ncol=2)
     return fig
 
