@@ -10,7 +10,9 @@ other processes hits both alike. Lines:
 
 - ``sweep``: executor, points, median wall time [s] over the repeats (pool or cluster start,
   every solve, storing; no report) and points per minute;
-- ``sweep_ratio``: Dask's points per minute over the pool's (target: >= 0.9);
+- ``sweep_ratio``: Dask's points per minute over the pool's, of the medians and the median of
+  the ratios of each repeat's pair of runs (robust to load drifting over the runs; target:
+  >= 0.9);
 - ``sweep_resume``: a rerun into a finished directory (nothing to compute), without and with
   the report (figures), median wall time [s].
 """
@@ -72,8 +74,10 @@ def main() -> int:
         rate[name] = 60.0 * n_points / wall
         emit(benchmark="sweep", executor=name, points=n_points, wall_s=round(wall, 3),
              walls_s=[round(v, 3) for v in values], points_per_min=round(rate[name], 1))
+    paired = [p / d for p, d in zip(walls["local:2"], walls["dask:2"], strict=True)]
     emit(benchmark="sweep_ratio", dask_over_pool=round(rate["dask:2"] / rate["local:2"], 3),
-         target=0.9)
+         paired_median=round(statistics.median(paired), 3),
+         paired=[round(v, 3) for v in paired], target=0.9)
     emit(benchmark="sweep_resume", points=n_points,
          wall_s=round(statistics.median(resume), 3),
          with_report_wall_s=round(statistics.median(resume_report), 3),

@@ -260,3 +260,27 @@ def test_ctrl_c_leaves_every_finished_point_on_disk(tmp_path):
         assert record["status"] == "ok"
         assert (points / key / "trajectory.npz").exists()
     assert sorted(table(tmp_path)) == stored
+
+
+def test_with_rl_needs_the_rl_layer(tmp_path):
+    import brachium.rl as rl
+
+    if all(hasattr(rl, n) for n in ("train", "load_policy", "rollout")):
+        pytest.skip("brachium.rl is complete (test_a_sweep_with_rl)")
+    with pytest.raises(NotImplementedError, match=r"brachium\.rl"):
+        run_sweep(out=tmp_path, with_rl=True, **GRID)
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.slow
+def test_a_sweep_with_rl(tmp_path):
+    import brachium.rl as rl
+
+    if not all(hasattr(rl, n) for n in ("train", "load_policy", "rollout")):
+        pytest.skip("brachium.rl has no train/load_policy/rollout yet")
+    result = run_sweep(out=tmp_path, executor="local:1", with_rl=True, timesteps=2048,
+                       **{**GRID, "exo_gains": "0", "exo_delays": "0", "params": None})
+    (row,) = result.rows
+    assert row["status"] == "ok" and row["rl_status"] == "ok", row.get("rl_error")
+    assert math.isfinite(row["rl_objective"]) and math.isfinite(row["ratio_effort"])
+    assert row["ocp_start_success"] == 1.0

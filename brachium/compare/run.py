@@ -32,8 +32,9 @@ from brachium.trajectory import Trajectory
 COMPARE_TASKS = ("reach", "circle", "point-to-point")
 
 
-def require_rl() -> Any:
-    """The ``brachium.rl`` module, or NotImplementedError saying what is missing."""
+def require_rl(names: Sequence[str] = ("load_policy", "rollout")) -> Any:
+    """The ``brachium.rl`` module with the functions ``names``, or NotImplementedError
+    saying what is missing."""
     try:
         from brachium import rl
     except ImportError as exc:
@@ -41,7 +42,7 @@ def require_rl() -> Any:
             "comparing a policy needs brachium.rl (issue 12: load_policy, rollout, train), "
             "which is not in this installation; without --policy, compare scores the OCP "
             "against itself") from exc
-    for name in ("load_policy", "rollout"):
+    for name in names:
         if not hasattr(rl, name):
             raise NotImplementedError(f"brachium.rl has no {name}(): the RL layer of this "
                                       "installation predates the comparison API")

@@ -158,8 +158,12 @@ def solve_point(job: PointJob) -> dict[str, Any]:
         "dynamic_consistency_error": solution.dynamic_consistency_error,
         **trajectory_metrics(task, solution.trajectory),
     }
-    if job.rl is not None:
-        record.update(_rl_point(job, task, solution.trajectory))
+    if job.rl is not None:  # an RL failure is recorded beside the optimum, not instead of it
+        try:
+            record.update(_rl_point(job, task, solution.trajectory), rl_status="ok",
+                          rl_error="")
+        except Exception as exc:
+            record.update(rl_status="error", rl_error=f"{type(exc).__name__}: {exc}")
     record["wall_s"] = time.perf_counter() - start
     return {"record": record, "trajectory": solution.trajectory}
 
@@ -175,10 +179,7 @@ def _rl_point(job: PointJob, task: Any, optimum: Any) -> dict[str, Any]:
     from brachium.compare.metrics import ratio, trajectory_metrics
     from brachium.compare.run import from_start, require_rl
 
-    rl = require_rl()
-    if not hasattr(rl, "train"):
-        raise NotImplementedError("--with-rl needs brachium.rl.train, which this "
-                                  "installation does not have")
+    rl = require_rl(("train", "load_policy", "rollout"))
     if job.rl is None or job.rl_dir is None:
         raise ValueError("an RL point needs its RL settings and run directory")
     family = FAMILIES[job.family]
@@ -430,7 +431,7 @@ def run_sweep(
             raise ParameterError(f"--timesteps must be a positive integer, got {timesteps}")
         from brachium.compare.run import require_rl
 
-        require_rl()
+        require_rl(("train", "load_policy", "rollout"))
     base = _validate(task, joints, delays, param_grid, scheme, nodes, options)
     gains = gains_by_joint(exo_gains, joints)
     points = grid(joints, gains, delays, param_grid)
