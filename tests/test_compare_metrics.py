@@ -144,3 +144,20 @@ def test_compare_checks_its_options(tmp_path):
         compare("reach", instances=1, out=tmp_path, fixed={"phase": 1.0})
     with pytest.raises(ParameterError, match="--policy"):
         compare("reach", tmp_path / "missing", instances=1, out=tmp_path)
+
+
+def test_the_command_line_options_reach_compare(tmp_path):
+    import argparse
+
+    from brachium.compare.run import add_compare_arguments, run_compare_from_args
+
+    parser = argparse.ArgumentParser()
+    add_compare_arguments(parser)
+    args = parser.parse_args(["--task", "reach", "--instances", "2", "--fixed",
+                              "target_deg=100", "--scheme", "trapezoidal", "--nodes", "20",
+                              "--no-progress", "--out", str(tmp_path)])
+    comparison = run_compare_from_args(args)
+    assert [s.options["target_deg"] for s in comparison.scores] == [100.0, 100.0]
+    with pytest.raises(ParameterError, match="--fixed"):
+        run_compare_from_args(parser.parse_args(["--fixed", "target_deg", "--out",
+                                                 str(tmp_path)]))

@@ -284,3 +284,20 @@ def test_a_sweep_with_rl(tmp_path):
     assert row["status"] == "ok" and row["rl_status"] == "ok", row.get("rl_error")
     assert math.isfinite(row["rl_objective"]) and math.isfinite(row["ratio_effort"])
     assert row["ocp_start_success"] == 1.0
+
+
+def test_the_command_line_options_reach_run_sweep(tmp_path):
+    import argparse
+
+    from brachium.compare.sweep import add_sweep_arguments, run_sweep_from_args
+
+    parser = argparse.ArgumentParser()
+    add_sweep_arguments(parser)
+    args = parser.parse_args(["--task", "reach", "--exo-joint", "elbow", "--exo-gain",
+                              "elbow=0,5", "--exo-delay", "0", "--scheme", "trapezoidal",
+                              "--nodes", "20", "--executor", "local:1", "--no-progress",
+                              "--out", str(tmp_path)])
+    result = run_sweep_from_args(args)
+    assert [r["key"] for r in result.rows] == ["elbow_g0_d0", "elbow_g5_d0"]
+    with pytest.raises(ParameterError, match="--exo-gain"):
+        run_sweep_from_args(parser.parse_args(["--exo-gain", "a,b", "--out", str(tmp_path)]))

@@ -423,6 +423,10 @@ def run_sweep(
     for name in ("exo_joint", "exo_gain", "exo_delay", "parameters"):
         if name in options:
             raise ParameterError(f"task option {name!r} is set by the sweep's own options")
+    if isinstance(max_iter, bool) or int(max_iter) != max_iter or max_iter < 1:
+        raise ParameterError(f"--max-iter must be a positive integer, got {max_iter}")
+    if not 0 < tol < 1:
+        raise ParameterError(f"tol must lie in (0, 1), got {tol}")
     runner_spec = parse_executor(executor)
     if runner_spec.kind == "dask":
         require_distributed()  # a missing extra fails before anything is written
