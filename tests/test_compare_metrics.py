@@ -135,6 +135,13 @@ def test_an_ocp_compared_with_itself_gives_ratios_one_and_gap_zero(tmp_path):
     assert again.settings["ocp_solved"] == 0
     assert again.summary()["objective"]["reference_mean"] == \
         summary["objective"]["reference_mean"]
+    # so does a new directory given the first as --ocp, and a different draw solves anew
+    elsewhere = compare("reach", ocp_dir=tmp_path, instances=3, seed=4, out=tmp_path / "b",
+                        scheme="trapezoidal", nodes=20, progress=False)
+    assert elsewhere.settings["ocp_solved"] == 0
+    other = compare("reach", ocp_dir=tmp_path, instances=1, seed=5, out=tmp_path / "c",
+                    scheme="trapezoidal", nodes=20, progress=False)
+    assert other.settings["ocp_solved"] == 1
 
 
 def test_compare_checks_its_options(tmp_path):
