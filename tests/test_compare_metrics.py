@@ -168,3 +168,54 @@ def test_the_command_line_options_reach_compare(tmp_path):
     with pytest.raises(ParameterError, match="--fixed"):
         run_compare_from_args(parser.parse_args(["--fixed", "target_deg", "--out",
                                                  str(tmp_path)]))
+
+
+class _ConstantPolicy:
+    """A stand-in for ``brachium.rl.load_policy``'s policy: constant excitations."""
+
+    family = "reach"
+    algo = "constant"
+
+    def __init__(self) -> None:
+        self.env_options = {"target_deg": 100.0}
+        self.task = FAMILIES["reach"].build(target_deg=100.0)
+
+
+def _constant_rollout(policy, instances, deterministic=True):
+    from brachium.models.simulate import simulate
+
+    assert deterministic
+    out = []
+    for options in instances:
+        task = FAMILIES["reach"].build(**options)
+        x0, _ = FAMILIES["reach"].start(task, options)
+        traj = simulate(task.model, x0, np.array([0.3, 0.05]), task.duration, dt=0.01)
+        out.append(Trajectory(traj.t, traj.x, traj.u, traj.y, traj.state_names,
+                              traj.control_names, traj.output_names,
+                              {**dict(traj.metadata), "instance": dict(options)}))
+    return out
+
+
+def test_a_policy_is_scored_against_the_optimum_on_its_instances(tmp_path, monkeypatch):
+    """The policy path of compare with a stand-in policy (constant excitations): the fixed
+    instance option of the policy is kept, both sides are scored on the same tasks from the
+    same start state, and the policy's misses show as constraint violations."""
+    import brachium.rl as rl
+
+    (tmp_path / "run").mkdir()
+    monkeypatch.setattr(rl, "load_policy", lambda run_dir: _ConstantPolicy(), raising=False)
+    monkeypatch.setattr(rl, "rollout", _constant_rollout, raising=False)
+    comparison = compare("reach", tmp_path / "run", instances=2, seed=1, out=tmp_path / "out",
+                         scheme="trapezoidal", nodes=25, progress=False)
+    assert comparison.labels == ("OCP", "CONSTANT")
+    assert [s.options["target_deg"] for s in comparison.scores] == [100.0, 100.0]
+    summary = comparison.summary()
+    assert summary["success"]["reference_mean"] == 1.0
+    assert summary["effort"]["candidate_mean"] == pytest.approx(0.5 * (0.3**2 + 0.05**2),
+                                                                rel=1e-9)
+    for score in comparison.scores:
+        assert score.candidate["violation_initial_state"] < 1e-9  # the same start state
+        assert score.candidate["final_angle_error_deg"] > 1.0  # open loop misses the target
+    assert summary["max_constraint_violation"]["candidate_max"] > 1e-3
+    report = (tmp_path / "out" / "report.md").read_text()
+    assert "CONSTANT against OCP" in report and "violates the OCP's constraints" in report
