@@ -301,3 +301,38 @@ def test_the_command_line_options_reach_run_sweep(tmp_path):
     assert [r["key"] for r in result.rows] == ["elbow_g0_d0", "elbow_g5_d0"]
     with pytest.raises(ParameterError, match="--exo-gain"):
         run_sweep_from_args(parser.parse_args(["--exo-gain", "a,b", "--out", str(tmp_path)]))
+
+
+def test_an_rl_point_with_a_stand_in_policy(monkeypatch, tmp_path):
+    """solve_point's RL branch in this process: train is called with the point's
+    environment options, the rollout is scored against the optimum from its start state."""
+    from test_compare_metrics import _constant_rollout, _ConstantPolicy
+
+    import brachium.rl as rl
+    from brachium.compare.sweep import PointJob, RLSettings, SweepPoint, solve_point
+    from brachium.tasks import FAMILIES
+
+    calls = []
+
+    def train(env_id, algo, timesteps, out, **options):
+        calls.append((env_id, algo, timesteps, out, options))
+
+    monkeypatch.setattr(rl, "train", train, raising=False)
+    monkeypatch.setattr(rl, "load_policy", lambda run_dir: _ConstantPolicy(), raising=False)
+    monkeypatch.setattr(rl, "rollout", _constant_rollout, raising=False)
+    point = SweepPoint("elbow", 5.0, 0.025)
+    spec = FAMILIES["reach"].build(target_deg=100.0).spec.replace(
+        exo_joint="elbow", exo_gain=5.0, exo_delay=0.025)
+    job = PointJob(point, spec, "trapezoidal", 20, 200, 1e-8, "reach",
+                   RLSettings("ppo", 1000, 3), str(tmp_path / "rl"))
+    record = solve_point(job)["record"]
+    assert record["status"] == "ok" and record["rl_status"] == "ok", record.get("rl_error")
+    ((env_id, algo, steps, out, options),) = calls
+    assert out == str(tmp_path / "rl")
+    assert (env_id, algo, steps) == ("brachium/ElbowReach-v0", "ppo", 1000)
+    assert options["exo_joint"] == "elbow" and options["exo_gain"] == 5.0
+    assert options["exo_delay"] == 0.025 and options["target_deg"] == 100.0
+    assert options["duration"] == 0.5
+    assert record["ocp_start_success"] == 1.0 and record["rl_success"] == 0.0
+    assert record["ratio_effort"] == pytest.approx(record["rl_effort"]
+                                                   / record["ocp_start_effort"])
