@@ -2,10 +2,11 @@
 ``concurrent.futures.Executor`` interface.
 
 ``local`` / ``local:N`` is a :class:`concurrent.futures.ProcessPoolExecutor` with N workers
-(default: the machine's cores), started by ``forkserver`` so that no CasADi state is inherited
-from the parent; ``dask://HOST:PORT`` connects a :class:`distributed.Client` to a running
-scheduler and uses :meth:`distributed.Client.get_executor`. Jobs are plain data (task specs,
-numbers); each worker rebuilds its tasks.
+(default: the machine's cores), started by ``forkserver`` (``spawn`` where there is none) so
+that no CasADi state is inherited from the parent; ``dask://HOST:PORT`` connects a
+:class:`distributed.Client` to a running scheduler and uses
+:meth:`distributed.Client.get_executor`. Jobs are plain data (task specs, numbers); each worker
+rebuilds its tasks.
 """
 
 from __future__ import annotations
@@ -77,8 +78,11 @@ class Runner:
 
     def _open(self) -> cf.Executor:
         if self.spec.kind == "local":
-            context = multiprocessing.get_context("forkserver")
-            context.set_forkserver_preload(["brachium.compare.sweep"])
+            if "forkserver" in multiprocessing.get_all_start_methods():
+                context = multiprocessing.get_context("forkserver")
+                context.set_forkserver_preload(["brachium.compare.sweep"])
+            else:  # Windows
+                context = multiprocessing.get_context("spawn")
             return cf.ProcessPoolExecutor(max_workers=self.spec.workers, mp_context=context)
         distributed = require_distributed()
         try:
