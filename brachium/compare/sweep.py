@@ -528,6 +528,10 @@ def _execute(out: Path, jobs: dict[str, PointJob], spec: Any, total: int, progre
         runner.close(cancel=True)
         bar.close()
         return computed, failed, True
+    except BaseException:
+        runner.close(cancel=True)
+        bar.close()
+        raise
     runner.close()
     bar.close()
     return computed, failed, False
