@@ -104,13 +104,13 @@ def test_four_postures_held_against_gravity_only_when_calibrated():
         st.hold_posture(models.arm(), np.radians(st.POSTURES_DEG["eating"]), parameters=G,
                         drift_duration=0.0)
     for curves in ("ko2018", "degroote2016"):
-        summary = st.run_stiffness(models.arm(curves=curves, geometry="calibrated"),
-                                   forces=(0.5,), gravity=9.81, figures=False)
-        assert not summary["failed"]
-        assert set(summary["postures"]) == set(st.POSTURES_DEG)
+        result = st.run_stiffness(models.arm(curves=curves, geometry="calibrated"),
+                                  forces=(0.5,), gravity=9.81)
+        assert not result.failed
+        assert set(result.postures) == set(st.POSTURES_DEG)
         if curves == "degroote2016":
             for name in ("eating", "literature", "initial"):
-                assert summary["postures"][name]["levels"][0]["R2"] >= 0.98
+                assert result.postures[name].levels[0].R2 >= 0.98
 
 
 def test_circle_tracked_with_de_groote_curves_when_calibrated():
