@@ -95,6 +95,15 @@ def _key(task: Task) -> dict[str, Any]:
                              "periodic": list(task.periodic)})
 
 
+def solution_summary(solution: Any) -> dict[str, Any]:
+    """The figures of an :class:`~brachium.ocp.Solution` without its arrays."""
+    fields = ("success", "status", "iterations", "solve_time_s", "build_time_s", "objective",
+              "cost_terms", "max_constraint_violation", "dynamic_consistency_error", "metrics",
+              "scheme", "intervals")
+    return {**{name: getattr(solution, name) for name in fields},
+            "final_time_s": float(solution.trajectory.t[-1])}
+
+
 def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]], out: Path,
                     *, scheme: str = "hermite-simpson", nodes: int = 100,
                     max_iter: int = 1000, ocp_dir: Path | None = None,
@@ -133,7 +142,7 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
             solution = ocp.solve(tasks[i], transcription, options=settings)
         folder = out / "ocp" / f"instance_{i:03d}"
         storage.save_trajectory(solution.trajectory, folder / "trajectory")
-        storage.write_json(folder / "solution.json", solution.summary())
+        storage.write_json(folder / "solution.json", solution_summary(solution))
         status = "ok" if solution.success else f"solver-failed: {solution.status}"
         storage.write_json(folder / "instance.json", {
             "options": dict(options[i]), "scheme": repr(transcription),

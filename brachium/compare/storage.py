@@ -1,19 +1,19 @@
-"""Atomic files for resumable runs: every file is written under a temporary name in its own
-directory and moved into place with :func:`os.replace`, so a reader (or a rerun after a crash
-or Ctrl-C) sees either the complete old file, the complete new one, or none."""
+"""Files of resumable runs, each written atomically (:mod:`brachium.atomic`: a temporary file
+in the target's directory moved into place with :func:`os.replace`), so a reader, or a rerun
+after a crash or Ctrl-C, sees the complete old file, the complete new one, or none; and JSON
+that stays strict (NaN written as null)."""
 
 from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from brachium import atomic
 from brachium.trajectory import Trajectory
 
 
@@ -38,19 +38,10 @@ def write_text(path: str | Path, text: str) -> Path:
 
 
 def write_bytes(path: str | Path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` atomically."""
+    """Write ``data`` to ``path`` atomically (:func:`brachium.atomic.write_file`)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    atomic.write_file(path, data)
     return path
 
 
@@ -65,14 +56,10 @@ def read_json(path: str | Path) -> Any:
 
 
 def save_trajectory(traj: Trajectory, stem: str | Path) -> Path:
-    """Save ``traj`` as ``<stem>.npz`` + ``<stem>.json``, each moved into place atomically
-    (the ``.json`` last: a Trajectory whose ``.json`` exists is complete)."""
+    """Save ``traj`` as ``<stem>.npz`` + ``<stem>.json``, each file atomically and the
+    ``.json`` last (:meth:`Trajectory.save`): a Trajectory whose ``.json`` exists is complete."""
     stem = Path(stem)
-    stem.parent.mkdir(parents=True, exist_ok=True)
-    tmp = stem.parent / f".{stem.name}-{os.getpid()}-tmp"
-    npz, js = traj.save(tmp)
-    os.replace(npz, stem.with_suffix(".npz"))
-    os.replace(js, stem.with_suffix(".json"))
+    traj.save(stem)
     return stem
 
 
