@@ -24,6 +24,7 @@ import numpy as np
 from brachium.compare import storage
 from brachium.compare.progress import bar as progress_bar
 from brachium.compare.report import Comparison, score, write_comparison
+from brachium.compare.sweep import INTERRUPTED_STATUSES
 from brachium.errors import ParameterError, check_choice
 from brachium.tasks import FAMILIES, Family, Task, replace_instance
 from brachium.trajectory import Trajectory
@@ -109,9 +110,10 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
                     max_iter: int = 1000, ocp_dir: Path | None = None,
                     progress: bool = True) -> tuple[list[Trajectory], list[str], int]:
     """The optimum of every instance: reused from ``out/ocp`` or ``ocp_dir`` when a stored
-    solution has the same instance, task and scheme, otherwise solved (warm-started from the
-    nearest instance solved so far, from the task's own guess if that fails) and stored.
-    Returns the trajectories, their statuses and the number solved now."""
+    converged solution has the same instance, task and scheme, otherwise solved (warm-started
+    from the nearest instance solved so far, from the task's own guess if that fails) and
+    stored. A solve stopped by a signal raises KeyboardInterrupt, storing nothing. Returns the
+    trajectories, their statuses and the number solved now."""
     from brachium import ocp
     from brachium.ocp.solution import SolverOptions
 
@@ -122,8 +124,8 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     for i, (task, opts) in enumerate(zip(tasks, options, strict=True)):
         meta = _key(task)
         for folder, info in stored:
-            if info.get("scheme") == repr(transcription) and info.get("task") == meta and \
-                    _same(info.get("options", {}), opts):
+            if info.get("status") == "ok" and info.get("scheme") == repr(transcription) and \
+                    info.get("task") == meta and _same(info.get("options", {}), opts):
                 trajectories[i] = Trajectory.load(folder / "trajectory")
                 statuses[i] = info.get("status", "ok")
                 break
@@ -138,8 +140,11 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
             nearest = min(done, key=lambda j: float(np.linalg.norm(_vector(options[j]) - here)))
             guess = trajectories[nearest]
         solution = ocp.solve(tasks[i], transcription, guess=guess, options=settings)
-        if not solution.success and not isinstance(guess, str):
+        if not solution.success and not isinstance(guess, str) and \
+                solution.status not in INTERRUPTED_STATUSES:
             solution = ocp.solve(tasks[i], transcription, options=settings)
+        if solution.status in INTERRUPTED_STATUSES:
+            raise KeyboardInterrupt(f"instance {i}: Ipopt {solution.status}")
         folder = out / "ocp" / f"instance_{i:03d}"
         storage.save_trajectory(solution.trajectory, folder / "trajectory")
         storage.write_json(folder / "solution.json", solution_summary(solution))

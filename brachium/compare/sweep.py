@@ -47,6 +47,8 @@ ENV_IDS = {"circle": "brachium/ArmCircle-v0", "reach": "brachium/ElbowReach-v0"}
 #: seed 1's grid
 DEFAULT_GAINS = (0.0, 10.0, 50.0, 100.0, 200.0)
 DEFAULT_DELAYS = (0.0, 0.01, 0.02, 0.05)
+#: Ipopt's statuses when a signal stopped it (the point was interrupted, not solved)
+INTERRUPTED_STATUSES = ("User_Requested_Stop", "NonIpopt_Exception_Thrown")
 #: broken process pools a point may see before it is recorded as lost
 MAX_ATTEMPTS = 3
 SETTINGS_FILE = "sweep.json"
@@ -462,18 +464,20 @@ def run_sweep(
                                    task, rl, str(out / "points" / point.key / "rl")
                                    if rl else None)
     computed = failed = 0
-    interrupted = False
+    interrupted: KeyboardInterrupt | None = None
     if jobs:
         computed, failed, interrupted = _execute(out, jobs, runner_spec, len(points),
                                                  progress)
     stored = load_points(out)
     rows = [stored[p.key] for p in points if p.key in stored]
     result = SweepResult(out, rows, computed, len(points) - len(todo), failed,
-                         time.perf_counter() - started, interrupted, settings.to_json())
+                         time.perf_counter() - started, interrupted is not None,
+                         settings.to_json())
     write_results(out, rows)
-    if interrupted:
-        raise KeyboardInterrupt(f"sweep interrupted: {len(rows)} of {len(points)} points "
-                                f"stored in {out}")
+    if interrupted is not None:  # the original exception: a signal handler's record stays
+        interrupted.add_note(f"sweep interrupted: {len(rows)} of {len(points)} points stored "
+                             f"in {out}")
+        raise interrupted
     if report:
         from brachium.compare.sweep_report import write_sweep_report
 
@@ -482,8 +486,10 @@ def run_sweep(
 
 
 def _execute(out: Path, jobs: dict[str, PointJob], spec: Any, total: int, progress: bool
-             ) -> tuple[int, int, bool]:
-    """Run ``jobs``, storing each as it finishes; (computed, failed, interrupted)."""
+             ) -> tuple[int, int, KeyboardInterrupt | None]:
+    """Run ``jobs``, storing each as it finishes; (computed, failed, the interrupt or
+    None). A point whose solver was stopped by a signal counts as an interrupt, not a
+    result."""
     attempts = dict.fromkeys(jobs, 0)
     pending = dict(jobs)
     computed = failed = 0
@@ -516,6 +522,8 @@ def _execute(out: Path, jobs: dict[str, PointJob], spec: Any, total: int, progre
                     result = _failure(point, f"cancelled: {exc}")
                 except Exception as exc:  # the point's error is data; the sweep goes on
                     result = _failure(point, exc)
+                if result["record"].get("solver_status") in INTERRUPTED_STATUSES:
+                    raise KeyboardInterrupt(f"point {key}: {result['record']['solver_status']}")
                 record = _store(out, key, result)
                 pending.pop(key)
                 computed += 1
@@ -524,17 +532,17 @@ def _execute(out: Path, jobs: dict[str, PointJob], spec: Any, total: int, progre
                 bar.set_postfix(failed=failed)
             if broken and pending:
                 runner.restart()
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as exc:
         runner.close(cancel=True)
         bar.close()
-        return computed, failed, True
+        return computed, failed, exc
     except BaseException:
         runner.close(cancel=True)
         bar.close()
         raise
     runner.close()
     bar.close()
-    return computed, failed, False
+    return computed, failed, None
 
 
 # ----------------------------------------------------------------------------- the table
