@@ -1,5 +1,5 @@
 """RL against the optimum: a briefly trained elbow policy compared with the OCP on the same
-instances (skipped while ``brachium.rl`` has no ``train``/``load_policy``/``rollout``)."""
+instances (skipped without the rl extra)."""
 
 from __future__ import annotations
 
@@ -9,15 +9,14 @@ import pytest
 
 from brachium.compare import compare
 
+pytest.importorskip("stable_baselines3")
 rl = pytest.importorskip("brachium.rl")
-if not all(hasattr(rl, name) for name in ("train", "load_policy", "rollout")):
-    pytest.skip("brachium.rl has no train/load_policy/rollout yet", allow_module_level=True)
 
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory):
     out = tmp_path_factory.mktemp("ppo")
-    rl.train("brachium/ElbowReach-v0", algo="ppo", timesteps=2048, out=out)
+    rl.train("brachium/ElbowReach-v0", algo="ppo", timesteps=2048, out=out, progress=False)
     return out
 
 

@@ -262,22 +262,21 @@ def test_ctrl_c_leaves_every_finished_point_on_disk(tmp_path):
     assert sorted(table(tmp_path)) == stored
 
 
-def test_with_rl_needs_the_rl_layer(tmp_path):
-    import brachium.rl as rl
+def test_with_rl_without_the_rl_extra_names_it(monkeypatch, tmp_path):
+    import sys
 
-    if all(hasattr(rl, n) for n in ("train", "load_policy", "rollout")):
-        pytest.skip("brachium.rl is complete (test_a_sweep_with_rl)")
-    with pytest.raises(NotImplementedError, match=r"brachium\.rl"):
+    monkeypatch.delattr(brachium, "rl", raising=False)
+    monkeypatch.setitem(sys.modules, "brachium.rl", None)  # as if it could not be imported
+    with pytest.raises(MissingExtraError, match=r"brachium\[rl\]"):
         run_sweep(out=tmp_path, with_rl=True, **GRID)
     assert not any(tmp_path.iterdir())
 
 
-@pytest.mark.slow
 def test_a_sweep_with_rl(tmp_path):
-    import brachium.rl as rl
-
-    if not all(hasattr(rl, n) for n in ("train", "load_policy", "rollout")):
-        pytest.skip("brachium.rl has no train/load_policy/rollout yet")
+    """A real (tiny) PPO training at one point, compared with the optimum."""
+    pytest.importorskip("stable_baselines3")
+    with pytest.raises(ParameterError, match=r"--exo-delay 0\.025.*control interval"):
+        run_sweep(out=tmp_path, with_rl=True, **GRID)  # the env delays by 10 ms steps
     result = run_sweep(out=tmp_path, executor="local:1", with_rl=True, timesteps=2048,
                        **{**GRID, "exo_gains": "0", "exo_delays": "0", "params": None})
     (row,) = result.rows
@@ -306,6 +305,9 @@ def test_the_command_line_options_reach_run_sweep(tmp_path):
 def test_an_rl_point_with_a_stand_in_policy(monkeypatch, tmp_path):
     """solve_point's RL branch in this process: train is called with the point's
     environment options, the rollout is scored against the optimum from its start state."""
+    pytest.importorskip("stable_baselines3")
+    import importlib
+
     from test_compare_metrics import _constant_rollout, _ConstantPolicy
 
     import brachium.rl as rl
@@ -317,12 +319,13 @@ def test_an_rl_point_with_a_stand_in_policy(monkeypatch, tmp_path):
     def train(env_id, algo, timesteps, out, **options):
         calls.append((env_id, algo, timesteps, out, options))
 
-    monkeypatch.setattr(rl, "train", train, raising=False)
+    # rl.train is a property of the package that reads the module's function
+    monkeypatch.setattr(importlib.import_module("brachium.rl.train"), "train", train)
     monkeypatch.setattr(rl, "load_policy", lambda run_dir: _ConstantPolicy(), raising=False)
     monkeypatch.setattr(rl, "rollout", _constant_rollout, raising=False)
-    point = SweepPoint("elbow", 5.0, 0.025)
+    point = SweepPoint("elbow", 5.0, 0.05)
     spec = FAMILIES["reach"].build(target_deg=100.0).spec.replace(
-        exo_joint="elbow", exo_gain=5.0, exo_delay=0.025)
+        exo_joint="elbow", exo_gain=5.0, exo_delay=0.05)
     job = PointJob(point, spec, "trapezoidal", 20, 200, 1e-8, "reach",
                    RLSettings("ppo", 1000, 3), str(tmp_path / "rl"))
     record = solve_point(job)["record"]
@@ -331,7 +334,7 @@ def test_an_rl_point_with_a_stand_in_policy(monkeypatch, tmp_path):
     assert out == str(tmp_path / "rl")
     assert (env_id, algo, steps) == ("brachium/ElbowReach-v0", "ppo", 1000)
     assert options["exo_joint"] == "elbow" and options["exo_gain"] == 5.0
-    assert options["exo_delay"] == 0.025 and options["target_deg"] == 100.0
+    assert options["exo_delay"] == 0.05 and options["target_deg"] == 100.0
     assert options["duration"] == 0.5
     assert record["ocp_start_success"] == 1.0 and record["rl_success"] == 0.0
     assert record["ratio_effort"] == pytest.approx(record["rl_effort"]

@@ -25,7 +25,7 @@ from brachium.compare import storage
 from brachium.compare.progress import bar as progress_bar
 from brachium.compare.report import Comparison, score, write_comparison
 from brachium.compare.sweep import INTERRUPTED_STATUSES
-from brachium.errors import ParameterError, check_choice
+from brachium.errors import MissingExtraError, ParameterError, check_choice
 from brachium.tasks import FAMILIES, Family, Task, replace_instance
 from brachium.trajectory import Trajectory
 
@@ -34,19 +34,21 @@ COMPARE_TASKS = ("reach", "circle", "point-to-point")
 
 
 def require_rl(names: Sequence[str] = ("load_policy", "rollout")) -> Any:
-    """The ``brachium.rl`` module with the functions ``names``, or NotImplementedError
-    saying what is missing."""
+    """The ``brachium.rl`` module with the functions ``names``: MissingExtraError naming
+    ``brachium[rl]`` when its dependencies (gymnasium, stable-baselines3, torch) are missing,
+    NotImplementedError when this installation's RL layer lacks one of the functions."""
     try:
         from brachium import rl
+
+        for name in names:
+            getattr(rl, name)
     except ImportError as exc:
-        raise NotImplementedError(
-            "comparing a policy needs brachium.rl (issue 12: load_policy, rollout, train), "
-            "which is not in this installation; without --policy, compare scores the OCP "
-            "against itself") from exc
-    for name in names:
-        if not hasattr(rl, name):
-            raise NotImplementedError(f"brachium.rl has no {name}(): the RL layer of this "
-                                      "installation predates the comparison API")
+        raise MissingExtraError("comparing with a policy needs the rl extra: pip install "
+                                "'brachium[rl]'") from exc
+    except AttributeError as exc:
+        raise NotImplementedError(f"brachium.rl has no {exc.name or 'such'} function: the RL "
+                                  "layer of this installation predates the comparison "
+                                  "API") from exc
     return rl
 
 

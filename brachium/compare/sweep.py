@@ -194,8 +194,11 @@ def _rl_point(job: PointJob, task: Any, optimum: Any) -> dict[str, Any]:
         env_options["duration"] = options["duration"]
     if dict(job.point.parameters):
         env_options["parameters"] = dict(job.point.parameters)
-    if "seed" in inspect.signature(rl.train).parameters:
+    accepted = inspect.signature(rl.train).parameters
+    if "seed" in accepted:
         env_options["seed"] = job.rl.seed
+    if "progress" in accepted:  # the sweep's bar is the progress
+        env_options["progress"] = False
     rl.train(ENV_IDS[job.family], algo=job.rl.algo, timesteps=job.rl.timesteps,
              out=job.rl_dir, **env_options)
     policy = rl.load_policy(job.rl_dir)
@@ -311,6 +314,20 @@ def _validate(task: str, joints: Sequence[str], delays: Sequence[float],
             except ParameterError as exc:
                 raise ParameterError(f"--exo-delay {delay:g}: {exc}") from None
     return base
+
+
+def _validate_rl_delays(task: str, delays: Sequence[float]) -> None:
+    """ParameterError naming ``--exo-delay`` unless every delay is a multiple of the RL
+    environment's control interval (the environments delay by whole steps)."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.core import make_config
+
+    family, defaults = ENVIRONMENTS[ENV_IDS[task]]
+    step = make_config(family, **defaults).control_dt
+    for delay in delays:
+        if abs(delay / step - round(delay / step)) > 1e-6:
+            raise ParameterError(f"--exo-delay {delay:g}: with --with-rl every delay must be a "
+                                 f"multiple of the environment's control interval {step:g} s")
 
 
 # ----------------------------------------------------------------------------- running
@@ -438,6 +455,7 @@ def run_sweep(
         from brachium.compare.run import require_rl
 
         require_rl(("train", "load_policy", "rollout"))
+        _validate_rl_delays(task, delays)
     base = _validate(task, joints, delays, param_grid, scheme, nodes, options)
     gains = gains_by_joint(exo_gains, joints)
     points = grid(joints, gains, delays, param_grid)
