@@ -31,8 +31,9 @@ DEFINITIONS: dict[str, str] = {
     "final_angle_error_deg": "joint-angle distance from the target at the final time [deg]",
     "final_hand_error_m": "hand distance from the target at the final time [m]",
     "time_to_target_s": "first time within the target's tolerance [s] (NaN: never)",
+    "reached": "1 if within the target's tolerance at some time, else 0",
     "success": "1 if within the target's tolerance at the final time and slower than its "
-               "speed tolerance, else 0",
+               "speed tolerance, else 0 (held at the end)",
     "effort": "∫ Σ u² dt over the excitations (controls) [s]",
     "mean_activation": "time average of the mean muscle activation [-]",
     "metabolic_cost_w_per_kg": "time average of the model's Alexander-type metabolic power "

@@ -30,7 +30,7 @@ from brachium.tasks import Task
 from brachium.trajectory import Trajectory
 
 #: metrics of the ratio table and the summary sentence, in display order
-HEADLINE = ("objective", "success", "time_to_target_s", "final_angle_error_deg",
+HEADLINE = ("objective", "reached", "success", "time_to_target_s", "final_angle_error_deg",
             "final_hand_error_m", "rms_tracking_error_m", "effort", "mean_activation",
             "metabolic_cost_w_per_kg", "umberger_cost_w_per_kg", "peak_fibre_strain",
             "mean_fibre_strain", "excitation_smoothness", "excitation_variation",
@@ -83,7 +83,8 @@ class Comparison:
         j_ref = float(np.mean([s.reference["objective"] for s in self.scores]))
         j_cand = float(np.mean([s.candidate["objective"] for s in self.scores]))
         of_means = 0.0 if j_ref == j_cand else ((j_cand - j_ref) / j_ref if j_ref else math.nan)
-        return {**_stats("gap", gaps), "gap_of_means": of_means}
+        median = float(np.nanmedian(gaps)) if not np.all(np.isnan(gaps)) else math.nan
+        return {**_stats("gap", gaps), "gap_median": median, "gap_of_means": of_means}
 
     def to_json(self) -> dict[str, Any]:
         return {"task": self.task, "labels": {"reference": self.labels[0],
@@ -124,6 +125,11 @@ def score(tasks: Sequence[Task], reference: Sequence[Trajectory],
 # ----------------------------------------------------------------------------- words
 
 
+def _times(gap: float) -> str:
+    """``1 + gap`` as "1.70×" (the objective relative to the optimum's)."""
+    return "–" if not math.isfinite(gap) else f"{1 + gap:.2f}×"
+
+
 def _pct(value: float) -> str:
     return "–" if not math.isfinite(value) else f"{100 * value:.0f} %"
 
@@ -134,9 +140,11 @@ def sentence(comparison: Comparison) -> str:
     ref_label, cand_label = comparison.labels
     n = len(comparison.scores)
     parts = []
-    if "success" in summary:
-        parts.append(f"{cand_label} reaches {_pct(summary['success']['candidate_mean'])} of "
-                     f"the {n} targets ({ref_label}: "
+    if "success" in summary and "reached" in summary:
+        parts.append(f"{cand_label} reaches {_pct(summary['reached']['candidate_mean'])} of "
+                     f"the {n} targets and is there at the end in "
+                     f"{_pct(summary['success']['candidate_mean'])} ({ref_label}: "
+                     f"{_pct(summary['reached']['reference_mean'])} and "
                      f"{_pct(summary['success']['reference_mean'])})")
     elif "rms_tracking_error_m" in summary:
         s = summary["rms_tracking_error_m"]
@@ -147,8 +155,9 @@ def sentence(comparison: Comparison) -> str:
             parts.append(f"at {summary[key]['ratio']:.2f}× the optimal {what}")
     gap = comparison.gap()
     text = ", ".join(parts) if parts else f"{cand_label} against {ref_label}"
-    text += (f"; its objective lies {100 * gap['gap_mean']:.1f} % above the optimum on average "
-             f"(spread {100 * gap['gap_std']:.1f} %, worst {100 * gap['gap_max']:.1f} %).")
+    text += (f"; its objective is {_times(gap['gap_of_means'])} the optimum's over all "
+             f"instances (median optimality gap {100 * gap['gap_median']:.1f} %, worst "
+             f"{100 * gap['gap_max']:.1f} %).")
     if "max_constraint_violation" in summary:
         v = summary["max_constraint_violation"]["candidate_max"]
         if v > 1e-6:
@@ -281,9 +290,11 @@ def write_comparison(out: str | Path, comparison: Comparison, tasks: Sequence[Ta
     doc.table(["metric", f"{ref_label} mean", f"{ref_label} std", f"{cand_label} mean",
                f"{cand_label} std", "ratio"], rows)
     gap = comparison.gap()
-    doc.paragraph(f"Optimality gap (J_{cand_label} − J_{ref_label}) / J_{ref_label}: mean "
-                  f"{gap['gap_mean']:.4g}, std {gap['gap_std']:.4g}, min {gap['gap_min']:.4g}, "
-                  f"max {gap['gap_max']:.4g}; of the means {gap['gap_of_means']:.4g}.")
+    doc.paragraph(f"Optimality gap (J_{cand_label} − J_{ref_label}) / J_{ref_label}: median "
+                  f"{gap['gap_median']:.4g}, mean {gap['gap_mean']:.4g}, std "
+                  f"{gap['gap_std']:.4g}, min {gap['gap_min']:.4g}, max {gap['gap_max']:.4g}; "
+                  f"of the means {gap['gap_of_means']:.4g} (instances with a tiny optimum, a "
+                  "short movement, dominate the mean).")
     doc.heading("Instances")
     doc.table(["instance", "options", f"J {ref_label}", f"J {cand_label}", "gap"],
               [[s.index, ", ".join(f"{k}={_short(v)}" for k, v in s.options.items()),

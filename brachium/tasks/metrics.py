@@ -61,9 +61,10 @@ def target_distance(task: Task, traj: Trajectory, c: np.ndarray | None = None
 def time_to_target(task: Task, traj: Trajectory, c: np.ndarray | None = None
                    ) -> dict[str, float]:
     """``time_to_target_s``: the first time [s] the trajectory is within the target's
-    tolerance (NaN if never); ``success``: 1.0 if it is within the tolerance at the final time
-    with every speed in ``target.speed_names`` below ``target.speed_tolerance``, else 0.0.
-    Empty without a target."""
+    tolerance (NaN if never); ``reached``: 1.0 if it is within the tolerance at some sample;
+    ``success``: 1.0 if it is within the tolerance at the final time with every speed in
+    ``target.speed_names`` below ``target.speed_tolerance``, else 0.0. Empty without a
+    target."""
     distance = target_distance(task, traj, c)
     if distance is None:
         return {}
@@ -73,4 +74,5 @@ def time_to_target(task: Task, traj: Trajectory, c: np.ndarray | None = None
     slow = all(abs(float(traj[name][-1])) <= target.speed_tolerance
                for name in target.speed_names)
     reached = bool(distance[-1] <= target.tolerance and slow)
-    return {"time_to_target_s": first, "success": 1.0 if reached else 0.0}
+    return {"time_to_target_s": first, "reached": 1.0 if inside.size else 0.0,
+            "success": 1.0 if reached else 0.0}
