@@ -1,11 +1,12 @@
 """The ``brachium`` and ``optimise-trajectory`` commands.
 
 One module per subcommand (:mod:`.simulate`, :mod:`.natural_frequencies`, :mod:`.optimise`,
-:mod:`.stiffness`, :mod:`.train`, :mod:`.evaluate`), each with ``add_parser(subparsers)``
-(``add_arguments(parser)`` for optimise) and ``run(args) -> exit status``; :mod:`.args` holds
-the parser class and the number and list types; :mod:`.rundir` is the one writer of run
-directories (``train`` keeps its own resumable layout, written atomically); :mod:`.interrupts`
-turns SIGINT and SIGTERM into a clean stop.
+:mod:`.stiffness`, :mod:`.train`, :mod:`.evaluate`, :mod:`.compare`, :mod:`.sweep`), each with
+``add_parser(subparsers)`` (``add_arguments(parser)`` for optimise) and ``run(args) -> exit
+status``; :mod:`.args` holds the parser class and the number and list types; :mod:`.rundir` is
+the one writer of run directories (``train``, ``compare`` and ``sweep`` keep their own
+resumable layouts, written file by file with :mod:`brachium.atomic`); :mod:`.interrupts` turns
+SIGINT and SIGTERM into a clean stop.
 
 Exit status: 0 success; 1 a run that finished incomplete (solver not converged, integration
 diverged, posture not held); 2 bad input (one line on stderr naming the option, nothing
@@ -25,7 +26,16 @@ from brachium.errors import BrachiumError
 
 def build_parser() -> ArgumentParser:
     """The argument parser of the ``brachium`` command."""
-    from brachium.cli import evaluate, natural_frequencies, optimise, simulate, stiffness, train
+    from brachium.cli import (
+        compare,
+        evaluate,
+        natural_frequencies,
+        optimise,
+        simulate,
+        stiffness,
+        sweep,
+        train,
+    )
 
     parser = ArgumentParser(
         prog="brachium",
@@ -42,6 +52,8 @@ def build_parser() -> ArgumentParser:
     stiffness.add_parser(sub)
     train.add_parser(sub)
     evaluate.add_parser(sub)
+    compare.add_parser(sub)
+    sweep.add_parser(sub)
     return parser
 
 
