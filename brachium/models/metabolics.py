@@ -64,7 +64,9 @@ def umberger_power(
     alpha_l = 4.0 * alpha_st
     v_bar = vm / muscle.l_opt  # [l_opt/s]
     long_fibre = lm > muscle.l_opt
-    h_am = (1.28 * 100 * fast_twitch + 25.0) * a**0.6 * scale
+    # a**0.6 of an activation a solver left a hair below 0 (Ipopt relaxes bounds by ~1e-8)
+    # would be NaN: the power law is evaluated at max(a, 0)
+    h_am = (1.28 * 100 * fast_twitch + 25.0) * ca.fmax(a, 0.0) ** 0.6 * scale
     h_am = ca.if_else(long_fibre, (0.4 + 0.6 * fl) * h_am, h_am)
     short = (-alpha_st * v_bar * (1 - fast_twitch) - alpha_ft * v_bar * fast_twitch) * a**2
     heat_sl = ca.if_else(v_bar <= 0, short, alpha_l * v_bar * a) * scale
