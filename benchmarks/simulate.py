@@ -256,19 +256,44 @@ def main() -> None:
     emit(benchmark="arm_bare_step_latency_ctypes", median_s=t, unit="s per call", target=5e-6,
          n_repeats=21)
 
-    # batched steps per second on one core
+    # batched steps per second: SIMD kernel and CasADi's serial map on one core, then SIMD
+    # split over both cores
     rng = np.random.default_rng(0)
     for name, model in (("arm", arm), ("arm_bare", bare)):
-        for n in (1, 64, 256):
-            cm = compile_model(model, dt=DT, batch=n)
+        for n in (1, 64, 256, 1024):
             X = np.tile(model.x0, (n, 1)) + 0.1 * rng.standard_normal((n, model.nx))
             Ub = model.u_lb + (model.u_ub - model.u_lb) * rng.random((n, model.nu))
             number = max(10, 20000 // n)
+            rates = {}
+            for kind, opts in (("simd", {"simd": True}), ("serial", {"simd": False})):
+                cm = compile_model(model, dt=DT, batch=n, **opts)
+                t = median_time(lambda cm=cm, X=X, Ub=Ub: cm.step_batch(X, Ub), repeats=11,
+                                number=number)
+                rates[kind] = n / t
+                emit(benchmark=f"{name}_batched_rk4_steps_per_s_N{n}_{kind}", value=n / t,
+                     unit="steps/s", target=2e6 if (n, name, kind) == (256, "arm", "simd")
+                     else None, n_repeats=11, median_s=t, simd_width=cm.simd_width,
+                     note="step_batch, one core; simd: brachium.models.simd kernel, serial: "
+                          "one C call of CasADi's Function.map(N)")
+            emit(benchmark=f"{name}_batched_simd_speedup_N{n}",
+                 value=rates["simd"] / rates["serial"], unit="simd/serial steps per second",
+                 target=None, n_repeats=11)
+    cores = getattr(os, "sched_getaffinity", lambda _: set())(0)
+    all_cores = set(range(os.cpu_count() or 1))
+    if hasattr(os, "sched_setaffinity") and len(all_cores) > 1:
+        os.sched_setaffinity(0, all_cores)
+        for n in (256, 1024):
+            X = np.tile(arm.x0, (n, 1)) + 0.1 * rng.standard_normal((n, arm.nx))
+            Ub = arm.u_lb + (arm.u_ub - arm.u_lb) * rng.random((n, arm.nu))
+            cm = compile_model(arm, dt=DT, batch=n, threads=len(all_cores))
             t = median_time(lambda cm=cm, X=X, Ub=Ub: cm.step_batch(X, Ub), repeats=11,
-                            number=number)
-            emit(benchmark=f"{name}_batched_rk4_steps_per_s_N{n}", value=n / t,
-                 unit="steps/s", target=1e6 if n == 256 else None, n_repeats=11,
-                 median_s=t, note="step_batch: one C call of Function.map(N), one core")
+                            number=max(10, 20000 // n))
+            emit(benchmark=f"arm_batched_rk4_steps_per_s_N{n}_simd_{len(all_cores)}_threads",
+                 value=n / t, unit="steps/s", target=3.5e6 if n == 256 else None,
+                 n_repeats=11, median_s=t, simd_width=cm.simd_width,
+                 note="step_batch split over threads (ctypes releases the GIL); the host's "
+                      "other load shares these cores")
+        os.sched_setaffinity(0, cores)
 
     # MuJoCo side by side (bare arm, torque motors)
     t_bare, X_bare, U_bare = results["arm_bare"]

@@ -2,10 +2,6 @@
 
 from __future__ import annotations
 
-import multiprocessing as mp
-import os
-from pathlib import Path
-
 import casadi as ca
 import numpy as np
 import pytest
@@ -122,7 +118,10 @@ def test_batch_equals_loop(rigid) -> None:
     assert_close(c.step_batch(X, U, P), loop)
     Xn, Y = c.step_batch_outputs(X, U, P)
     assert_close(Xn, loop)
-    assert_close(Y[:, 0], [c.outputs(x, u, p)[0] for x, u, p in zip(loop, U, P, strict=True)])
+    # some random states diverge to NaN within the step: the unchecked path propagates them
+    unchecked = compile_model(rigid, dt=DT, outputs=["hand_x"], batch=n, checked=False)
+    assert_close(Y[:, 0], [unchecked.outputs(x, u, p)[0]
+                           for x, u, p in zip(loop, U, P, strict=True)])
     # shared P of shape (np,) and the default P
     shared = np.array([c.step(x, u) for x, u in zip(X, U, strict=True)])
     assert_close(c.step_batch(X, U, rigid.p_default), shared)
@@ -182,94 +181,6 @@ def test_rollout_equals_steps(rigid) -> None:
         roll(rigid.x0, U[:-1])
 
 
-def _count_compiles(monkeypatch) -> list[list[str]]:
-    calls: list[list[str]] = []
-    real = export._run_compiler
-
-    def counting(cmd: list[str]) -> None:
-        calls.append(cmd)
-        real(cmd)
-
-    monkeypatch.setattr(export, "_run_compiler", counting)
-    return calls
-
-
-def test_cache_reused(bare, tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("BRACHIUM_CACHE_DIR", str(tmp_path))
-    calls = _count_compiles(monkeypatch)
-    first = compile_model(bare, dt=DT)
-    assert len(calls) == 1
-    assert first.library_path.parent == tmp_path
-    mtime = first.library_path.stat().st_mtime_ns
-    second = compile_model(bare, dt=DT)
-    assert len(calls) == 1, "the second compile_model must reuse the cached library"
-    assert second.library_path == first.library_path
-    assert second.library_path.stat().st_mtime_ns == mtime
-    assert [p.name for p in tmp_path.iterdir()] == [first.library_path.name]  # no temp left
-    x, u = bare.x0, np.array([1.0, -2.0])
-    assert_close(second.step(x, u), first.step(x, u))
-    compile_model(bare, dt=2 * DT)  # another dt is another library
-    assert len(calls) == 2
-
-
-def test_corrupted_entry_rebuilt(bare, tmp_path, monkeypatch) -> None:
-    monkeypatch.setenv("BRACHIUM_CACHE_DIR", str(tmp_path))
-    calls = _count_compiles(monkeypatch)
-    good = compile_model(bare, dt=DT)
-    path = good.library_path
-    # replace (never overwrite in place: this process has the library mapped) with garbage
-    path.unlink()
-    path.write_bytes(os.urandom(4096))
-    rebuilt = compile_model(bare, dt=DT)
-    assert len(calls) == 2
-    assert path.read_bytes()[:4] == b"\x7fELF"
-    x, u = bare.x0, np.array([0.5, 0.5])
-    assert_close(rebuilt.step(x, u), reference_step(bare, x, u, bare.p_default, DT))
-
-
-def _child(cache: str, barrier, queue, corrupt: bool) -> None:
-    """Spawned process: compile the bare arm and report one step (or the error)."""
-    os.environ["BRACHIUM_CACHE_DIR"] = cache
-    try:
-        if corrupt:  # an ELF-looking but truncated entry: only dlopen can tell
-            for so in Path(cache).glob("*.so"):
-                so.write_bytes(so.read_bytes()[:200])
-        model = bm.arm(muscles=False)
-        if barrier is not None:
-            barrier.wait(timeout=60)
-        c = compile_model(model, dt=DT)
-        queue.put((c.backend, c.step(model.x0, [1.0, -2.0]).tolist()))
-    except BaseException as err:  # report, don't hang the parent
-        queue.put(("error", repr(err)))
-
-
-def test_processes(bare, tmp_path) -> None:
-    """Two processes compiling at once both succeed; a truncated entry is rebuilt."""
-    ctx = mp.get_context("spawn")
-    barrier, queue = ctx.Barrier(2), ctx.Queue()
-    procs = [ctx.Process(target=_child, args=(str(tmp_path), barrier, queue, False))
-             for _ in range(2)]
-    for proc in procs:
-        proc.start()
-    results = [queue.get(timeout=120) for _ in procs]
-    for proc in procs:
-        proc.join(timeout=60)
-    ref = reference_step(bare, bare.x0, [1.0, -2.0], bare.p_default, DT)
-    for backend, x in results:
-        assert backend == "c", x
-        assert_close(x, ref)
-    assert len(list(tmp_path.glob("*.so"))) == 1
-    assert not [p for p in tmp_path.iterdir() if p.suffix != ".so"]  # no temporaries left
-
-    proc = ctx.Process(target=_child, args=(str(tmp_path), None, queue, True))
-    proc.start()
-    backend, x = queue.get(timeout=120)
-    proc.join(timeout=60)
-    assert backend == "c", x
-    assert_close(x, ref)
-    assert next(tmp_path.glob("*.so")).stat().st_size > 200
-
-
 def test_bad_sizes(rigid) -> None:
     c = compile_model(rigid, dt=DT, outputs=["hand_x"])
     x, u = rigid.x0, np.zeros(4)
@@ -308,3 +219,87 @@ def test_symbolic_step_is_casadi_function(rigid) -> None:
     f = ca.Function("f", [x, u, p], [x_next])
     ref = reference_step(rigid, rigid.x0, np.full(4, 0.2), rigid.p_default, DT)
     assert_close(np.asarray(f(rigid.x0, np.full(4, 0.2), rigid.p_default)).reshape(-1), ref)
+
+
+@pytest.mark.parametrize("which", ["rigid", "compliant", "bare"])
+def test_simd_batch_matches_scalar(which, request) -> None:
+    """The SIMD kernel at every vector width equals the scalar stepper to 1e-12 relative."""
+    model = request.getfixturevalue(which)
+    c = compile_model(model, dt=DT, outputs=["hand_x", "hand_y"])
+    assert c.simd and c.simd_width in (2, 4, 8)
+    rng = np.random.default_rng(7)
+    n = 37  # not a multiple of any width: the tail is exercised
+    X, U = random_states(model, rng, n), random_controls(model, rng, n)
+    P = np.tile(model.p_default, (n, 1))
+    P[:, model.parameter_index("gravity")] = rng.uniform(0.0, 20.0, n)
+    unchecked = compile_model(model, dt=DT, outputs=["hand_x", "hand_y"], checked=False)
+    loop = [unchecked.step_outputs(x, u, p) for x, u, p in zip(X, U, P, strict=True)]
+    x_ref, y_ref = np.array([a for a, _ in loop]), np.array([b for _, b in loop])
+    # rows that diverge within the step (|dx/dt| ~ 1e45 from extreme random states) end
+    # non-finite on both paths, inf on one where NaN on the other, and their outputs are
+    # trigonometric functions of ~1e20 rad: compared as "not finite" only
+    sane = np.all(np.abs(x_ref) < 1e6, axis=1)
+    assert sane.sum() >= n // 2
+
+    def same(a, b) -> None:
+        a, b = np.where(np.isfinite(a), a, np.nan), np.where(np.isfinite(b), b, np.nan)
+        assert_close(a, b)
+
+    widths = [w for w in (1, 2, 4, 8) if w <= c.simd_width]
+    for width in widths:
+        x_next, y_next, bad = c._call_batch(X, U, P, width=width)
+        same(x_next, x_ref)
+        assert_close(y_next[sane], y_ref[sane])
+        assert not bad.any()
+    # width 1 is the scalar code itself: bit for bit
+    np.testing.assert_array_equal(c._call_batch(X, U, P, width=1)[0], x_ref)
+    # shared parameters (row stride 0), the serial map, and two threads
+    shared = np.array([unchecked.step(x, u) for x, u in zip(X, U, strict=True)])
+    same(c.step_batch(X, U), shared)
+    serial = compile_model(model, dt=DT, outputs=["hand_x", "hand_y"], simd=False)
+    assert not serial.simd and serial.simd_width == 0
+    assert_close(serial.step_batch(X, U), shared)
+    big = np.repeat(X, 8, axis=0), np.repeat(U, 8, axis=0)
+    threaded = compile_model(model, dt=DT, threads=2)
+    np.testing.assert_array_equal(threaded.step_batch(*big), c.step_batch(*big))
+
+
+def test_checked_mode(rigid) -> None:
+    """NaN/inf inputs and controls outside the bounds are refused, naming the value."""
+    c = compile_model(rigid, dt=DT, outputs=["hand_x"])
+    x, u = rigid.x0.copy(), np.full(4, 0.2)
+    c.step(x, u)
+    c.step(x, np.ones(4) + 1e-13)  # within BOUND_TOLERANCE, as in simulate
+    bad_x = x.copy()
+    bad_x[1] = np.nan
+    with pytest.raises(ParameterError, match=r"x\[1\] \(theta_elbow\) = nan is not finite"):
+        c.step(bad_x, u)
+    with pytest.raises(ParameterError, match=r"u\[2\] \(a_BB\) = 1.5 is outside its bounds "
+                                             r"\[0, 1\]"):
+        c.step(x, [0.2, 0.2, 1.5, 0.2])
+    with pytest.raises(ParameterError, match=r"u\[0\] \(a_AD\) = -0.1 is outside"):
+        c.dynamics(x, [-0.1, 0.2, 0.2, 0.2])
+    with pytest.raises(ParameterError, match=r"u\[3\] \(a_TB\) = inf is not finite"):
+        c.outputs(x, [0.2, 0.2, 0.2, np.inf])
+    p = rigid.p_default.copy()
+    p[rigid.parameter_index("gravity")] = -np.inf
+    with pytest.raises(ParameterError, match=r"p\[\d+\] \(gravity\) = -inf is not finite"):
+        c.step_outputs(x, u, p)
+    c.step(x, u)  # the default parameters are restored after a bad p
+    X, U = np.tile(x, (5, 1)), np.full((5, 4), 0.2)
+    U[3, 1] = 2.0
+    with pytest.raises(ParameterError, match=r"U\[3, 1\] \(a_PD\) = 2.0 is outside"):
+        c.step_batch(X, U)
+    with pytest.raises(ParameterError, match=r"U\[3, 1\]"):
+        compile_model(rigid, dt=DT, simd=False).step_batch(X, U)
+    # the unchecked fast path propagates NaN and extrapolates outside the bounds
+    fast = compile_model(rigid, dt=DT, checked=False)
+    assert np.isnan(fast.step(bad_x, u)).all()
+    assert np.isfinite(fast.step(x, [0.2, 0.2, 1.5, 0.2])).all()
+    assert np.isnan(fast.step_batch(np.tile(bad_x, (3, 1)), np.full((3, 4), 0.2))).all()
+    roll = compile_rollout(rigid, dt=DT, n_steps=5)
+    U5 = np.full((5, 4), 0.2)
+    U5[4, 0] = np.nan
+    with pytest.raises(ParameterError, match=r"U\[4, 0\] \(a_AD\) = nan is not finite"):
+        roll(x, U5)
+    assert np.isnan(compile_rollout(rigid, dt=DT, n_steps=5, checked=False)(x, U5)[-1]).all()

@@ -40,13 +40,7 @@ the GIL during the C call, so separate instances do run in parallel.
 from __future__ import annotations
 
 import ctypes
-import functools
-import hashlib
-import os
 import re
-import shutil
-import subprocess
-import tempfile
 import threading
 import warnings
 import weakref
@@ -65,6 +59,9 @@ from brachium.errors import (
     check_choice,
     check_positive,
 )
+from brachium.models import compile_cache
+from brachium.models import simd as simd_kernel
+from brachium.models.compile_cache import CacheUnavailableError, CompilationError, cache_dir
 from brachium.models.model import Model
 from brachium.models.simulate import rk4_step as simulate_rk4
 
@@ -89,58 +86,24 @@ CFLAGS = ("-O2", "-shared", "-fPIC")
 #: Name of the generated C file; it prefixes the library's helper symbols.
 _CG_NAME = "brachium_gen"
 _CASADI_INT = ctypes.c_longlong
-_ELF_MAGIC = b"\x7fELF"
-
-
-class CompilationError(BrachiumError, RuntimeError):
-    """The C compiler failed on the generated code."""
 
 
 # --------------------------------------------------------------------------- the disk cache
 
 
-def cache_dir() -> Path:
-    """The directory holding compiled libraries (created on demand).
+def _load_check(names: Sequence[str]):
+    """The check of a loaded library: every function, its ``_work`` and the int size."""
 
-    ``$BRACHIUM_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/brachium/compiled``, else
-    ``~/.cache/brachium/compiled``. Read on every call, so changing the variable takes effect
-    for the next :func:`compile_model`.
-    """
-    env = os.environ.get("BRACHIUM_CACHE_DIR")
-    if env:
-        return Path(env).expanduser()
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join("~", ".cache")
-    return Path(base).expanduser() / "brachium" / "compiled"
+    def check(lib: ctypes.CDLL) -> None:
+        for name in names:  # AttributeError if missing
+            getattr(lib, name)
+            getattr(lib, f"{name}_work")
+        int_size = getattr(lib, f"{_CG_NAME}_casadi_int_size")
+        int_size.restype = ctypes.c_int
+        if int_size() != ctypes.sizeof(_CASADI_INT):
+            raise OSError(f"casadi_int is not {ctypes.sizeof(_CASADI_INT)} bytes")
 
-
-def _find_compiler() -> str | None:
-    """Absolute path of the C compiler: ``$CC``, ``cc``, ``gcc`` or ``clang``, or None."""
-    for name in (os.environ.get("CC"), "cc", "gcc", "clang"):
-        if name:
-            path = shutil.which(name)
-            if path:
-                return path
-    return None
-
-
-@functools.lru_cache(maxsize=8)
-def _compiler_identity(compiler: str) -> str:
-    """First line of ``<compiler> --version`` (part of the cache key)."""
-    try:
-        out = subprocess.run([compiler, "--version"], capture_output=True, text=True,
-                             timeout=30, check=False).stdout
-    except (OSError, subprocess.SubprocessError):
-        out = ""
-    return f"{os.path.realpath(compiler)}: {out.splitlines()[0] if out else '?'}"
-
-
-def _run_compiler(cmd: list[str]) -> None:
-    """Run the compiler (a separate function so that tests can count the invocations)."""
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-    if proc.returncode != 0:
-        raise CompilationError(
-            f"C compiler failed (exit {proc.returncode}): {' '.join(cmd)}\n{proc.stderr[-4000:]}"
-        )
+    return check
 
 
 def _generate(functions: Sequence[ca.Function]) -> str:
@@ -151,50 +114,10 @@ def _generate(functions: Sequence[ca.Function]) -> str:
     return cg.dump()
 
 
-def _load(path: Path, names: Sequence[str]) -> ctypes.CDLL:
-    """Load a cached library and check that it is usable; raise OSError if not."""
-    with open(path, "rb") as fh:
-        if fh.read(4) != _ELF_MAGIC:
-            raise OSError(f"{path} is not an ELF shared object")
-    lib = ctypes.CDLL(str(path))
-    for name in names:  # AttributeError if missing
-        getattr(lib, name)
-        getattr(lib, f"{name}_work")
-    int_size = getattr(lib, f"{_CG_NAME}_casadi_int_size")
-    int_size.restype = ctypes.c_int
-    if int_size() != ctypes.sizeof(_CASADI_INT):
-        raise OSError(f"{path}: casadi_int is not {ctypes.sizeof(_CASADI_INT)} bytes")
-    return lib
-
-
 def _build_library(functions: Sequence[ca.Function], compiler: str) -> tuple[ctypes.CDLL, Path]:
     """Generate, compile (or reuse from the cache) and load a library of ``functions``."""
-    source = _generate(functions)
-    key = hashlib.sha256("\0".join([
-        source, " ".join(CFLAGS), _compiler_identity(compiler), ca.__version__,
-        ca.CasadiMeta.git_revision(),
-    ]).encode()).hexdigest()
-    directory = cache_dir()
-    directory.mkdir(parents=True, exist_ok=True)
-    path = directory / f"{key}.so"
-    names = [f.name() for f in functions]
-    if path.exists():
-        try:
-            return _load(path, names), path
-        except (OSError, AttributeError):
-            path.unlink(missing_ok=True)  # corrupted entry: rebuild below
-    with tempfile.TemporaryDirectory(prefix="brachium-cg-") as tmp:
-        c_file = Path(tmp) / f"{_CG_NAME}.c"
-        c_file.write_text(source)
-        fd, tmp_so = tempfile.mkstemp(prefix=f".{key[:16]}-", suffix=".so.tmp", dir=directory)
-        os.close(fd)
-        try:
-            _run_compiler([compiler, *CFLAGS, str(c_file), "-o", tmp_so, "-lm"])
-            os.replace(tmp_so, path)
-        except BaseException:
-            Path(tmp_so).unlink(missing_ok=True)
-            raise
-    return _load(path, names), path
+    return compile_cache.build(_generate(functions), CFLAGS, compiler,
+                               _load_check([f.name() for f in functions]))
 
 
 # --------------------------------------------------------------------------- call kernels
@@ -273,7 +196,7 @@ def _resolve_backend(backend: str) -> str | None:
     check_choice("compile backend", backend, BACKENDS)
     if backend == "casadi":
         return None
-    compiler = _find_compiler()
+    compiler = compile_cache.find_compiler()
     if compiler is None:
         if backend == "c":
             raise MissingExtraError(
@@ -299,7 +222,7 @@ def _kernels(functions: Sequence[ca.Function], compiler: str | None,
     if compiler is not None:
         try:
             lib, path = _build_library(functions, compiler)
-        except CompilationError as err:
+        except (CompilationError, CacheUnavailableError) as err:
             if backend == "c":
                 raise
             warnings.warn(f"brachium.compile: {err}; falling back to CasADi's virtual machine "
@@ -343,6 +266,60 @@ def _check_count(name: str, value: int) -> int:
     return int(value)
 
 
+#: Controls may exceed their bounds by this much [control units] (as in ``simulate``).
+BOUND_TOLERANCE = 1e-12
+_BIG = float(np.finfo(float).max)
+
+
+def _input_flag(model: Model, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
+    """Number of bad inputs: non-finite entries of x, u, p and controls outside their bounds.
+
+    Computed inside the compiled function (a few comparisons, nothing next to the dynamics),
+    so that the checked mode costs one Python test of the result. ``!(|v| <= max)`` is true for
+    ±inf and NaN; ``!(u >= lb)`` is true below the bound and for NaN.
+    """
+    terms = [ca.logic_not(ca.fabs(v) <= _BIG) for v in ca.vertsplit(ca.vertcat(x, p))]
+    for i, ui in enumerate(ca.vertsplit(u)):
+        lo, hi = float(model.u_lb[i]), float(model.u_ub[i])
+        terms.append(ca.logic_not(ca.fabs(ui) <= _BIG))
+        if np.isfinite(lo):
+            terms.append(ui < lo - BOUND_TOLERANCE)
+        if np.isfinite(hi):
+            terms.append(ui > hi + BOUND_TOLERANCE)
+    return ca.sum1(ca.vertcat(*terms)) if terms else ca.SX(0)
+
+
+def _bad_inputs(model: Model, checks: Sequence[tuple[str, np.ndarray]]) -> str | None:
+    """The first bad value among ``(what, array)`` pairs (``x``, ``u``, ``p``, ``x0``, ``U``,
+    ``X``, ``P``; rows are instances or steps), described for an error message, or None."""
+    names = {"x": model.states, "x0": model.states, "X": model.states, "u": model.controls,
+             "U": model.controls, "p": model.parameters, "P": model.parameters}
+    for what, value in checks:
+        a = np.asarray(value, dtype=float)
+        flat = a.reshape(-1, a.shape[-1]) if a.ndim else a.reshape(1, 1)
+        bad = ~np.isfinite(flat)
+        if what in ("u", "U"):
+            with np.errstate(invalid="ignore"):
+                bad |= (flat < model.u_lb - BOUND_TOLERANCE) | (flat > model.u_ub + BOUND_TOLERANCE)
+        if bad.any():
+            row, col = (int(i) for i in np.argwhere(bad)[0])
+            where = f"{what}[{row}, {col}]" if a.ndim == 2 else f"{what}[{col}]"
+            value_s = repr(float(flat[row, col]))
+            name = names[what][col]
+            if np.isfinite(flat[row, col]):
+                return (f"{where} ({name}) = {value_s} is outside its bounds "
+                        f"[{model.u_lb[col]:g}, {model.u_ub[col]:g}] of model {model.name!r}")
+            return f"{where} ({name}) = {value_s} is not finite"
+    return None
+
+
+def _refuse(model: Model, checks: Sequence[tuple[str, np.ndarray]]) -> None:
+    reason = _bad_inputs(model, checks)
+    if reason is not None:
+        raise ParameterError(f"{reason} (pass checked=False to compile_model to skip the "
+                             "checks)")
+
+
 # --------------------------------------------------------------------------- the compiled model
 
 
@@ -365,6 +342,49 @@ def _fill(buf: np.ndarray, value: Any, what: str, model: Model) -> None:
     buf[:] = a.reshape(-1)
 
 
+class _SimdBatch:
+    """The SIMD batched stepper of :mod:`brachium.models.simd`, on buffers preallocated per N
+    (C-order rows) with their pointer arrays built once; rows ``[begin, end)`` per C call, so
+    that threads can share one call's buffers."""
+
+    def __init__(self, lib: ctypes.CDLL, name: str, in_sizes: Sequence[int],
+                 out_sizes: Sequence[int]) -> None:
+        self._lib = lib
+        self._f = getattr(lib, name)
+        self._f.restype = ctypes.c_int
+        width = getattr(lib, f"{name}_width")
+        width.restype = ctypes.c_int
+        self.width = int(width())
+        self.in_sizes, self.out_sizes = tuple(in_sizes), tuple(out_sizes)
+        self._sets: dict[tuple[int, bool], tuple] = {}
+
+    def buffers(self, n: int, shared_p: bool) -> tuple:
+        """``(inputs, outputs, args)`` for N rows; ``args`` are the first four C arguments."""
+        key = (n, shared_p)
+        found = self._sets.get(key)
+        if found is None:
+            nx, nu, np_ = self.in_sizes
+            inputs = [np.zeros((n, nx)), np.zeros((n, nu)),
+                      np.zeros(np_) if shared_p else np.zeros((n, np_))]
+            outputs = [np.zeros((n, k)) for k in self.out_sizes]
+            ins = (ctypes.c_void_p * 3)(*[a.ctypes.data for a in inputs])
+            s = (ctypes.c_longlong * 3)(nx, nu, 0 if shared_p else np_)
+            outs = (ctypes.c_void_p * len(outputs))(*[a.ctypes.data for a in outputs])
+            t = (ctypes.c_longlong * len(outputs))(*self.out_sizes)
+            args = tuple(ctypes.c_void_p(ctypes.addressof(v)) for v in (ins, s, outs, t))
+            found = (inputs, outputs, args, (ins, s, outs, t))  # keep the arrays alive
+            self._sets[key] = found
+        return found
+
+    def __call__(self, args: tuple, begin: int, end: int, width: int = 0) -> int:
+        return int(self._f(*args, ctypes.c_longlong(begin), ctypes.c_longlong(end),
+                           ctypes.c_int(width)))
+
+
+#: Rows per thread below which :meth:`CompiledModel.step_batch` does not split a batch.
+MIN_ROWS_PER_THREAD = 32
+
+
 class CompiledModel:
     """Numeric dynamics, RK4 stepper and outputs of a model; see :func:`compile_model`.
 
@@ -379,20 +399,28 @@ class CompiledModel:
         output_names: the outputs returned by :meth:`outputs` and, if ``outputs`` was given
             to :func:`compile_model`, by :meth:`step_outputs` and :meth:`step_batch_outputs`.
         batch: the number of instances of :meth:`step_batch` fixed at compile time, or None
-            (any N, each new N compiled on first use).
+            (any N).
+        checked: whether every call refuses non-finite inputs and controls outside their
+            bounds (:class:`ParameterError`).
+        simd: whether :meth:`step_batch` uses the SIMD kernel (False where it is unavailable:
+            CasADi backend, no x86-64 glibc, or it failed to compile).
+        threads: the number of threads :meth:`step_batch` splits a large batch over.
     """
 
     def __init__(self, model: Model, *, dt: float, n_substeps: int,
-                 outputs: Sequence[str] | None, batch: int | None, backend: str) -> None:
+                 outputs: Sequence[str] | None, batch: int | None, backend: str,
+                 checked: bool = True, simd: bool = True, threads: int = 1) -> None:
         dt, n_substeps = _check_step_args(dt, n_substeps)
         if batch is not None:
             batch = _check_count("batch", batch)
+        self.threads = _check_count("threads", threads)
         self._compiler = _resolve_backend(backend)
         self._requested_backend = backend
         self.model = model
         self.dt = dt
         self.n_substeps = n_substeps
         self.batch = batch
+        self.checked = bool(checked)
         self._step_outputs = outputs is not None
         if outputs is None:
             self.output_names: tuple[str, ...] = model.outputs
@@ -402,27 +430,36 @@ class CompiledModel:
             self.output_names = tuple(outputs)
         idx = [model.output_index(n) for n in self.output_names]  # UnknownOptionError
 
-        prefix = f"brachium_{_c_name(model.name)}"
+        self._prefix = prefix = f"brachium_{_c_name(model.name)}"
         x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        flag = _input_flag(model, x, u, p)
         y_all = model.output_function(x, u, p)
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
         self._dyn_fn = ca.Function(f"{prefix}_dynamics", [x, u, p],
-                                   [ca.densify(model.dynamics(x, u, p))],
-                                   ["x", "u", "p"], ["xdot"])
-        self._out_fn = ca.Function(f"{prefix}_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"])
+                                   [ca.densify(model.dynamics(x, u, p)), flag],
+                                   ["x", "u", "p"], ["xdot", "bad"])
+        self._out_fn = ca.Function(f"{prefix}_outputs", [x, u, p], [y, flag],
+                                   ["x", "u", "p"], ["y", "bad"])
         step_out = [x_next]
         if self._step_outputs:
             step_out.append(ca.densify(model.output_function(x_next, u, p)[idx]))
+        step_out.append(flag)
         self._step_fn = ca.Function(f"{prefix}_step", [x, u, p], step_out, ["x", "u", "p"],
-                                    ["x_next", "y_next"][: len(step_out)])
+                                    [*["x_next", "y_next"][: len(step_out) - 1], "bad"])
         functions = [self._dyn_fn, self._out_fn, self._step_fn]
-        if batch is not None:
+        self.simd = bool(simd) and self._compiler is not None and simd_kernel.supported()
+        if batch is not None and not self.simd:
             functions.append(_mapped(self._step_fn, batch))
         kernels, self.library_path, self.backend = _kernels(functions, self._compiler, backend)
         self._dyn, self._out, self._step = kernels[:3]
         self._batch_kernels: dict[int, _Kernel] = {}
-        if batch is not None:
+        if batch is not None and not self.simd:
             self._batch_kernels[batch] = kernels[3]
+        self._simd: _SimdBatch | None = None
+        self.simd = self.simd and self.backend == "c"
+        if self.simd and batch is not None:
+            self._simd_batch()
+        self._pool: Any = None
         self._lock = threading.Lock()
         self._p = np.asarray(model.p_default, dtype=float).copy()
 
@@ -431,15 +468,53 @@ class CompiledModel:
     def __repr__(self) -> str:
         return (f"CompiledModel({self.model.name!r}, backend={self.backend!r}, dt={self.dt}, "
                 f"n_substeps={self.n_substeps}, outputs={len(self.output_names)}, "
-                f"batch={self.batch})")
+                f"batch={self.batch}, checked={self.checked}, simd={self.simd}, "
+                f"threads={self.threads})")
 
     def copy(self) -> CompiledModel:
         """A new instance with its own buffers (e.g. one per thread); reuses the cache."""
         return CompiledModel(
             self.model, dt=self.dt, n_substeps=self.n_substeps,
             outputs=self.output_names if self._step_outputs else None, batch=self.batch,
-            backend=self.backend,
+            backend=self.backend, checked=self.checked, simd=self.simd, threads=self.threads,
         )
+
+    @property
+    def simd_width(self) -> int:
+        """Rows per vector of the SIMD kernel on this CPU (2 SSE2, 4 AVX2, 8 AVX-512), 0 if
+        :meth:`step_batch` runs without it. Compiles the kernel if not done yet."""
+        kernel = self._simd_batch()
+        return kernel.width if kernel is not None else 0
+
+    def _simd_batch(self) -> _SimdBatch | None:
+        """The SIMD kernel, compiled (or loaded from the cache) on first use."""
+        if self._simd is None and self.simd:
+            name = f"{self._prefix}_simd"
+            source = simd_kernel.batch_source(self._step_fn, name)
+            try:
+                if source is None:
+                    raise CompilationError("the generated code has constructs the SIMD "
+                                           "translator does not know")
+
+                def check(lib: ctypes.CDLL) -> None:
+                    getattr(lib, name)
+                    getattr(lib, f"{name}_width")
+
+                lib, _ = compile_cache.build(source, (*CFLAGS, *simd_kernel.SIMD_FLAGS),
+                                             self._compiler, check)
+            except (CompilationError, CacheUnavailableError, OSError, AttributeError) as err:
+                warnings.warn(f"brachium.compile: no SIMD batch kernel ({err}); step_batch "
+                              "uses CasADi's serial map", RuntimeWarning, stacklevel=3)
+                self.simd = False
+                if self.batch is not None:
+                    (kernel,), _, _ = _kernels([_mapped(self._step_fn, self.batch)],
+                                               self._compiler, self._requested_backend)
+                    self._batch_kernels[self.batch] = kernel
+                return None
+            sizes = [self._step_fn.numel_out(i) for i in range(self._step_fn.n_out())]
+            self._simd = _SimdBatch(lib, name, (self.model.nx, self.model.nu, self.model.np),
+                                    sizes)
+        return self._simd
 
     def _call1(self, kernel: _Kernel, x: Any, u: Any, p: Any) -> None:
         if not self._lock.acquire(blocking=False):
@@ -458,30 +533,32 @@ class CompiledModel:
                 kernel.p_default = False
                 _fill(pb, p, "p", m)
             kernel()
+            if self.checked and kernel.outputs[-1][0]:
+                _refuse(m, [("x", xb), ("u", ub), ("p", pb)])
         finally:
             self._lock.release()
 
     def _batch_kernel(self, n: int) -> _Kernel:
         kernel = self._batch_kernels.get(n)
         if kernel is None:
-            if self.batch is not None:
-                raise ParameterError(
-                    f"this CompiledModel was compiled with batch={self.batch}: X must have "
-                    f"{self.batch} rows, got {n}"
-                )
             compiler = self._compiler if self.backend == "c" else None
             (kernel,), _, _ = _kernels([_mapped(self._step_fn, n)], compiler,
                                        self._requested_backend)
             self._batch_kernels[n] = kernel
         return kernel
 
-    def _call_batch(self, X: Any, U: Any, P: Any) -> tuple[_Kernel, int]:
+    def _batch_args(self, X: Any, U: Any, P: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         m = self.model
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != m.nx:
             raise ParameterError(
                 f"X of model {m.name!r} must have shape (N, {m.nx}), got {X.shape}")
         n = X.shape[0]
+        if self.batch is not None and n != self.batch:
+            raise ParameterError(
+                f"this CompiledModel was compiled with batch={self.batch}: X must have "
+                f"{self.batch} rows, got {n}"
+            )
         U = np.asarray(U, dtype=float)
         if U.shape != (n, m.nu):
             raise ParameterError(
@@ -492,21 +569,57 @@ class CompiledModel:
         if P.shape not in ((m.np,), (n, m.np)):
             raise ParameterError(f"P of model {m.name!r} must have shape ({m.np},) or "
                                  f"({n}, {m.np}), got {P.shape}")
-        kernel = self._batch_kernel(n)
+        return X, U, P
+
+    def _call_batch(self, X: Any, U: Any, P: Any, width: int = 0) -> list[np.ndarray]:
+        """The step outputs ``[X_next, (Y_next,) bad]`` of N rows, fresh (N, ·) arrays."""
+        X, U, P = self._batch_args(X, U, P)
+        n, m = X.shape[0], self.model
+        kernel = self._simd_batch()
         if not self._lock.acquire(blocking=False):
             raise RuntimeError("CompiledModel called from two threads at once; use one "
                                "instance per thread (CompiledModel.copy())")
         try:
-            xb, ub, pb = kernel.inputs
-            # C-order (N, nx) rows are the columns of CasADi's column-major (nx, N) matrix
-            xb.reshape(n, m.nx)[:] = X
-            ub.reshape(n, m.nu)[:] = U
-            pb.reshape(n, m.np)[:] = P
-            kernel.p_default = False
-            kernel()
+            if kernel is not None:
+                inputs, outputs, args, _ = kernel.buffers(n, P.ndim == 1)
+                for buf, value in zip(inputs, (X, U, P), strict=True):
+                    buf[:] = value
+                self._run_split(kernel, args, n, width)
+                outs = [o.copy() for o in outputs]
+            else:
+                mapped = self._batch_kernel(n)
+                xb, ub, pb = mapped.inputs
+                # C-order (N, nx) rows are the columns of CasADi's column-major (nx, N) matrix
+                xb.reshape(n, m.nx)[:] = X
+                ub.reshape(n, m.nu)[:] = U
+                pb.reshape(n, m.np)[:] = P
+                mapped.p_default = False
+                mapped()
+                outs = [o.reshape(n, -1).copy() for o in mapped.outputs]
         finally:
             self._lock.release()
-        return kernel, n
+        if self.checked and outs[-1].any():
+            _refuse(m, [("X", X), ("U", U), ("P", P)])
+        return outs
+
+    def _run_split(self, kernel: _SimdBatch, args: tuple, n: int, width: int) -> None:
+        """Run ``kernel`` on rows ``[0, n)``, split over ``threads`` threads if large."""
+        parts = min(self.threads, max(1, n // MIN_ROWS_PER_THREAD))
+        if parts == 1:
+            kernel(args, 0, n, width)
+            return
+        if self._pool is None:
+            from concurrent.futures import ThreadPoolExecutor
+
+            self._pool = ThreadPoolExecutor(self.threads - 1,
+                                            thread_name_prefix="brachium-batch")
+            weakref.finalize(self, self._pool.shutdown, wait=False)
+        chunk = -(-n // parts // 8) * 8  # a multiple of the widest vector
+        bounds = [(k, min(k + chunk, n)) for k in range(0, n, chunk)]
+        futures = [self._pool.submit(kernel, args, b, e, width) for b, e in bounds[1:]]
+        kernel(args, *bounds[0], width)
+        for f in futures:
+            f.result()
 
     # ----------------------------------------------------------------- public calls
 
@@ -529,7 +642,9 @@ class CompiledModel:
             p: parameters, np entries; None uses ``model.p_default``.
 
         Raises:
-            ParameterError: a size is wrong.
+            ParameterError: a size is wrong; with ``checked`` (the default) also a NaN or
+                infinite entry, or a control outside ``[u_lb, u_ub]`` (by more than
+                :data:`BOUND_TOLERANCE`); the message names the entry and its value.
         """
         self._call1(self._step, x, u, p)
         return self._step.outputs[0].copy()
@@ -546,26 +661,30 @@ class CompiledModel:
     def step_batch(self, X: Any, U: Any, P: Any = None) -> np.ndarray:
         """:meth:`step` of N independent instances in one call.
 
+        With ``simd`` (the default where available) the rows are evaluated 2, 4 or 8 at a time
+        by vector instructions (:mod:`brachium.models.simd`; equal to :meth:`step` to ~1e-14
+        relative), and split over ``threads`` threads when N is large; otherwise by one call
+        of CasADi's serial ``Function.map(N)``.
+
         Args:
             X: states, shape (N, nx), one row per instance.
             U: controls, shape (N, nu).
             P: parameters, shape (N, np), or (np,) shared by all, or None for the defaults.
 
         Returns:
-            The new states, shape (N, nx) (a copy).
+            The new states, shape (N, nx) (a fresh array).
 
         Raises:
-            ParameterError: a shape is wrong, or N differs from the compile-time ``batch``.
+            ParameterError: a shape is wrong, or N differs from the compile-time ``batch``;
+                with ``checked``, a bad value as for :meth:`step` (naming the row).
         """
-        kernel, n = self._call_batch(X, U, P)
-        return kernel.outputs[0].reshape(n, self.model.nx).copy()
+        return self._call_batch(X, U, P)[0]
 
     def step_batch_outputs(self, X: Any, U: Any, P: Any = None) -> tuple[np.ndarray, np.ndarray]:
         """:meth:`step_batch` also returning the outputs at the new states, shape (N, ny)."""
         self._require_step_outputs()
-        kernel, n = self._call_batch(X, U, P)
-        return (kernel.outputs[0].reshape(n, self.model.nx).copy(),
-                kernel.outputs[1].reshape(n, len(self.output_names)).copy())
+        outs = self._call_batch(X, U, P)
+        return outs[0], outs[1]
 
     def _require_step_outputs(self) -> None:
         if not self._step_outputs:
@@ -582,6 +701,9 @@ def compile_model(
     outputs: Sequence[str] | None = None,
     batch: int | None = None,
     backend: str = "auto",
+    checked: bool = True,
+    simd: bool = True,
+    threads: int = 1,
 ) -> CompiledModel:
     """Compile a model's dynamics, RK4 stepper and outputs to fast numeric functions.
 
@@ -592,23 +714,33 @@ def compile_model(
         outputs: names of outputs for :meth:`CompiledModel.outputs`, also returned at the new
             state by :meth:`CompiledModel.step_outputs`; None: all outputs for ``outputs()``
             and a stepper without outputs.
-        batch: compile :meth:`CompiledModel.step_batch` for exactly this many instances now;
-            None compiles (or loads from the cache) a mapped stepper for each new N on first
-            use.
+        batch: :meth:`CompiledModel.step_batch` takes exactly this many instances, its kernel
+            compiled now; None: any N (the SIMD kernel serves every N; without SIMD a mapped
+            stepper is compiled, or loaded from the cache, for each new N on first use).
         backend: ``"c"`` (generated C, needs a compiler), ``"casadi"`` (CasADi's virtual
             machine) or ``"auto"`` (C if a compiler is found, else CasADi with a warning).
+        checked: refuse NaN/inf inputs and controls outside their bounds with a
+            :class:`ParameterError` naming the entry (the test is computed inside the
+            compiled function: about 0.1 µs per call). ``checked=False`` is the unchecked fast
+            path: bad inputs then propagate as NaN or as extrapolated dynamics.
+        simd: evaluate :meth:`CompiledModel.step_batch` with the SIMD kernel of
+            :mod:`brachium.models.simd` (x86-64 glibc, C backend), else CasADi's serial map.
+        threads: split a :meth:`CompiledModel.step_batch` of at least
+            ``threads * MIN_ROWS_PER_THREAD`` rows over this many threads (SIMD kernel only;
+            the C call releases the GIL).
 
     Returns:
         The :class:`CompiledModel`.
 
     Raises:
         UnknownOptionError: unknown backend or output name.
-        ParameterError: bad ``dt``, ``n_substeps`` or ``batch``.
+        ParameterError: bad ``dt``, ``n_substeps``, ``batch`` or ``threads``.
         MissingExtraError: ``backend="c"`` without a C compiler.
         CompilationError: ``backend="c"`` and the compiler failed.
+        CacheUnavailableError: ``backend="c"`` and no writable cache directory.
     """
     return CompiledModel(model, dt=dt, n_substeps=n_substeps, outputs=outputs, batch=batch,
-                         backend=backend)
+                         backend=backend, checked=checked, simd=simd, threads=threads)
 
 
 # --------------------------------------------------------------------------- rollouts
@@ -623,9 +755,10 @@ class CompiledRollout:
     """
 
     def __init__(self, model: Model, *, dt: float, n_steps: int, n_substeps: int,
-                 backend: str) -> None:
+                 backend: str, checked: bool = True) -> None:
         dt, n_substeps = _check_step_args(dt, n_substeps)
         n_steps = _check_count("n_steps", n_steps)
+        self.checked = bool(checked)
         compiler = _resolve_backend(backend)
         self.model, self.dt, self.n_steps, self.n_substeps = model, dt, n_steps, n_substeps
         prefix = f"brachium_{_c_name(model.name)}"
@@ -654,6 +787,8 @@ class CompiledRollout:
             _fill(xb, x0, "x0", m)
             ub.reshape(self.n_steps, m.nu)[:] = U  # C-order rows = CasADi columns
             _fill(pb, m.p_default if p is None else p, "p", m)
+            if self.checked:
+                _refuse(m, [("x0", xb), ("U", U), ("p", pb)])
             self._kernel()
             return self._kernel.outputs[0].reshape(self.n_steps + 1, m.nx).copy()
         finally:
@@ -661,7 +796,7 @@ class CompiledRollout:
 
 
 def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 1,
-                    backend: str = "auto") -> CompiledRollout:
+                    backend: str = "auto", checked: bool = True) -> CompiledRollout:
     """Compile ``n_steps`` RK4 steps of ``dt`` [s] into one function (one C call per rollout).
 
     Args:
@@ -670,10 +805,13 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 
         n_steps: number of steps per rollout (the horizon is ``n_steps * dt`` s).
         n_substeps: RK4 substeps per step.
         backend: as for :func:`compile_model`.
+        checked: refuse NaN/inf in ``x0``, ``U``, ``p`` and controls outside their bounds
+            (:class:`ParameterError`, checked in NumPy before the call: ~10 µs per 1000
+            steps); ``checked=False`` skips the test.
 
     Returns:
         A :class:`CompiledRollout` ``(x0, U, p=None) -> X`` of shape (n_steps + 1, nx).
     """
     return CompiledRollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps,
-                           backend=backend)
+                           backend=backend, checked=checked)
 
