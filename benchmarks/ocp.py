@@ -1,13 +1,20 @@
 """Trajectory-optimisation speed (brachium.ocp) and a comparison with OpenSim Moco, as JSON lines.
 
-Run: ``python benchmarks/ocp.py`` (about five minutes; ``--quick``: 100 intervals only;
-``--no-moco``: skip the Moco comparison). Every line is one JSON object; the first describes
-the machine. The process is pinned to one CPU core, and so is the Moco subprocess it starts.
+Run: ``python benchmarks/ocp.py`` (about six minutes; ``--quick``: 100 intervals only;
+``--no-moco``: skip the Moco comparison; ``--end-to-end``: only the end-to-end section and
+Moco). Every line is one JSON object; the first describes the machine. The process is pinned to
+one CPU core, and so is the Moco subprocess it starts.
 
-For each task (``reach``, ``circle``), scheme and number of mesh intervals the line holds the
-median solve time (Ipopt only) and build time (NLP construction, ``nlpsol``) over 3 runs, or
-1 run where one build + solve takes more than 5 s, with Ipopt's iterations, the objective, the
-task metric and the dynamic consistency (CVODES re-simulation of the optimal controls).
+First, ``ocp_end_to_end`` lines: the wall (and CPU) time of whole ``ocp.solve`` calls for the
+reach and the circle with Hermite–Simpson and 100 intervals, with the NLP's functions on
+CasADi's virtual machine (``vm``), compiled into a fresh cache (``compiled_cold``, the first
+solve of the task family, compilation included) and loaded from it (``compiled_warm``).
+
+Then, for each task (``reach``, ``circle``), scheme and number of mesh intervals the line
+holds the median solve time (Ipopt only), build time (NLP construction, ``nlpsol``) and wall
+time of the whole call over 3 runs, or 1 run where one build + solve takes more than 5 s, with
+Ipopt's iterations, the objective, the task metric and the dynamic consistency (compiled RK4
+re-integration of the optimal controls on a 20× finer grid).
 
 The Moco comparison solves the reach (effort only, ``smoothness_weight=0``) with Hermite–Simpson
 and 100 intervals in both tools; Moco runs in a subprocess (``benchmarks/moco_reach.py``),
@@ -74,17 +81,20 @@ def target_of(task: str, scheme: str, intervals: int) -> float | None:
     return TARGETS.get((task, scheme, intervals), TARGETS.get((task, None, intervals)))
 
 
-def solve_repeated(make_task, scheme: str, intervals: int) -> tuple[ocp.Solution, list[dict]]:
-    """Solve 3 times (once if build + solve exceeds SINGLE_RUN_ABOVE_S); the last Solution and
-    the per-run times."""
+def solve_repeated(make_task, scheme: str, intervals: int, options: ocp.SolverOptions | None = None,
+                   repeats: int = 3) -> tuple[ocp.Solution, list[dict]]:
+    """Solve ``repeats`` times (once if build + solve exceeds SINGLE_RUN_ABOVE_S); the last
+    Solution and the per-run times (``wall``: the whole ``ocp.solve`` call, task built
+    outside it; ``cpu``: its process CPU time, less sensitive to a shared machine)."""
     runs = []
     while True:
         task = make_task()
-        t0 = time.perf_counter()
-        sol = ocp.solve(task, ocp.transcription(scheme, intervals))
-        wall = time.perf_counter() - t0
-        runs.append({"solve": sol.solve_time_s, "build": sol.build_time_s, "wall": wall})
-        if len(runs) == 3 or sol.solve_time_s + sol.build_time_s > SINGLE_RUN_ABOVE_S:
+        t0, c0 = time.perf_counter(), time.process_time()
+        sol = ocp.solve(task, ocp.transcription(scheme, intervals), options=options)
+        wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+        runs.append({"solve": sol.solve_time_s, "build": sol.build_time_s, "wall": wall,
+                     "cpu": cpu})
+        if len(runs) == repeats or sol.solve_time_s + sol.build_time_s > SINGLE_RUN_ABOVE_S:
             return sol, runs
 
 
@@ -94,6 +104,7 @@ def record_of(sol: ocp.Solution, runs: list[dict], **extra: Any) -> dict[str, An
         **extra, "solve_time_s": solve,
         "build_time_s": statistics.median(r["build"] for r in runs),
         "wall_time_s": statistics.median(r["wall"] for r in runs),
+        "cpu_time_s": statistics.median(r["cpu"] for r in runs),
         "n_repeats": len(runs), "success": sol.success, "status": sol.status,
         "iterations": sol.iterations, "objective": sol.objective, "cost_terms": sol.cost_terms,
         "metrics": sol.metrics, "dynamic_consistency_error": sol.dynamic_consistency_error,
@@ -118,6 +129,53 @@ def schemes_benchmark(intervals: tuple[int, ...], include_slow: bool) -> None:
                     rec["meets_target_incl_build"] = (rec["solve_time_s"]
                                                       + rec["build_time_s"]) < target
                 emit(**rec)
+
+
+#: end-to-end targets [s] of a warm-cache compiled ``ocp.solve`` (issue 11)
+END_TO_END_TARGETS = {"reach": 0.1, "circle": 0.25}
+COLD_TARGET_S = 3.0
+
+
+def end_to_end_benchmark() -> dict[str, float]:
+    """Whole ``ocp.solve`` calls, Hermite–Simpson 100: CasADi's virtual machine, compiled NLP
+    functions built in a fresh cache (cold, one run) and loaded from it (warm, median of 5).
+    Returns the warm wall times by task."""
+    warm_walls = {}
+    old = os.environ.get("BRACHIUM_CACHE_DIR")
+    with tempfile.TemporaryDirectory() as tmp:
+        os.environ["BRACHIUM_CACHE_DIR"] = tmp
+        try:
+            for name, make in (("reach", ocp.reach), ("circle", ocp.circle)):
+                vm, vm_runs = solve_repeated(make, "hermite-simpson", 100, repeats=5)
+                cold, cold_runs = solve_repeated(make, "hermite-simpson", 100,
+                                                 ocp.SolverOptions(compiled=True), repeats=1)
+                warm, warm_runs = solve_repeated(make, "hermite-simpson", 100,
+                                                 ocp.SolverOptions(compiled=True), repeats=5)
+                for kind, sol, runs in (("vm", vm, vm_runs), ("compiled_cold", cold, cold_runs),
+                                        ("compiled_warm", warm, warm_runs)):
+                    rec = record_of(sol, runs, benchmark="ocp_end_to_end", task=name,
+                                    scheme="hermite-simpson", intervals=100, nlp=kind)
+                    if kind == "compiled_warm":
+                        rec["target_s"] = END_TO_END_TARGETS[name]
+                        rec["meets_target"] = rec["wall_time_s"] <= rec["target_s"]
+                        warm_walls[name] = rec["wall_time_s"]
+                    if kind == "compiled_cold":
+                        rec["target_s"] = COLD_TARGET_S
+                        rec["meets_target"] = rec["wall_time_s"] <= COLD_TARGET_S
+                    rec["same_as_vm"] = (sol.iterations == vm.iterations
+                                         and abs(sol.objective - vm.objective)
+                                         <= 1e-12 * abs(vm.objective))
+                    emit(**rec)
+                emit(benchmark="ocp_end_to_end_speedup", task=name,
+                     value=statistics.median(r["wall"] for r in vm_runs)
+                     / statistics.median(r["wall"] for r in warm_runs),
+                     unit="vm / compiled-warm wall time of ocp.solve", n_repeats=5)
+        finally:
+            if old is None:
+                del os.environ["BRACHIUM_CACHE_DIR"]
+            else:
+                os.environ["BRACHIUM_CACHE_DIR"] = old
+    return warm_walls
 
 
 def moco_parameters(variants: list[dict[str, Any]]) -> dict[str, Any]:
@@ -175,6 +233,14 @@ def moco_benchmark(all_variants: bool) -> None:
     sol, runs = solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson", 100)
     ours = record_of(sol, runs, benchmark="brachium_reach_effort_only",
                      scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
+    compiled_options = ocp.SolverOptions(compiled=True)
+    solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson", 100,
+                   compiled_options, repeats=1)  # builds the library if not cached
+    csol, cruns = solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson",
+                                 100, compiled_options, repeats=5)
+    compiled = record_of(csol, cruns, benchmark="brachium_reach_effort_only_compiled",
+                         scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
+    emit(**compiled)
     u = sol.trajectory.u
     ours["peak_excitation"] = dict(zip(sol.trajectory.control_names,
                                        np.max(u, axis=0).tolist(), strict=True))
@@ -195,6 +261,9 @@ def moco_benchmark(all_variants: bool) -> None:
              moco_objective=rec.get("objective"), brachium_objective=ours["objective"],
              objective_relative_difference=(rec["objective"] - ours["objective"])
              / ours["objective"] if rec.get("objective") is not None else None,
+             ratio_end_to_end=rec["solve_time_s"] / ours["wall_time_s"],
+             ratio_end_to_end_compiled=rec["solve_time_s"] / compiled["wall_time_s"],
+             target_end_to_end_compiled=50.0,
              moco_iterations=rec.get("iterations"), brachium_iterations=ours["iterations"],
              unit="Moco / brachium wall time", target=10.0,
              meets_target=rec["solve_time_s"] / ours["solve_time_s"] >= 10.0,
@@ -209,13 +278,17 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--all", action="store_true",
                         help="include the slow cases (circle, multiple shooting, 200)")
     parser.add_argument("--no-moco", action="store_true", help="skip the Moco comparison")
+    parser.add_argument("--end-to-end", action="store_true",
+                        help="only the end-to-end section (VM, compiled cold and warm) and Moco")
     parser.add_argument("--moco-variants", choices=("default", "all"), default="default",
                         help="'all' adds Moco with free midpoint controls (about 1 min more)")
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
     emit(**machine_info())
-    schemes_benchmark((100,) if args.quick else INTERVALS, args.all)
+    end_to_end_benchmark()
+    if not args.end_to_end:
+        schemes_benchmark((100,) if args.quick else INTERVALS, args.all)
     if not args.no_moco:
         moco_benchmark(args.moco_variants == "all")
 

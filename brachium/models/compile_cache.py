@@ -232,18 +232,22 @@ def _compile_into(directory: Path, key: str, source: str, flags: Sequence[str],
     return path
 
 
-def build(source: str, flags: Sequence[str], compiler: str,
-          check: Callable[[ctypes.CDLL], None], libs: Sequence[str] = ("-lm",)
-          ) -> tuple[ctypes.CDLL, Path]:
+def build(source: str | Callable[[], str], flags: Sequence[str], compiler: str,
+          check: Callable[[ctypes.CDLL], None], libs: Sequence[str] = ("-lm",),
+          key: str | None = None) -> tuple[ctypes.CDLL, Path]:
     """The loaded library compiled from ``source`` (reused from the cache when verified).
 
     Args:
-        source: the complete C source.
+        source: the complete C source, or a function returning it, called only when the
+            library must be built (then ``key`` is required).
         flags: compiler flags (part of the key).
         compiler: path of the C compiler.
         check: called on the loaded library; raises OSError or AttributeError if the library
             is not the expected one (then it is rebuilt once).
         libs: linker arguments placed after the source.
+        key: text that determines the source exactly (e.g. a serialized CasADi function),
+            hashed instead of the source so that a cache hit needs no code generation; the
+            flags, compiler and CasADi version are added to it.
 
     Returns:
         The library and the path of the cache entry.
@@ -252,7 +256,12 @@ def build(source: str, flags: Sequence[str], compiler: str,
         CompilationError: the compiler failed.
         CacheUnavailableError: no writable cache directory for a needed build.
     """
-    key = cache_key(source, flags, compiler)
+    if key is None:
+        if callable(source):
+            raise TypeError("a lazily generated source needs a key")
+        key = cache_key(source, flags, compiler)
+    else:
+        key = cache_key("key:" + key, flags, compiler)
     preferred = cache_dir()
     for directory in (preferred, _fallback_dir()):
         path = directory / f"{key}.so"
@@ -262,5 +271,6 @@ def build(source: str, flags: Sequence[str], compiler: str,
             except (OSError, AttributeError):
                 break  # a foreign library with a matching checksum: rebuild
     directory = _build_dir(preferred)
-    path = _compile_into(directory, key, source, flags, compiler, libs)
+    text = source() if callable(source) else source
+    path = _compile_into(directory, key, text, flags, compiler, libs)
     return _dlopen(path, check), path

@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import time
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, TextIO
 
 import casadi as ca
@@ -101,8 +103,14 @@ class NLP:
         raise KeyError(name)
 
     def solve(self, objective: ca.MX, ipopt: Mapping[str, Any], expand: bool = False,
-              progress: TextIO | None = None) -> NLPResult:
-        """Solve with Ipopt (exact Hessian unless told otherwise, MUMPS)."""
+              progress: TextIO | None = None, compiled: bool = False) -> NLPResult:
+        """Solve with Ipopt (exact Hessian unless told otherwise, MUMPS).
+
+        ``compiled``: evaluate the NLP's functions (objective, constraints, gradient,
+        Jacobian, Lagrangian Hessian) as compiled C from the disk cache (see
+        :func:`compiled_nlp_library`), built now if not cached; without a compiler, or if
+        the build fails, CasADi's virtual machine with a warning. Same iterates to rounding.
+        """
         g = ca.vertcat(*self._g) if self._g else ca.MX(0, 1)
         lbg = np.concatenate(self._lbg) if self._lbg else np.zeros(0)
         ubg = np.concatenate(self._ubg) if self._ubg else np.zeros(0)
@@ -115,7 +123,12 @@ class NLP:
         monitor = _Progress(w.shape[0], g.shape[0], lbg, ubg, progress)
         opts["iteration_callback"] = monitor
         start = time.perf_counter()
-        solver = ca.nlpsol("nlp", "ipopt", {"x": w, "f": objective, "g": g}, opts)
+        library = compiled_nlp_library(w, objective, g, opts) if compiled else None
+        if library is not None:
+            solver = ca.nlpsol("nlp", "ipopt", str(library),
+                               {k: v for k, v in opts.items() if k != "expand"})
+        else:
+            solver = ca.nlpsol("nlp", "ipopt", {"x": w, "f": objective, "g": g}, opts)
         build = time.perf_counter() - start
         start = time.perf_counter()
         sol = solver(x0=self._stack("init"), lbx=self._stack("lb"), ubx=self._stack("ub"),
@@ -132,7 +145,7 @@ class NLP:
             w=w_opt, objective=float(sol["f"]), status=str(stats.get("return_status")),
             success=bool(stats.get("success")), iterations=int(stats.get("iter_count", 0)),
             solve_time=solve_time, build_time=build, max_violation=violation,
-            history=monitor.history,
+            history=monitor.history, compiled=library is not None,
         )
 
 
@@ -149,6 +162,57 @@ class NLPResult:
     build_time: float
     max_violation: float
     history: list[tuple[int, float, float]] = field(default_factory=list)
+    compiled: bool = False
+
+
+#: Flags of the NLP libraries: -O1 compiles the ~1.7 MB of generated C of a 100-interval
+#: problem in about half the time of -O2 (4 s against 5.5 s here), for Ipopt runs within
+#: noise of each other (the derivative evaluations are ~20 % of a compiled solve).
+NLP_CFLAGS = ("-O1", "-shared", "-fPIC")
+_NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
+
+
+def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any]) -> Path | None:
+    """The cached shared library of the NLP ``min f(w) s.t. g(w)``'s functions, or None.
+
+    The cache key is the serialized MX function ``w -> (f, g)`` (with the flags, the compiler
+    and CasADi's version), so a hit costs a serialization (a few ms) and no code generation;
+    a miss builds the MX ``nlpsol``, writes its oracle and derivative functions with
+    :class:`casadi.CodeGenerator` and compiles them (seconds). ``nlpsol`` then loads the
+    library by path (CasADi's ``nlpsol(name, solver, "lib.so", opts)``).
+    None (with a RuntimeWarning) if there is no compiler, no writable cache, or the build
+    failed: the caller then uses CasADi's virtual machine.
+    """
+    from brachium.models import compile_cache
+
+    compiler = compile_cache.find_compiler()
+    if compiler is None:
+        warnings.warn("compiled NLP requested but no C compiler found ($CC, cc, gcc, clang); "
+                      "using CasADi's virtual machine", RuntimeWarning, stacklevel=3)
+        return None
+    key = ca.Function("brachium_nlp", [w], [f, g]).serialize()
+
+    def source() -> str:
+        solver = ca.nlpsol("nlp", "ipopt", {"x": w, "f": f, "g": g}, dict(opts))
+        cg = ca.CodeGenerator("brachium_nlp", {"with_header": False})
+        cg.add(solver.oracle())
+        for name in _NLP_FUNCTIONS:
+            if solver.has_function(name):
+                cg.add(solver.get_function(name))
+        return cg.dump()
+
+    def check(lib: Any) -> None:
+        for name in ("nlp", "nlp_f", "nlp_g", "nlp_jac_g", "nlp_hess_l"):
+            getattr(lib, name)
+
+    try:
+        _, path = compile_cache.build(source, NLP_CFLAGS, compiler, check, key=key)
+    except (compile_cache.CompilationError, compile_cache.CacheUnavailableError,
+            OSError, AttributeError) as err:
+        warnings.warn(f"compiled NLP unavailable ({err}); using CasADi's virtual machine",
+                      RuntimeWarning, stacklevel=3)
+        return None
+    return path
 
 
 class _Progress(ca.Callback):

@@ -22,6 +22,12 @@ class SolverOptions:
         print_progress: one line per iteration (objective, infeasibility) to stderr.
         expand: expand the MX graph to SX before solving: each iteration is faster, building
             the solver (its symbolic Hessian) much slower; pays off only for many solves.
+        compiled: evaluate the NLP's functions (objective, constraints and their derivatives)
+            as compiled C, cached on disk by the content of the problem: the first solve of a
+            problem compiles for several seconds, every later one (same task, scheme, mesh
+            and numbers, in any process) loads the library in milliseconds and runs Ipopt
+            2-4 times faster. Same iterations and objective to rounding. Without a compiler:
+            CasADi's virtual machine with a warning. Ignores ``expand``.
     """
 
     tol: float = 1e-8
@@ -30,6 +36,7 @@ class SolverOptions:
     linear_solver: str = "mumps"
     print_progress: bool = False
     expand: bool = False
+    compiled: bool = False
 
 
 @dataclass(frozen=True, eq=False)

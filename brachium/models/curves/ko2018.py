@@ -46,7 +46,10 @@ class Ko2018(CurveFamily):
         # floor at l = 0.01 (where fl is e^-18) so that l^b stays real; a hard max is enough
         # there and costs no exp/log in the hot path
         l_safe = ca.fmax(l, 1e-2)
-        return ca.exp(-ca.fabs((l_safe**FL_B - 1.0) * (1.0 / FL_S)) ** FL_A)
+        # x^k as exp(k ln x) (x > 0 here, and ln 0 = -inf gives 0^k = 0): two cheap libm calls
+        # instead of one pow, equal to pow to a few units in the last place
+        z = ca.fabs((ca.exp(FL_B * ca.log(l_safe)) - 1.0) * (1.0 / FL_S))
+        return ca.exp(-ca.exp(FL_A * ca.log(z)))
 
     def force_velocity(self, v: Sym) -> Sym:
         concentric = ca.fmax((1.0 + v) / (1.0 - v * (1.0 / FV_K)), 0.0)
