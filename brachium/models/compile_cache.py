@@ -128,15 +128,29 @@ def _digest(path: Path) -> str:
         return hashlib.sha256(fh.read()).hexdigest()
 
 
+_verified_files: dict[str, tuple[int, int, int, int]] = {}  # path -> (dev, ino, size, mtime)
+
+
 def _verified(path: Path) -> bool:
-    """Whether ``path`` is an ELF file whose bytes match its checksum file."""
+    """Whether ``path`` is an ELF file whose bytes match its checksum file.
+
+    A file this process verified before and that is still the same file (device, inode, size,
+    modification time) is not hashed again.
+    """
     try:
+        st = os.stat(path)
+        identity = (st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns)
+        if _verified_files.get(str(path)) == identity:
+            return True
         expected = Path(f"{path}.sha256").read_text().strip()
         with open(path, "rb") as fh:
             data = fh.read()
     except OSError:  # missing, unreadable
         return False
-    return data[:4] == _ELF_MAGIC and hashlib.sha256(data).hexdigest() == expected
+    good = data[:4] == _ELF_MAGIC and hashlib.sha256(data).hexdigest() == expected
+    if good:
+        _verified_files[str(path)] = identity
+    return good
 
 
 def _dlopen(path: Path, check: Callable[[ctypes.CDLL], None]) -> ctypes.CDLL:

@@ -40,7 +40,7 @@ the GIL during the C call, so separate instances do run in parallel.
 from __future__ import annotations
 
 import ctypes
-import functools
+import hashlib
 import re
 import threading
 import warnings
@@ -937,13 +937,25 @@ CASADI_SYMBOL_EXPORT int {name}(const casadi_real* x0, const casadi_real* U,
 """
 
 
-@functools.lru_cache(maxsize=16)
+_schedule_rollouts: dict[tuple[str, str], ScheduleRollout] = {}
+
+
+def _fingerprint(model: Model) -> str:
+    """What a :class:`ScheduleRollout` depends on: the dynamics, names and control bounds."""
+    return hashlib.sha256("\0".join([
+        model.dynamics.serialize(), repr((model.name, model.states, model.controls,
+                                          model.parameters)),
+        model.u_lb.tobytes().hex(), model.u_ub.tobytes().hex(),
+    ]).encode()).hexdigest()
+
+
 def compile_schedule_rollout(model: Model, backend: str = "auto") -> ScheduleRollout:
     """Compile RK4 under time-varying controls and parameters with a run-time step size.
 
     One library per model (cached on disk like :func:`compile_model`, and in memory per
-    process): any number of steps and any ``dt`` use it. The OCP's dynamic-consistency check
-    runs on it.
+    process by a fingerprint of the model's dynamics, so that a model rebuilt with the same
+    content reuses it without code generation): any number of steps and any ``dt`` use it.
+    The OCP's dynamic-consistency check runs on it.
 
     Args:
         model: the symbolic model.
@@ -952,4 +964,9 @@ def compile_schedule_rollout(model: Model, backend: str = "auto") -> ScheduleRol
     Returns:
         A :class:`ScheduleRollout` ``(x0, U, P, dt) -> X`` of shape (n + 1, nx).
     """
-    return ScheduleRollout(model, backend=backend)
+    key = (_fingerprint(model), backend)
+    rollout = _schedule_rollouts.get(key)
+    if rollout is None or rollout.backend != "c":
+        rollout = ScheduleRollout(model, backend=backend)
+        _schedule_rollouts[key] = rollout
+    return rollout
