@@ -6,35 +6,45 @@
 - ``dynamics(x, u, p) -> dx/dt``;
 - ``step(x, u, p) -> x(t + dt)``: ``n_substeps`` fixed RK4 steps of size ``dt / n_substeps``
   with ``u`` and ``p`` held constant over the call;
-- ``step_batch(X, U, P)``: the same step for ``N`` independent instances (rows), one C call of
-  a serial CasADi ``Function.map(N)``;
+- ``step_batch(X, U, P)``: the same step for ``N`` independent instances (rows): the SIMD
+  kernel of :mod:`brachium.models.simd` (2, 4 or 8 rows per vector instruction, optionally
+  split over threads), or one C call of a serial CasADi ``Function.map(N)``;
 - ``outputs(x, u, p)``: the named outputs.
+
+:func:`compile_rollout` compiles ``n_steps`` steps into one C call; :func:`compile_schedule_rollout`
+one RK4 integration with time-varying controls and parameters, any number of steps and any
+step size (the OCP's dynamic-consistency check).
 
 How it works:
 
 1. The functions are built from the model's SX expressions and written into one C file by
    :class:`casadi.CodeGenerator`.
 2. The file is compiled with the system C compiler (``$CC``, ``cc``, ``gcc`` or ``clang``) with
-   :data:`CFLAGS`. The shared library is cached on disk as ``<sha256>.so`` where the hash covers
-   the C source, the compiler and its version, the flags and the CasADi version. The cache
-   directory is ``$BRACHIUM_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/brachium/compiled``
-   (default ``~/.cache/brachium/compiled``). The compiler writes to a unique temporary file in
-   the cache directory which is then renamed over the entry (``os.replace``, atomic on POSIX),
-   so processes compiling the same model at once never see a partial file. An entry that fails
-   to load (not an ELF file, ``dlopen`` error, missing symbols) is deleted and rebuilt.
+   :data:`CFLAGS` and cached on disk by :mod:`brachium.models.compile_cache`: content-addressed
+   (source, flags, compiler, CasADi version), written atomically, verified by a checksum before
+   every ``dlopen``, rebuilt when damaged, with a per-user fallback directory when the cache
+   directory is not writable.
 3. The library is loaded with :mod:`ctypes` and the generated functions, with the CasADi C API
    signature ``int f(const casadi_real** arg, casadi_real** res, casadi_int* iw,
    casadi_real* w, int mem)``, are called directly on preallocated numpy buffers whose
    addresses sit in pointer arrays built once. The call overhead is ~1.5 µs (plus the
    computation) instead of the ~25-50 µs of :meth:`casadi.Function.__call__`.
-4. Without a C compiler, ``backend="auto"`` warns and falls back to CasADi's virtual machine
-   (the :class:`casadi.Function` objects themselves): same numbers, slower calls.
+4. Without a C compiler (or without a writable cache), ``backend="auto"`` warns and falls back
+   to CasADi's virtual machine (the :class:`casadi.Function` objects themselves): same
+   numbers, slower calls.
+
+Checked mode (``checked=True``, the default): every call refuses a NaN or infinite entry of
+``x``, ``u``, ``p`` and a control outside ``[u_lb, u_ub]`` (beyond :data:`BOUND_TOLERANCE`)
+with a :class:`ParameterError` naming the entry and its value. The test is computed inside the
+compiled function (an extra output counting bad inputs), so it costs one Python comparison per
+call; ``checked=False`` is the unchecked fast path that lets NaN propagate.
 
 Thread safety: a :class:`CompiledModel` owns its input, output and work buffers, so one
 instance must not be called from two threads at once; doing so raises :class:`RuntimeError`
 (a non-blocking lock guards every call). Separate instances (e.g. one per thread, made with
 :meth:`CompiledModel.copy`) and separate processes are independent and safe. ctypes releases
-the GIL during the C call, so separate instances do run in parallel.
+the GIL during the C call, so separate instances do run in parallel, and ``threads=k`` splits
+one large ``step_batch`` over ``k`` threads.
 """
 
 from __future__ import annotations
@@ -63,19 +73,21 @@ from brachium.errors import (
 from brachium.models import compile_cache
 from brachium.models import simd as simd_kernel
 from brachium.models.compile_cache import CacheUnavailableError, CompilationError, cache_dir
+from brachium.models.integrators import rk4_expression
+from brachium.models.integrators import rk4_step as rk4_function
 from brachium.models.model import Model
-from brachium.models.simulate import rk4_step as simulate_rk4
 
 __all__ = [
     "BACKENDS",
     "CFLAGS",
     "CompilationError",
+    "CompiledFunction",
     "CompiledModel",
     "CompiledRollout",
     "cache_dir",
+    "compile_function",
     "compile_model",
     "compile_rollout",
-    "rk4_step",
 ]
 
 #: Accepted values of the ``backend`` argument.
@@ -240,13 +252,13 @@ def _c_name(name: str) -> str:
     return re.sub(r"\W", "_", name)
 
 
-def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """Symbolic RK4 stepper: ``(x, u, p, x_next)`` SX of ``n_substeps`` steps of ``dt/n`` [s],
-    the expression of :func:`brachium.models.simulate.rk4_step`."""
+def _rk4_symbols(model: Model, dt: float, n_substeps: int
+                 ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``(x, u, p, x_next)`` SX of :func:`brachium.models.integrators.rk4_step`."""
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", model.np)
-    return x, u, p, ca.densify(simulate_rk4(model, dt, n_substeps)(x, u, p))
+    p = ca.SX.sym("p", model.n_params)
+    return x, u, p, rk4_function(model, dt, n_substeps)(x, u, p)
 
 
 def _mapped(fn: ca.Function, n: int) -> ca.Function:
@@ -446,7 +458,7 @@ class CompiledModel:
         idx = [model.output_index(n) for n in self.output_names]  # UnknownOptionError
 
         self._prefix = prefix = f"brachium_{_c_name(model.name)}"
-        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
         flag = _input_flag(model, x, u, p)
         y_all = model.output_function(x, u, p)
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
@@ -527,7 +539,7 @@ class CompiledModel:
                     self._batch_kernels[self.batch] = kernel
                 return None
             sizes = [self._step_fn.numel_out(i) for i in range(self._step_fn.n_out())]
-            self._simd = _SimdBatch(lib, name, (self.model.nx, self.model.nu, self.model.np),
+            self._simd = _SimdBatch(lib, name, (self.model.nx, self.model.nu, self.model.n_params),
                                     sizes)
         return self._simd
 
@@ -581,9 +593,9 @@ class CompiledModel:
         if P is None:
             P = self._p
         P = np.asarray(P, dtype=float)
-        if P.shape not in ((m.np,), (n, m.np)):
-            raise ParameterError(f"P of model {m.name!r} must have shape ({m.np},) or "
-                                 f"({n}, {m.np}), got {P.shape}")
+        if P.shape not in ((m.n_params,), (n, m.n_params)):
+            raise ParameterError(f"P of model {m.name!r} must have shape ({m.n_params},) or "
+                                 f"({n}, {m.n_params}), got {P.shape}")
         return X, U, P
 
     def _call_batch(self, X: Any, U: Any, P: Any, width: int = 0) -> list[np.ndarray]:
@@ -607,7 +619,7 @@ class CompiledModel:
                 # C-order (N, nx) rows are the columns of CasADi's column-major (nx, N) matrix
                 xb.reshape(n, m.nx)[:] = X
                 ub.reshape(n, m.nu)[:] = U
-                pb.reshape(n, m.np)[:] = P
+                pb.reshape(n, m.n_params)[:] = P
                 mapped.p_default = False
                 mapped()
                 outs = [o.reshape(n, -1).copy() for o in mapped.outputs]
@@ -777,12 +789,12 @@ class CompiledRollout:
         compiler = _resolve_backend(backend)
         self.model, self.dt, self.n_steps, self.n_substeps = model, dt, n_steps, n_substeps
         prefix = f"brachium_{_c_name(model.name)}"
-        x, u, p, x_next = rk4_step(model, dt, n_substeps)
+        x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
         step = ca.Function(f"{prefix}_rstep", [x, u, p], [x_next])
         acc = step.mapaccum(f"{prefix}_acc", n_steps)
         x0 = ca.MX.sym("x0", model.nx)
         U = ca.MX.sym("U", model.nu, n_steps)
-        pm = ca.MX.sym("p", model.np)
+        pm = ca.MX.sym("p", model.n_params)
         X = ca.horzcat(x0, acc(x0, U, ca.repmat(pm, 1, n_steps)))
         fn = ca.Function(f"{prefix}_rollout{n_steps}", [x0, U, pm], [X], ["x0", "U", "p"], ["X"])
         (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
@@ -842,7 +854,7 @@ class ScheduleRollout:
     Calling it: ``rollout(x0, U, P, dt) -> X`` with ``x0`` (nx,), ``U`` (n, nu) and ``P``
     (n, np) (or (np,) constant) held over each step, ``dt`` [s] the step; ``X`` (n + 1, nx)
     the states at ``0, dt, ..., n dt``. Each step is the expression of
-    :func:`brachium.models.simulate.rk4_step` with one substep, the step size an input of the
+    :func:`brachium.models.integrators.rk4_step` with one substep, the step size an input of the
     compiled function instead of a constant. Calls from several threads take turns.
     """
 
@@ -851,14 +863,9 @@ class ScheduleRollout:
         compiler = _resolve_backend(backend)
         x = ca.SX.sym("x", model.nx)
         u = ca.SX.sym("u", model.nu)
-        p = ca.SX.sym("p", model.np)
+        p = ca.SX.sym("p", model.n_params)
         h = ca.SX.sym("h")
-        f = model.dynamics
-        k1 = f(x, u, p)
-        k2 = f(x + h / 2 * k1, u, p)
-        k3 = f(x + h / 2 * k2, u, p)
-        k4 = f(x + h * k3, u, p)
-        x_next = ca.densify(x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4))
+        x_next = ca.densify(rk4_expression(lambda t, z: model.dynamics(z, u, p), x, 0.0, h))
         self._step = ca.Function(f"brachium_{_c_name(model.name)}_hstep", [x, u, p, h],
                                  [x_next])
         self.backend, self.library_path = "casadi", None
@@ -894,9 +901,9 @@ class ScheduleRollout:
         if x0.size != m.nx or U.ndim != 2 or U.shape[1] != m.nu or n < 1:
             raise ParameterError(f"x0 and U of model {m.name!r} must have shapes ({m.nx},) "
                                  f"and (n, {m.nu}), got {x0.shape} and {U.shape}")
-        if P.shape not in ((m.np,), (n, m.np)):
-            raise ParameterError(f"P of model {m.name!r} must have shape ({m.np},) or "
-                                 f"({n}, {m.np}), got {P.shape}")
+        if P.shape not in ((m.n_params,), (n, m.n_params)):
+            raise ParameterError(f"P of model {m.name!r} must have shape ({m.n_params},) or "
+                                 f"({n}, {m.n_params}), got {P.shape}")
         if self.checked:
             _refuse(m, [("x0", x0), ("U", U), ("P", P)])
         X = np.empty((n + 1, m.nx))
@@ -904,11 +911,11 @@ class ScheduleRollout:
             if self._f is not None:
                 self._f(ctypes.c_void_p(x0.ctypes.data), ctypes.c_void_p(U.ctypes.data),
                         ctypes.c_void_p(P.ctypes.data),
-                        ctypes.c_longlong(m.np if P.ndim == 2 else 0), ctypes.c_double(dt),
+                        ctypes.c_longlong(m.n_params if P.ndim == 2 else 0), ctypes.c_double(dt),
                         ctypes.c_longlong(n), ctypes.c_void_p(X.ctypes.data))
             else:
                 roll = self._step.mapaccum(n)
-                Pm = np.broadcast_to(P, (n, m.np))
+                Pm = np.broadcast_to(P, (n, m.n_params))
                 X[0] = x0
                 X[1:] = np.asarray(roll(x0, U.T, Pm.T, dt)).T
         return X
@@ -970,3 +977,47 @@ def compile_schedule_rollout(model: Model, backend: str = "auto") -> ScheduleRol
         rollout = ScheduleRollout(model, backend=backend)
         _schedule_rollouts[key] = rollout
     return rollout
+# --------------------------------------------------------------------------- any function
+
+
+class CompiledFunction:
+    """Any dense CasADi Function compiled to C (same cache and fallback as
+    :func:`compile_model`), called on rows of numpy arrays.
+
+    For a function mapped over N columns (``fn.map(N)``), :meth:`rows` takes each input as
+    an (N, k) array (row i is column i of CasADi's column-major matrix) and returns each output
+    as an (N, k) array. The same thread-safety rule as :class:`CompiledModel`.
+    """
+
+    def __init__(self, fn: ca.Function, backend: str = "auto") -> None:
+        compiler = _resolve_backend(backend)
+        (self._kernel,), self.library_path, self.backend = _kernels([fn], compiler, backend)
+        self.function = fn
+        self._out_rows = [fn.size2_out(i) for i in range(fn.n_out())]
+        self._lock = threading.Lock()
+
+    def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """Evaluate on row-stacked numpy float arrays; return row-stacked outputs (copies)."""
+        kernel = self._kernel
+        if len(inputs) != len(kernel.inputs):
+            raise ParameterError(f"{self.function.name()} takes {len(kernel.inputs)} inputs, "
+                                 f"got {len(inputs)}")
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledFunction called from two threads at once")
+        try:
+            for i, (buf, value) in enumerate(zip(kernel.inputs, inputs, strict=True)):
+                if value.size != buf.size:
+                    raise ParameterError(
+                        f"input {self.function.name_in(i)!r} of {self.function.name()} must "
+                        f"have {buf.size} entries, got shape {value.shape}")
+                buf[:] = value.reshape(-1)
+            kernel()
+            return [out.reshape(n, -1).copy() for out, n in zip(kernel.outputs,
+                                                                  self._out_rows, strict=True)]
+        finally:
+            self._lock.release()
+
+
+def compile_function(fn: ca.Function, backend: str = "auto") -> CompiledFunction:
+    """Compile a dense CasADi Function (see :class:`CompiledFunction`)."""
+    return CompiledFunction(fn, backend)
