@@ -145,7 +145,7 @@ def end_to_end_benchmark() -> dict[str, float]:
     with tempfile.TemporaryDirectory() as tmp:
         os.environ["BRACHIUM_CACHE_DIR"] = tmp
         try:
-            for name, make in (("reach", ocp.reach), ("circle", ocp.circle)):
+            for name, make in (("reach", tasks.reach), ("circle", tasks.circle)):
                 vm, vm_runs = solve_repeated(make, "hermite-simpson", 100, repeats=5)
                 cold, cold_runs = solve_repeated(make, "hermite-simpson", 100,
                                                  ocp.SolverOptions(compiled=True), repeats=1)
@@ -234,9 +234,9 @@ def moco_benchmark(all_variants: bool) -> None:
     ours = record_of(sol, runs, benchmark="brachium_reach_effort_only",
                      scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
     compiled_options = ocp.SolverOptions(compiled=True)
-    solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson", 100,
+    solve_repeated(lambda: tasks.reach(smoothness_weight=0.0), "hermite-simpson", 100,
                    compiled_options, repeats=1)  # builds the library if not cached
-    csol, cruns = solve_repeated(lambda: ocp.reach(smoothness_weight=0.0), "hermite-simpson",
+    csol, cruns = solve_repeated(lambda: tasks.reach(smoothness_weight=0.0), "hermite-simpson",
                                  100, compiled_options, repeats=5)
     compiled = record_of(csol, cruns, benchmark="brachium_reach_effort_only_compiled",
                          scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")

@@ -36,8 +36,14 @@ N_STEPS = 1000  # 1 s
 
 
 
+#: the best (minimum) time of the last median_time call [s]: on a shared machine the median
+#: carries the other jobs' load, the minimum is closer to what the code can do
+LAST_BEST: list[float] = [float("nan")]
+
+
 def median_time(fn: Callable[[], Any], *, repeats: int, number: int = 1) -> float:
-    """Median over ``repeats`` of the mean wall time [s] of ``number`` calls of ``fn``."""
+    """Median over ``repeats`` of the mean wall time [s] of ``number`` calls of ``fn``
+    (the minimum is left in ``LAST_BEST[0]``)."""
     fn()  # warm up
     times = []
     for _ in range(repeats):
@@ -45,6 +51,7 @@ def median_time(fn: Callable[[], Any], *, repeats: int, number: int = 1) -> floa
         for _ in range(number):
             fn()
         times.append((time.perf_counter() - t0) / number)
+    LAST_BEST[0] = min(times)
     return statistics.median(times)
 
 
@@ -208,8 +215,9 @@ def main() -> None:
         assert np.all(np.isfinite(X)), name
         t = median_time(lambda roll=roll, model=model, U=U: roll(model.x0, U), repeats=101)
         results[name] = (t, X, U)
-        emit(benchmark=f"{name}_1s_rk4_1ms_rollout", median_s=t, unit="s", target=1e-3,
-             n_repeats=101, note="one C call of a CasADi mapaccum over 1000 RK4 steps")
+        emit(benchmark=f"{name}_1s_rk4_1ms_rollout", median_s=t, best_s=LAST_BEST[0], unit="s",
+             target=8e-4 if name == "arm" else None, n_repeats=101,
+             note="one C call of a CasADi mapaccum over 1000 RK4 steps")
 
     # the same 1 s as Python loops (compiled step via ctypes, CasADi's own call)
     c = compile_model(arm, dt=DT)
@@ -271,8 +279,9 @@ def main() -> None:
                                 number=number)
                 rates[kind] = n / t
                 emit(benchmark=f"{name}_batched_rk4_steps_per_s_N{n}_{kind}", value=n / t,
-                     unit="steps/s", target=2e6 if (n, name, kind) == (256, "arm", "simd")
-                     else None, n_repeats=11, median_s=t, simd_width=cm.simd_width,
+                     best=n / LAST_BEST[0], unit="steps/s",
+                     target=2e6 if (n, name, kind) == (256, "arm", "simd") else None,
+                     n_repeats=11, median_s=t, simd_width=cm.simd_width,
                      note="step_batch, one core; simd: brachium.models.simd kernel, serial: "
                           "one C call of CasADi's Function.map(N)")
             emit(benchmark=f"{name}_batched_simd_speedup_N{n}",
@@ -289,7 +298,8 @@ def main() -> None:
             t = median_time(lambda cm=cm, X=X, Ub=Ub: cm.step_batch(X, Ub), repeats=11,
                             number=max(10, 20000 // n))
             emit(benchmark=f"arm_batched_rk4_steps_per_s_N{n}_simd_{len(all_cores)}_threads",
-                 value=n / t, unit="steps/s", target=3.5e6 if n == 256 else None,
+                 value=n / t, best=n / LAST_BEST[0], unit="steps/s",
+                 target=3.5e6 if n == 256 else None,
                  n_repeats=11, median_s=t, simd_width=cm.simd_width,
                  note="step_batch split over threads (ctypes releases the GIL); the host's "
                       "other load shares these cores")

@@ -8,7 +8,7 @@ import pytest
 from ocp_problems import double_integrator_task
 
 import brachium.models as bm
-from brachium import ocp
+from brachium import ocp, tasks
 from brachium.errors import ParameterError
 from brachium.models import compile_cache
 from brachium.models.export import compile_schedule_rollout
@@ -92,7 +92,7 @@ def test_schedule_rollout_equals_simulate_rk4(calls) -> None:
 
 def test_dynamic_consistency_measures_collocation_not_integrator() -> None:
     """On the reach, the compiled RK4 figure matches CVODES at tight tolerances."""
-    task = ocp.reach()
+    task = tasks.reach()
     scheme = ocp.transcription("hermite-simpson", 50)
     sol = ocp.solve(task, scheme)
     assert 0 < sol.dynamic_consistency_error < 1e-4
