@@ -176,8 +176,8 @@ def batch_source(fn: ca.Function, name: str) -> str | None:
     ``const long long* s`` (row strides of the inputs, in doubles; 0 = shared),
     ``double** out`` (one pointer per output, NULL to skip), ``const long long* t`` (row
     strides of the outputs), rows ``[begin, end)``, and ``width`` (0 = the widest the CPU has,
-    or 2, 4, 8; 1 = the plain scalar function, row by row, for reference). Returns the width
-    used. A second symbol ``<name>_width()`` returns the width that 0 selects.
+    or the scalar function below 4 rows; 2, 4, 8; 1 = the plain scalar function, row by row).
+    Returns the width used. A second symbol ``<name>_width()`` returns the width that 0 selects.
 
     Returns None if the platform is not supported or the function's code uses a construct the
     translator does not know (the caller then keeps CasADi's serial map).
@@ -237,7 +237,8 @@ CASADI_SYMBOL_EXPORT int {name}_width(void) {{ return bk_best(); }}
 
 CASADI_SYMBOL_EXPORT int {name}(const double** in, const long long* s, double** out,
     const long long* t, long long begin, long long end, int width) {{
-  if (width == 0) width = bk_best();
+  if (width == 0) width = end - begin < 4 ? 1 : bk_best();  /* a vector of mostly idle
+                                                              lanes costs more than scalar */
   if (width == 1) {{
     for (long long r = begin; r < end; ++r) {{
       const casadi_real* a[{max(n_in, 1)}] = {{{args}}};
