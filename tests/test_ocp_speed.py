@@ -13,6 +13,7 @@ from brachium.errors import ParameterError
 from brachium.models import compile_cache
 from brachium.models.export import compile_schedule_rollout
 from brachium.models.simulate import simulate
+from brachium.ocp.nlp import NLP_CFLAGS
 
 
 @pytest.fixture
@@ -37,7 +38,7 @@ def test_compiled_nlp_same_solution_and_cached(scheme, calls) -> None:
     assert plain.objective == pytest.approx(exact, rel=0.06)
     compiled = ocp.solve(task, ocp.transcription(scheme, 16),
                          options=ocp.SolverOptions(compiled=True))
-    nlp_builds = [c for c in calls if "-O1" in c]
+    nlp_builds = [c for c in calls if NLP_CFLAGS[0] in c]
     assert len(nlp_builds) == 1
     assert compiled.success and compiled.iterations == plain.iterations
     assert compiled.objective == pytest.approx(plain.objective, rel=1e-12)
@@ -46,11 +47,11 @@ def test_compiled_nlp_same_solution_and_cached(scheme, calls) -> None:
     task2, _ = double_integrator_task()
     again = ocp.solve(task2, ocp.transcription(scheme, 16),
                       options=ocp.SolverOptions(compiled=True))
-    assert len([c for c in calls if "-O1" in c]) == 1
+    assert len([c for c in calls if NLP_CFLAGS[0] in c]) == 1
     assert again.objective == compiled.objective and again.iterations == compiled.iterations
     # another mesh is another problem
     ocp.solve(task2, ocp.transcription(scheme, 8), options=ocp.SolverOptions(compiled=True))
-    assert len([c for c in calls if "-O1" in c]) == 2
+    assert len([c for c in calls if NLP_CFLAGS[0] in c]) == 2
 
 
 def test_compiled_nlp_without_compiler_falls_back(calls, monkeypatch) -> None:

@@ -157,10 +157,11 @@ class NLPResult:
     compiled: bool = False
 
 
-#: Flags of the NLP libraries: -O1 compiles the ~1.7 MB of generated C of a 100-interval
-#: problem in about half the time of -O2 (4 s against 5.5 s here), for Ipopt runs within
-#: noise of each other (the derivative evaluations are ~20 % of a compiled solve).
-NLP_CFLAGS = ("-O1", "-shared", "-fPIC")
+#: Flags of the NLP libraries. The ~1.7 MB of generated C of a 100-interval reach compile in
+#: 1.0 s with -Og against 1.8 s with -O1, 2.5-5.5 s with -O2 and 1.0 s with -O0 (one free
+#: core); the functions run as fast as with -O1 (15-20 ms per solve) where -O0's take 3x
+#: longer, and Ipopt's iterates are the same.
+NLP_CFLAGS = ("-Og", "-shared", "-fPIC")
 _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 
 
