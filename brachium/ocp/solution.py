@@ -24,10 +24,11 @@ class SolverOptions:
             the solver (its symbolic Hessian) much slower; pays off only for many solves.
         compiled: evaluate the NLP's functions (objective, constraints and their derivatives)
             as compiled C, cached on disk by the content of the problem: the first solve of a
-            problem compiles for several seconds, every later one (same task, scheme, mesh
-            and numbers, in any process) loads the library in milliseconds and runs Ipopt
-            2-4 times faster. Same iterations and objective to rounding. Without a compiler:
-            CasADi's virtual machine with a warning. Ignores ``expand``.
+            problem compiles for seconds (Hermite–Simpson 100: reach 1.7 s, circle 6.9 s),
+            every later one (same task, scheme, mesh and numbers, in any process) loads the
+            library in milliseconds, and the whole ``solve`` takes about half the time of the
+            virtual machine's (docs/performance.md). Same iterations and objective. Without a
+            compiler: CasADi's virtual machine with a warning. Ignores ``expand``.
     """
 
     tol: float = 1e-8
