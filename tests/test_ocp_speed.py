@@ -3,6 +3,8 @@ compiled re-integration behind the dynamic-consistency figure. Same numbers as t
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from ocp_problems import double_integrator_task
@@ -10,7 +12,7 @@ from ocp_problems import double_integrator_task
 import brachium.models as bm
 from brachium import ocp, tasks
 from brachium.errors import ParameterError
-from brachium.models import compile_cache
+from brachium.models import compile_cache, export
 from brachium.models.export import compile_schedule_rollout
 from brachium.models.simulate import simulate
 from brachium.ocp.nlp import NLP_CFLAGS
@@ -63,6 +65,14 @@ def test_compiled_nlp_without_compiler_falls_back(calls, monkeypatch) -> None:
         sol = ocp.solve(task, ocp.transcription("hermite-simpson", 16),
                         options=ocp.SolverOptions(compiled=True))
     assert sol.objective == plain.objective and sol.iterations == plain.iterations
+    # the default solve needs no compiler: the consistency check falls back to CVODES quietly
+    monkeypatch.setattr(export, "_schedule_rollouts", {})
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = ocp.solve(task, ocp.transcription("hermite-simpson", 16))
+    assert quiet.objective == plain.objective
+    assert quiet.dynamic_consistency_error == pytest.approx(plain.dynamic_consistency_error,
+                                                            abs=1e-6)
 
 
 def test_schedule_rollout_equals_simulate_rk4(calls) -> None:

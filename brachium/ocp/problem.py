@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import sys
+import warnings
 
 import casadi as ca
 import numpy as np
@@ -263,7 +264,9 @@ def dynamic_consistency(task: Task, scheme: Transcription, traj: Trajectory, U: 
     t = dt * np.arange(n_fine + 1)
     x_sim = None
     if task.exo_delay == 0:
-        rollout = compile_schedule_rollout(model)
+        with warnings.catch_warnings():  # no compiler or cache: CVODES below, as before
+            warnings.simplefilter("ignore", RuntimeWarning)
+            rollout = compile_schedule_rollout(model)
         if rollout.backend == "c":
             P = task.parameter_values(t[:-1] + dt / 2)
             x = rollout(traj.x[0], excitation(t[:-1]), P, dt)
