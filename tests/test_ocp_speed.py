@@ -12,8 +12,8 @@ from ocp_problems import double_integrator_task
 import brachium.models as bm
 from brachium import ocp, tasks
 from brachium.errors import ParameterError
-from brachium.models import compile_cache, export
-from brachium.models.export import compile_schedule_rollout
+from brachium.models import compile_cache, schedule_rollout
+from brachium.models.schedule_rollout import compile_schedule_rollout
 from brachium.models.simulate import simulate
 from brachium.ocp.nlp import NLP_CFLAGS
 
@@ -66,7 +66,7 @@ def test_compiled_nlp_without_compiler_falls_back(calls, monkeypatch) -> None:
                         options=ocp.SolverOptions(compiled=True))
     assert sol.objective == plain.objective and sol.iterations == plain.iterations
     # the default solve needs no compiler: the consistency check falls back to CVODES quietly
-    monkeypatch.setattr(export, "_schedule_rollouts", {})
+    monkeypatch.setattr(schedule_rollout, "_schedule_rollouts", {})
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         quiet = ocp.solve(task, ocp.transcription("hermite-simpson", 16))

@@ -11,9 +11,10 @@
   split over threads), or one C call of a serial CasADi ``Function.map(N)``;
 - ``outputs(x, u, p)``: the named outputs.
 
-:func:`compile_rollout` compiles ``n_steps`` steps into one C call; :func:`compile_schedule_rollout`
-one RK4 integration with time-varying controls and parameters, any number of steps and any
-step size (the OCP's dynamic-consistency check).
+:func:`compile_rollout` compiles ``n_steps`` steps into one C call;
+:func:`brachium.models.schedule_rollout.compile_schedule_rollout` one RK4 integration with
+time-varying controls and parameters, any number of steps and any step size (the OCP's
+dynamic-consistency check).
 
 How it works:
 
@@ -50,7 +51,6 @@ one large ``step_batch`` over ``k`` threads.
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import re
 import threading
 import warnings
@@ -73,12 +73,13 @@ from brachium.errors import (
 from brachium.models import compile_cache
 from brachium.models import simd as simd_kernel
 from brachium.models.compile_cache import CacheUnavailableError, CompilationError, cache_dir
-from brachium.models.integrators import rk4_expression
+from brachium.models.input_checks import BOUND_TOLERANCE, input_flag, refuse
 from brachium.models.integrators import rk4_step as rk4_function
 from brachium.models.model import Model
 
 __all__ = [
     "BACKENDS",
+    "BOUND_TOLERANCE",
     "CFLAGS",
     "CompilationError",
     "CompiledFunction",
@@ -279,74 +280,6 @@ def _check_count(name: str, value: int) -> int:
     return int(value)
 
 
-#: Controls may exceed their bounds by this much [control units] (as in ``simulate``).
-BOUND_TOLERANCE = 1e-12
-_BIG = float(np.finfo(float).max)
-
-
-def _input_flag(model: Model, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:
-    """Number of bad inputs: non-finite entries of x, u, p and controls outside their bounds.
-
-    Computed inside the compiled function (a few comparisons, nothing next to the dynamics),
-    so that the checked mode costs one Python test of the result. ``!(|v| <= max)`` is true for
-    ±inf and NaN; ``!(u >= lb)`` is true below the bound and for NaN.
-    """
-    terms = [ca.logic_not(ca.fabs(v) <= _BIG) for v in ca.vertsplit(ca.vertcat(x, p))]
-    for i, ui in enumerate(ca.vertsplit(u)):
-        lo, hi = float(model.u_lb[i]), float(model.u_ub[i])
-        terms.append(ca.logic_not(ca.fabs(ui) <= _BIG))
-        if np.isfinite(lo):
-            terms.append(ui < lo - BOUND_TOLERANCE)
-        if np.isfinite(hi):
-            terms.append(ui > hi + BOUND_TOLERANCE)
-    return ca.sum1(ca.vertcat(*terms)) if terms else ca.SX(0)
-
-
-def _bad_inputs(model: Model, checks: Sequence[tuple[str, np.ndarray]]) -> str | None:
-    """The first bad value among ``(what, array)`` pairs (``x``, ``u``, ``p``, ``x0``, ``U``,
-    ``X``, ``P``; rows are instances or steps), described for an error message, or None."""
-    names = {"x": model.states, "x0": model.states, "X": model.states, "u": model.controls,
-             "U": model.controls, "p": model.parameters, "P": model.parameters}
-    for what, value in checks:
-        a = np.asarray(value, dtype=float)
-        if a.size == 0:
-            continue
-        flat = a.reshape(-1, a.shape[-1]) if a.ndim else a.reshape(1, 1)
-        bad = ~np.isfinite(flat)
-        if what in ("u", "U"):
-            with np.errstate(invalid="ignore"):
-                bad |= (flat < model.u_lb - BOUND_TOLERANCE) | (flat > model.u_ub + BOUND_TOLERANCE)
-        if bad.any():
-            row, col = (int(i) for i in np.argwhere(bad)[0])
-            where = f"{what}[{row}, {col}]" if a.ndim == 2 else f"{what}[{col}]"
-            value_s = repr(float(flat[row, col]))
-            name = names[what][col]
-            if np.isfinite(flat[row, col]):
-                return (f"{where} ({name}) = {value_s} is outside its bounds "
-                        f"[{model.u_lb[col]:g}, {model.u_ub[col]:g}] of model {model.name!r}")
-            return f"{where} ({name}) = {value_s} is not finite"
-    return None
-
-
-def _refuse(model: Model, checks: Sequence[tuple[str, np.ndarray]]) -> None:
-    """Raise ParameterError naming the first bad value of ``checks``, if any."""
-    fine = True
-    for what, value in checks:  # the quick test first: comparisons are False for NaN
-        if what in ("u", "U"):
-            fine = fine and bool(np.all((value >= model.u_lb - BOUND_TOLERANCE)
-                                        & (value <= model.u_ub + BOUND_TOLERANCE)))
-            if not (np.isfinite(model.u_lb).all() and np.isfinite(model.u_ub).all()):
-                fine = fine and bool(np.isfinite(value).all())
-        else:
-            fine = fine and bool(np.isfinite(value).all())
-    if fine:
-        return
-    reason = _bad_inputs(model, checks)
-    if reason is not None:
-        raise ParameterError(f"{reason} (pass checked=False to compile_model to skip the "
-                             "checks)")
-
-
 # --------------------------------------------------------------------------- the compiled model
 
 
@@ -459,7 +392,7 @@ class CompiledModel:
 
         self._prefix = prefix = f"brachium_{_c_name(model.name)}"
         x, u, p, x_next = _rk4_symbols(model, dt, n_substeps)
-        flag = _input_flag(model, x, u, p)
+        flag = input_flag(model, x, u, p)
         y_all = model.output_function(x, u, p)
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
         self._dyn_fn = ca.Function(f"{prefix}_dynamics", [x, u, p],
@@ -561,7 +494,7 @@ class CompiledModel:
                 _fill(pb, p, "p", m)
             kernel()
             if self.checked and kernel.outputs[-1][0]:
-                _refuse(m, [("x", xb), ("u", ub), ("p", pb)])
+                refuse(m, [("x", xb), ("u", ub), ("p", pb)])
         finally:
             self._lock.release()
 
@@ -626,7 +559,7 @@ class CompiledModel:
         finally:
             self._lock.release()
         if self.checked and outs[-1].any():
-            _refuse(m, [("X", X), ("U", U), ("P", P)])
+            refuse(m, [("X", X), ("U", U), ("P", P)])
         return outs
 
     def _run_split(self, kernel: _SimdBatch, args: tuple, n: int, width: int) -> None:
@@ -815,7 +748,7 @@ class CompiledRollout:
             ub.reshape(self.n_steps, m.nu)[:] = U  # C-order rows = CasADi columns
             _fill(pb, m.p_default if p is None else p, "p", m)
             if self.checked:
-                _refuse(m, [("x0", xb), ("U", U), ("p", pb)])
+                refuse(m, [("x0", xb), ("U", U), ("p", pb)])
             self._kernel()
             return self._kernel.outputs[0].reshape(self.n_steps + 1, m.nx).copy()
         finally:
@@ -843,140 +776,6 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 
                            backend=backend, checked=checked)
 
 
-
-# --------------------------------------------------------------------------- varying rollouts
-
-
-class ScheduleRollout:
-    """RK4 under a schedule of controls *and* parameters, any number of steps, any step size,
-    in one C call; see :func:`compile_schedule_rollout`.
-
-    Calling it: ``rollout(x0, U, P, dt) -> X`` with ``x0`` (nx,), ``U`` (n, nu) and ``P``
-    (n, np) (or (np,) constant) held over each step, ``dt`` [s] the step; ``X`` (n + 1, nx)
-    the states at ``0, dt, ..., n dt``. Each step is the expression of
-    :func:`brachium.models.integrators.rk4_step` with one substep, the step size an input of the
-    compiled function instead of a constant. Calls from several threads take turns.
-    """
-
-    def __init__(self, model: Model, *, backend: str, checked: bool = True) -> None:
-        self.model, self.checked = model, bool(checked)
-        compiler = _resolve_backend(backend)
-        x = ca.SX.sym("x", model.nx)
-        u = ca.SX.sym("u", model.nu)
-        p = ca.SX.sym("p", model.n_params)
-        h = ca.SX.sym("h")
-        x_next = ca.densify(rk4_expression(lambda t, z: model.dynamics(z, u, p), x, 0.0, h))
-        self._step = ca.Function(f"brachium_{_c_name(model.name)}_hstep", [x, u, p, h],
-                                 [x_next])
-        self.backend, self.library_path = "casadi", None
-        self._f: Any = None
-        if compiler is not None:
-            name = f"brachium_{_c_name(model.name)}_schedule_rollout"
-            source = _generate([self._step]) + _SCHEDULE_DRIVER.format(
-                name=name, nx=model.nx, nu=model.nu, sz_w=self._step.sz_w() + 1,
-                sz_iw=self._step.sz_iw() + 1)
-            try:
-                lib, self.library_path = compile_cache.build(
-                    source, CFLAGS, compiler, lambda lib: getattr(lib, name))
-            except (CompilationError, CacheUnavailableError) as err:
-                if backend == "c":
-                    raise
-                warnings.warn(f"brachium.compile: {err}; falling back to CasADi's virtual "
-                              "machine (backend='casadi')", RuntimeWarning, stacklevel=3)
-            else:
-                self._lib = lib
-                self._f = getattr(lib, name)
-                self._f.restype = ctypes.c_int
-                self.backend = "c"
-        self._lock = threading.Lock()
-
-    def __call__(self, x0: Any, U: Any, P: Any, dt: float) -> np.ndarray:
-        """States (n + 1, nx) from ``x0`` under ``U`` (n, nu) and ``P`` (n, np) or (np,)."""
-        m = self.model
-        dt = check_positive("dt", dt, "s")
-        x0 = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1))
-        U = np.ascontiguousarray(U, dtype=float)
-        P = np.ascontiguousarray(P, dtype=float)
-        n = U.shape[0] if U.ndim == 2 else -1
-        if x0.size != m.nx or U.ndim != 2 or U.shape[1] != m.nu or n < 1:
-            raise ParameterError(f"x0 and U of model {m.name!r} must have shapes ({m.nx},) "
-                                 f"and (n, {m.nu}), got {x0.shape} and {U.shape}")
-        if P.shape not in ((m.n_params,), (n, m.n_params)):
-            raise ParameterError(f"P of model {m.name!r} must have shape ({m.n_params},) or "
-                                 f"({n}, {m.n_params}), got {P.shape}")
-        if self.checked:
-            _refuse(m, [("x0", x0), ("U", U), ("P", P)])
-        X = np.empty((n + 1, m.nx))
-        with self._lock:  # shared through compile_schedule_rollout's cache: wait, don't fail
-            if self._f is not None:
-                self._f(ctypes.c_void_p(x0.ctypes.data), ctypes.c_void_p(U.ctypes.data),
-                        ctypes.c_void_p(P.ctypes.data),
-                        ctypes.c_longlong(m.n_params if P.ndim == 2 else 0), ctypes.c_double(dt),
-                        ctypes.c_longlong(n), ctypes.c_void_p(X.ctypes.data))
-            else:
-                roll = self._step.mapaccum(n)
-                Pm = np.broadcast_to(P, (n, m.n_params))
-                X[0] = x0
-                X[1:] = np.asarray(roll(x0, U.T, Pm.T, dt)).T
-        return X
-
-
-_SCHEDULE_DRIVER = """
-CASADI_SYMBOL_EXPORT int {name}(const casadi_real* x0, const casadi_real* U,
-    const casadi_real* P, long long p_stride, casadi_real h, long long n, casadi_real* X) {{
-  const casadi_real* arg[4];
-  casadi_real* res[1];
-  casadi_real w[{sz_w}];
-  casadi_int iw[{sz_iw}];
-  long long k;
-  int i;
-  for (i = 0; i < {nx}; ++i) X[i] = x0[i];
-  arg[3] = &h;
-  for (k = 0; k < n; ++k) {{
-    arg[0] = X + k*{nx};
-    arg[1] = U + k*{nu};
-    arg[2] = P + k*p_stride;
-    res[0] = X + (k + 1)*{nx};
-    if (casadi_f0(arg, res, iw, w, 0)) return 1;
-  }}
-  return 0;
-}}
-"""
-
-
-_schedule_rollouts: dict[tuple[str, str], ScheduleRollout] = {}
-
-
-def _fingerprint(model: Model) -> str:
-    """What a :class:`ScheduleRollout` depends on: the dynamics, names and control bounds."""
-    return hashlib.sha256("\0".join([
-        model.dynamics.serialize(), repr((model.name, model.states, model.controls,
-                                          model.parameters)),
-        model.u_lb.tobytes().hex(), model.u_ub.tobytes().hex(),
-    ]).encode()).hexdigest()
-
-
-def compile_schedule_rollout(model: Model, backend: str = "auto") -> ScheduleRollout:
-    """Compile RK4 under time-varying controls and parameters with a run-time step size.
-
-    One library per model (cached on disk like :func:`compile_model`, and in memory per
-    process by a fingerprint of the model's dynamics, so that a model rebuilt with the same
-    content reuses it without code generation): any number of steps and any ``dt`` use it.
-    The OCP's dynamic-consistency check runs on it.
-
-    Args:
-        model: the symbolic model.
-        backend: as for :func:`compile_model`.
-
-    Returns:
-        A :class:`ScheduleRollout` ``(x0, U, P, dt) -> X`` of shape (n + 1, nx).
-    """
-    key = (_fingerprint(model), backend)
-    rollout = _schedule_rollouts.get(key)
-    if rollout is None or rollout.backend != "c":
-        rollout = ScheduleRollout(model, backend=backend)
-        _schedule_rollouts[key] = rollout
-    return rollout
 # --------------------------------------------------------------------------- any function
 
 

@@ -11,7 +11,7 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_choice
 from brachium.models.delay import fill_history, require_delays
-from brachium.models.export import compile_schedule_rollout
+from brachium.models.schedule_rollout import compile_schedule_rollout
 from brachium.models.simulate import simulate
 from brachium.ocp.guess import initial_guess, interpolate_guess
 from brachium.ocp.nlp import NLP, bound_scale
@@ -234,13 +234,13 @@ def dynamic_consistency(task: Task, scheme: Transcription, traj: Trajectory, U: 
     The controls follow the scheme's own interpolant, sampled at the midpoints of a grid 20
     times finer than the control samples and held over each fine step; the parameters are the
     task's schedule at the same midpoints. The integrator is RK4 on that fine grid in one call
-    of compiled C (:func:`brachium.models.export.compile_schedule_rollout`); its own error is
-    O(h^4) with h = T / (20 × control samples): on the reach (Hermite–Simpson, 100 intervals)
-    it agrees with CVODES at rtol = atol = 1e-12 to 2e-8 rad, whereas the CVODES run at 1e-8
-    used before carried ~7e-5 rad of its own error, restarted at each of the 4000 fine steps,
-    which dominated the figure (2.8e-5 then, 5.8e-7 now: the collocation error proper).
-    Without a C compiler, or if the RK4 run turns non-finite, CVODES (rtol = atol = 1e-8)
-    integrates the same controls as before.
+    of compiled C (:func:`brachium.models.schedule_rollout.compile_schedule_rollout`). Its own
+    error is O(h^4) with h = T / (20 × control samples): on the reach (Hermite–Simpson, 100
+    intervals) it agrees with CVODES at rtol = atol = 1e-12 to 2e-8 rad, whereas the CVODES
+    run at 1e-8 used before, restarted at each of the 4000 fine steps, carried ~7e-5 rad of
+    its own error, which dominated the figure (2.8e-5 then, 5.8e-7 now: the collocation error
+    proper). Without a C compiler, or if the RK4 run turns non-finite, CVODES
+    (rtol = atol = 1e-8) integrates the same controls as before.
 
     With an exoskeleton delay the state before t = 0 is the initial state, also for a periodic
     task, whose optimum instead takes it from the end of the cycle: the first δ seconds then
