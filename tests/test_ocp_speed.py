@@ -87,18 +87,32 @@ def test_schedule_rollout_equals_simulate_rk4(calls) -> None:
     def gravity(tt: np.ndarray) -> np.ndarray:
         return 9.81 + 2.0 * np.sin(7.0 * np.asarray(tt))
 
-    ref = simulate(model, model.x0, U, n * dt, dt=dt, method="rk4",
+    ref = simulate(model, model.x0, U, n * dt, dt=dt, method="rk4", n_substeps=1,
                    parameters={"gravity": gravity})
     P = np.tile(model.p_default, (n, 1))
     P[:, g] = gravity(t[:-1] + dt / 2)
     roll = compile_schedule_rollout(model)
     assert roll.backend == "c"
     np.testing.assert_allclose(roll(model.x0, U, P, dt), ref.x, rtol=1e-12, atol=1e-12)
+    ref2 = simulate(model, model.x0, U, n * dt, dt=dt, method="rk4", n_substeps=2,
+                    parameters={"gravity": gravity})
+    np.testing.assert_allclose(roll(model.x0, U, P, dt, 2), ref2.x, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(roll(model.x0, U[:10], model.p_default, dt),
-                               simulate(model, model.x0, U[:10], 10 * dt, dt=dt).x,
+                               simulate(model, model.x0, U[:10], 10 * dt, dt=dt,
+                                        n_substeps=1).x,
                                rtol=1e-12, atol=1e-12)
     with pytest.raises(ParameterError, match=r"U\[0, 0\] \(a_AD\) = 2.0 is outside"):
         roll(model.x0, np.full((3, model.nu), 2.0), model.p_default, dt)
+    # substeps rolled in C: equal to simulate's substeps and to the VM's unrolled ones
+    stiff = bm.arm(tendon="compliant", curves="degroote2016", activation_dynamics=True)
+    x0 = stiff.x0
+    U3 = np.full((20, stiff.nu), 0.3)
+    ref = simulate(stiff, x0, U3, 20 * dt, dt=dt, method="rk4", n_substeps=4)
+    fast = compile_schedule_rollout(stiff)(x0, U3, stiff.p_default, dt, 4)
+    np.testing.assert_allclose(fast, ref.x, rtol=1e-12, atol=1e-12)
+    vm = compile_schedule_rollout(stiff, backend="casadi")
+    assert vm.backend == "casadi"
+    np.testing.assert_allclose(vm(x0, U3, stiff.p_default, dt, 4), fast, rtol=1e-12, atol=1e-12)
 
 
 def test_dynamic_consistency_measures_collocation_not_integrator() -> None:

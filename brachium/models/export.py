@@ -76,6 +76,7 @@ from brachium.models.compile_cache import CacheUnavailableError, CompilationErro
 from brachium.models.input_checks import BOUND_TOLERANCE, input_flag, refuse
 from brachium.models.integrators import rk4_step as rk4_function
 from brachium.models.model import Model
+from brachium.models.stepping import safe_rk4_substeps
 
 __all__ = [
     "BACKENDS",
@@ -657,7 +658,7 @@ def compile_model(
     model: Model,
     *,
     dt: float,
-    n_substeps: int = 1,
+    n_substeps: int | None = None,
     outputs: Sequence[str] | None = None,
     batch: int | None = None,
     backend: str = "auto",
@@ -670,7 +671,9 @@ def compile_model(
     Args:
         model: the symbolic model.
         dt: time advanced by one :meth:`CompiledModel.step` [s].
-        n_substeps: fixed RK4 steps of ``dt / n_substeps`` [s] per call.
+        n_substeps: fixed RK4 steps of ``dt / n_substeps`` [s] per call; None (default):
+            :func:`brachium.models.stepping.safe_rk4_substeps`, the fewest within the model's
+            measured safe step (1 for rigid tendons).
         outputs: names of outputs for :meth:`CompiledModel.outputs`, also returned at the new
             state by :meth:`CompiledModel.step_outputs`; None: all outputs for ``outputs()``
             and a stepper without outputs.
@@ -699,6 +702,8 @@ def compile_model(
         CompilationError: ``backend="c"`` and the compiler failed.
         CacheUnavailableError: ``backend="c"`` and no writable cache directory.
     """
+    if n_substeps is None:
+        n_substeps = safe_rk4_substeps(model, check_positive("dt", dt, "s"))
     return CompiledModel(model, dt=dt, n_substeps=n_substeps, outputs=outputs, batch=batch,
                          backend=backend, checked=checked, simd=simd, threads=threads)
 
@@ -755,7 +760,7 @@ class CompiledRollout:
             self._lock.release()
 
 
-def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 1,
+def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int | None = None,
                     backend: str = "auto", checked: bool = True) -> CompiledRollout:
     """Compile ``n_steps`` RK4 steps of ``dt`` [s] into one function (one C call per rollout).
 
@@ -763,7 +768,7 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 
         model: the symbolic model.
         dt: step size [s].
         n_steps: number of steps per rollout (the horizon is ``n_steps * dt`` s).
-        n_substeps: RK4 substeps per step.
+        n_substeps: RK4 substeps per step; None (default): as for :func:`compile_model`.
         backend: as for :func:`compile_model`.
         checked: refuse NaN/inf in ``x0``, ``U``, ``p`` and controls outside their bounds
             (:class:`ParameterError`, checked in NumPy before the call: ~10 µs per 1000
@@ -772,6 +777,8 @@ def compile_rollout(model: Model, *, dt: float, n_steps: int, n_substeps: int = 
     Returns:
         A :class:`CompiledRollout` ``(x0, U, p=None) -> X`` of shape (n_steps + 1, nx).
     """
+    if n_substeps is None:
+        n_substeps = safe_rk4_substeps(model, check_positive("dt", dt, "s"))
     return CompiledRollout(model, dt=dt, n_steps=n_steps, n_substeps=n_substeps,
                            backend=backend, checked=checked)
 

@@ -22,6 +22,7 @@ from brachium.models.export import CFLAGS, _c_name, _generate, _resolve_backend
 from brachium.models.input_checks import refuse
 from brachium.models.integrators import rk4_expression
 from brachium.models.model import Model
+from brachium.models.stepping import check_substeps
 
 __all__ = ["ScheduleRollout", "compile_schedule_rollout"]
 
@@ -69,10 +70,13 @@ class ScheduleRollout:
                 self.backend = "c"
         self._lock = threading.Lock()
 
-    def __call__(self, x0: Any, U: Any, P: Any, dt: float) -> np.ndarray:
-        """States (n + 1, nx) from ``x0`` under ``U`` (n, nu) and ``P`` (n, np) or (np,)."""
+    def __call__(self, x0: Any, U: Any, P: Any, dt: float, n_substeps: int = 1) -> np.ndarray:
+        """States (n + 1, nx) from ``x0`` under ``U`` (n, nu) and ``P`` (n, np) or (np,), each
+        step of ``dt`` [s] taken as ``n_substeps`` RK4 substeps of ``dt / n_substeps`` (rolled
+        in C, as :func:`brachium.models.simulate.simulate` rolls its substeps)."""
         m = self.model
         dt = check_positive("dt", dt, "s")
+        n_substeps = check_substeps(n_substeps)
         x0 = np.ascontiguousarray(np.asarray(x0, dtype=float).reshape(-1))
         U = np.ascontiguousarray(U, dtype=float)
         P = np.ascontiguousarray(P, dtype=float)
@@ -91,32 +95,41 @@ class ScheduleRollout:
                 self._f(ctypes.c_void_p(x0.ctypes.data), ctypes.c_void_p(U.ctypes.data),
                         ctypes.c_void_p(P.ctypes.data),
                         ctypes.c_longlong(m.n_params if P.ndim == 2 else 0), ctypes.c_double(dt),
-                        ctypes.c_longlong(n), ctypes.c_void_p(X.ctypes.data))
+                        ctypes.c_longlong(n_substeps), ctypes.c_longlong(n),
+                        ctypes.c_void_p(X.ctypes.data))
             else:
-                roll = self._step.mapaccum(n)
-                Pm = np.broadcast_to(P, (n, m.n_params))
+                roll = self._step.mapaccum(n * n_substeps)
+                Pm = np.repeat(np.broadcast_to(P, (n, m.n_params)), n_substeps, axis=0)
+                Um = np.repeat(U, n_substeps, axis=0)
                 X[0] = x0
-                X[1:] = np.asarray(roll(x0, U.T, Pm.T, dt)).T
+                X[1:] = np.asarray(roll(x0, Um.T, Pm.T, dt / n_substeps)).T[n_substeps - 1::
+                                                                             n_substeps]
         return X
 
 
 _SCHEDULE_DRIVER = """
 CASADI_SYMBOL_EXPORT int {name}(const casadi_real* x0, const casadi_real* U,
-    const casadi_real* P, long long p_stride, casadi_real h, long long n, casadi_real* X) {{
+    const casadi_real* P, long long p_stride, casadi_real h, long long n_sub, long long n,
+    casadi_real* X) {{
   const casadi_real* arg[4];
   casadi_real* res[1];
   casadi_real w[{sz_w}];
   casadi_int iw[{sz_iw}];
-  long long k;
+  casadi_real xa[{nx}], xb[{nx}];
+  casadi_real hs = h / n_sub;
+  long long k, j;
   int i;
   for (i = 0; i < {nx}; ++i) X[i] = x0[i];
-  arg[3] = &h;
+  arg[3] = &hs;
   for (k = 0; k < n; ++k) {{
     arg[0] = X + k*{nx};
     arg[1] = U + k*{nu};
     arg[2] = P + k*p_stride;
-    res[0] = X + (k + 1)*{nx};
-    if (casadi_f0(arg, res, iw, w, 0)) return 1;
+    for (j = 0; j < n_sub; ++j) {{  /* substeps through two scratch states, the last into X */
+      res[0] = j == n_sub - 1 ? X + (k + 1)*{nx} : (j % 2 ? xb : xa);
+      if (casadi_f0(arg, res, iw, w, 0)) return 1;
+      arg[0] = res[0];
+    }}
   }}
   return 0;
 }}

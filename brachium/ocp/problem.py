@@ -13,6 +13,7 @@ from brachium.errors import ParameterError, check_choice
 from brachium.models.delay import fill_history, require_delays
 from brachium.models.schedule_rollout import compile_schedule_rollout
 from brachium.models.simulate import simulate
+from brachium.models.stepping import safe_rk4_substeps
 from brachium.ocp.guess import initial_guess, interpolate_guess
 from brachium.ocp.nlp import NLP, bound_scale
 from brachium.ocp.solution import Solution, SolverOptions
@@ -269,7 +270,7 @@ def dynamic_consistency(task: Task, scheme: Transcription, traj: Trajectory, U: 
             rollout = compile_schedule_rollout(model)
         if rollout.backend == "c":
             P = task.parameter_values(t[:-1] + dt / 2)
-            x = rollout(traj.x[0], excitation(t[:-1]), P, dt)
+            x = rollout(traj.x[0], excitation(t[:-1]), P, dt, safe_rk4_substeps(model, dt))
             if np.all(np.isfinite(x)):
                 x_sim = x
     if x_sim is None:
