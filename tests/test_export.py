@@ -221,16 +221,17 @@ def test_symbolic_step_is_casadi_function(rigid) -> None:
 
 @pytest.mark.parametrize("which", ["rigid", "compliant", "bare"])
 def test_simd_batch_matches_scalar(which, request) -> None:
-    """The SIMD kernel at every vector width equals the scalar stepper to 1e-12 relative."""
+    """The SIMD kernel (this CPU's width) equals the scalar stepper to 1e-12 relative."""
     model = request.getfixturevalue(which)
-    c = compile_model(model, dt=DT, outputs=["hand_x", "hand_y"])
+    c = compile_model(model, dt=DT, n_substeps=1, outputs=["hand_x", "hand_y"])
     assert c.simd and c.simd_width in (2, 4, 8)
     rng = np.random.default_rng(7)
     n = 37  # not a multiple of any width: the tail is exercised
     X, U = random_states(model, rng, n), random_controls(model, rng, n)
     P = np.tile(model.p_default, (n, 1))
     P[:, model.parameter_index("gravity")] = rng.uniform(0.0, 20.0, n)
-    unchecked = compile_model(model, dt=DT, outputs=["hand_x", "hand_y"], checked=False)
+    unchecked = compile_model(model, dt=DT, n_substeps=1, outputs=["hand_x", "hand_y"],
+                              checked=False)
     loop = [unchecked.step_outputs(x, u, p) for x, u, p in zip(X, U, P, strict=True)]
     x_ref, y_ref = np.array([a for a, _ in loop]), np.array([b for _, b in loop])
     # rows that diverge within the step (|dx/dt| ~ 1e45 from extreme random states) end
@@ -243,8 +244,7 @@ def test_simd_batch_matches_scalar(which, request) -> None:
         a, b = np.where(np.isfinite(a), a, np.nan), np.where(np.isfinite(b), b, np.nan)
         assert_close(a, b)
 
-    widths = [w for w in (1, 2, 4, 8) if w <= c.simd_width]
-    for width in widths:
+    for width in (1, c.simd_width):
         x_next, y_next, bad = c._call_batch(X, U, P, width=width)
         same(x_next, x_ref)
         assert_close(y_next[sane], y_ref[sane])
@@ -254,11 +254,12 @@ def test_simd_batch_matches_scalar(which, request) -> None:
     # shared parameters (row stride 0), the serial map, and two threads
     shared = np.array([unchecked.step(x, u) for x, u in zip(X, U, strict=True)])
     same(c.step_batch(X, U), shared)
-    serial = compile_model(model, dt=DT, outputs=["hand_x", "hand_y"], simd=False)
+    serial = compile_model(model, dt=DT, n_substeps=1, outputs=["hand_x", "hand_y"],
+                           simd=False)
     assert not serial.simd and serial.simd_width == 0
     assert_close(serial.step_batch(X, U), shared)
     big = np.repeat(X, 8, axis=0), np.repeat(U, 8, axis=0)
-    threaded = compile_model(model, dt=DT, threads=2)
+    threaded = compile_model(model, dt=DT, n_substeps=1, threads=2)
     np.testing.assert_array_equal(threaded.step_batch(*big), c.step_batch(*big))
 
 

@@ -2,10 +2,13 @@
 
 CasADi writes an SX function as straight-line scalar C (``a012=(a008*a012);``,
 ``a015=pow(a015,a016);``). :func:`batch_source` rewrites that body so that every ``aNNN`` is a
-GCC/Clang vector of ``W`` doubles (``vector_size``), one lane per row, and emits it three times:
-``W = 2`` (SSE2, the x86-64 baseline), ``W = 4`` (``target("avx2")``) and ``W = 8``
-(``target("avx512f")``); the exported entry point picks the widest the CPU supports at run time
-(``__builtin_cpu_supports``), so the cached library stays portable between machines.
+GCC/Clang vector of ``W`` doubles (``vector_size``), one lane per row, at the widest ``W`` this
+CPU runs (:func:`host_width`): 2 (SSE2, the x86-64 baseline), 4 (``target("avx2")``) or 8
+(``target("avx512f")``). One width, not all three, because the compile time grows with the
+body (a compliant model with 32 unrolled substeps is megabytes of C). The width is part of the
+source, hence of the cache key, so a cache shared by different CPUs holds one entry per kind;
+the entry point still checks ``__builtin_cpu_supports`` and runs the scalar code if the CPU
+lacks the instructions.
 
 - ``+ - * /`` and negation are the vector operators (IEEE, no reassociation, no contraction:
   the flags carry ``-ffp-contract=off``), bit-identical to the scalar code lane by lane.
@@ -63,6 +66,22 @@ def supported() -> bool:
     libc, _ = platform.libc_ver()
     return platform.machine() in ("x86_64", "AMD64") and libc == "glibc" \
         and platform.system() == "Linux"
+
+
+def host_width() -> int:
+    """The widest vector this CPU runs: 8 (AVX-512F), 4 (AVX2) or 2 (SSE2), from
+    ``/proc/cpuinfo``."""
+    try:
+        with open("/proc/cpuinfo") as fh:
+            flags = next((line.split(":", 1)[1].split() for line in fh
+                          if line.startswith("flags")), [])
+    except OSError:
+        flags = []
+    if "avx512f" in flags:
+        return 8
+    if "avx2" in flags:
+        return 4
+    return 2
 
 
 def _libmvec() -> tuple[set[str], set[str]]:
@@ -175,9 +194,10 @@ def batch_source(fn: ca.Function, name: str) -> str | None:
     Arguments of the generated function: ``const double** in`` (one pointer per input),
     ``const long long* s`` (row strides of the inputs, in doubles; 0 = shared),
     ``double** out`` (one pointer per output, NULL to skip), ``const long long* t`` (row
-    strides of the outputs), rows ``[begin, end)``, and ``width`` (0 = the widest the CPU has,
-    or the scalar function below 4 rows; 2, 4, 8; 1 = the plain scalar function, row by row).
-    Returns the width used. A second symbol ``<name>_width()`` returns the width that 0 selects.
+    strides of the outputs), rows ``[begin, end)``, and ``width`` (1 = the plain scalar function,
+    row by row; 0 = the compiled vector width, or the scalar function below 4 rows; any other
+    value = the compiled vector width). Returns the width used. A second symbol
+    ``<name>_width()`` returns the vector width (1 if this CPU cannot run it).
 
     Returns None if the platform is not supported or the function's code uses a construct the
     translator does not know (the caller then keeps CasADi's serial map).
@@ -194,8 +214,9 @@ def batch_source(fn: ca.Function, name: str) -> str | None:
     except _UnsupportedError:
         return None
     n_in, n_out = fn.n_in(), fn.n_out()
+    best = host_width()
     parts = [source, "\n/* ---- brachium SIMD batch kernel ---- */\n"]
-    for width, isa, target in _WIDTHS:
+    for width, isa, target in [w for w in _WIDTHS if w[0] == best]:
         attr = f'__attribute__((target("{target}")))' if target else ""
         parts.append(f"typedef double bk_vd{width} __attribute__((vector_size({8 * width})));\n"
                      f"typedef long long bk_vl{width} __attribute__((vector_size({8 * width})));\n")
@@ -223,31 +244,32 @@ static {attr} void bk_rows{width}(const double** in, const long long* s, double*
 }}
 {_UNDEF}
 """)
+    support = {8: '__builtin_cpu_supports("avx512f")', 4: '__builtin_cpu_supports("avx2")',
+               2: "1"}[best]
     args = ", ".join(f"in[{i}] ? in[{i}] + r*s[{i}] : 0" for i in range(n_in))
     res = ", ".join(f"out[{i}] ? out[{i}] + r*t[{i}] : 0" for i in range(n_out))
     parts.append(f"""
-static int bk_best(void) {{
+static int bk_best(void) {{  /* the compiled width if this CPU runs it, else scalar */
   __builtin_cpu_init();
-  if (__builtin_cpu_supports("avx512f")) return 8;
-  if (__builtin_cpu_supports("avx2")) return 4;
-  return 2;
+  return {support} ? {best} : 1;
 }}
 
 CASADI_SYMBOL_EXPORT int {name}_width(void) {{ return bk_best(); }}
 
 CASADI_SYMBOL_EXPORT int {name}(const double** in, const long long* s, double** out,
     const long long* t, long long begin, long long end, int width) {{
-  if (width == 0) width = end - begin < 4 ? 1 : bk_best();  /* a vector of mostly idle
-                                                              lanes costs more than scalar */
+  /* below 4 rows a vector of mostly idle lanes costs more than the scalar code */
+  if (width != 1) width = end - begin < 4 && width == 0 ? 1 : bk_best();
   if (width == 1) {{
     for (long long r = begin; r < end; ++r) {{
       const casadi_real* a[{max(n_in, 1)}] = {{{args}}};
       casadi_real* o[{max(n_out, 1)}] = {{{res}}};
       casadi_f0(a, o, 0, 0, 0);
     }}
-  }} else if (width == 8) bk_rows8(in, s, out, t, begin, end);
-  else if (width == 4) bk_rows4(in, s, out, t, begin, end);
-  else {{ width = 2; bk_rows2(in, s, out, t, begin, end); }}
+  }} else {{
+    width = {best};
+    bk_rows{best}(in, s, out, t, begin, end);
+  }}
   return width;
 }}
 """)
