@@ -161,7 +161,10 @@ def _dlopen(path: Path, check: Callable[[ctypes.CDLL], None]) -> ctypes.CDLL:
     """
     target = str(path)
     if target in _loaded:
-        fd, copy = tempfile.mkstemp(prefix="brachium-reload-", suffix=".so")
+        try:  # beside the entry (the cache directory is writable: it was just built there)
+            fd, copy = tempfile.mkstemp(prefix=".reload-", suffix=".so.tmp", dir=path.parent)
+        except OSError:
+            fd, copy = tempfile.mkstemp(prefix="brachium-reload-", suffix=".so")
         os.close(fd)
         shutil.copyfile(path, copy)
         try:
