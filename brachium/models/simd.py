@@ -20,7 +20,7 @@ lacks the instructions.
 - any other function (``sqrt``, ``floor``, CasADi's helpers, ...) is called lane by lane: the
   scalar result, exactly.
 
-Rows are the C-order rows of ``(N, n)`` arrays, the layout :class:`CompiledModel` receives; a
+Rows are the C-order rows of ``(N, n)`` arrays, the layout ``CompiledModel.step_batch`` takes; a
 parameter input may have row stride 0 (one vector shared by every row). The tail of a batch
 whose N is not a multiple of W repeats its last row in the unused lanes and stores only the
 valid ones. The entry point takes a row range ``[begin, end)`` so that threads can share one
@@ -37,7 +37,7 @@ import re
 
 import casadi as ca
 
-__all__ = ["SIMD_FLAGS", "batch_source", "supported"]
+__all__ = ["SIMD_FLAGS", "batch_source", "host_width", "supported"]
 
 #: Extra compiler flags of the SIMD library (no ``-ffast-math``: no reassociation, no
 #: finite-math assumptions; ``-fno-math-errno`` only lets libm calls be treated as pure).
