@@ -47,12 +47,17 @@ def test_incomplete_run_keeps_what_it_had():
 @pytest.mark.parametrize(("kwargs", "error", "match"), [
     ({"duration": -1.0}, ParameterError, "duration must be positive"),
     ({"dt": 0.0}, ParameterError, "dt must be positive"),
+    ({"duration": 1.0, "dt": 0.3}, ParameterError, "must divide the duration"),
     ({"method": "euler"}, UnknownOptionError, "rk4"),
     ({"excitation": [2.0, 0, 0, 0]}, ParameterError, "control bounds"),
     ({"excitation": [0.1, 0.2]}, ParameterError, "4 entries"),
     ({"x0": [0.0, 1.0]}, ParameterError, "must have 4 entries"),
     ({"excitation": "fig8"}, UnknownOptionError, "Did you mean"),
     ({"parameters": {"gravityy": 1.0}}, UnknownOptionError, "Did you mean 'gravity'"),
+    ({"excitation": np.zeros((50, 4))}, ParameterError, "100 .or 101. rows .* got 50"),
+    ({"excitation": np.zeros((150, 4))}, ParameterError, "one row per step"),
+    ({"exo_delay": float("nan")}, ParameterError, "exo_delay must be finite"),
+    ({"exo_delay": float("inf")}, ParameterError, "exo_delay must be finite"),
 ])
 def test_bad_simulation_input(kwargs, error, match):
     args = {"duration": 0.1, **kwargs}
@@ -89,9 +94,7 @@ def test_cli_bad_input_exit_status_2(tmp_path, capsys):
                  str(tmp_path)]) == 2
     assert main(["simulate", "--model", "elbow", "--curves", "hill", "--duration", "1",
                  "--out", str(tmp_path)]) == 2
-    with pytest.raises(SystemExit) as exc:
-        main(["simulate", "--model", "leg", "--duration", "1", "--out", str(tmp_path)])
-    assert exc.value.code == 2
+    assert main(["simulate", "--model", "leg", "--duration", "1", "--out", str(tmp_path)]) == 2
 
 
 def test_cli_natural_frequencies_json():
@@ -114,3 +117,21 @@ def test_compiled_backend_equals_symbolic():
     assert np.max(np.abs(sym.x - comp.x)) < 1e-10
     with pytest.raises(ParameterError, match="method='rk4'"):
         simulate(arm, None, "fig6", 0.1, method="cvodes", backend="c")
+
+
+def test_excitation_array_of_one_row_per_step_is_accepted():
+    arm = models.arm()
+    u = np.tile([0.2, 0.0, 0.3, 0.0], (100, 1))
+    a = simulate(arm, None, u, 0.1)
+    b = simulate(arm, None, np.vstack([u, u[-1:]]), 0.1)
+    c = simulate(arm, None, [0.2, 0.0, 0.3, 0.0], 0.1)
+    assert np.array_equal(a.x, b.x) and np.array_equal(a.x, c.x)
+
+
+def test_diverged_integration_is_incomplete_and_names_the_step():
+    with pytest.warns(RuntimeWarning, match="incomplete"):
+        traj = simulate(models.arm(), None, None, 0.12, dt=0.03, n_substeps=1)
+    assert not traj.complete and "dt = 0.03 s" in traj.metadata["error"]
+    assert "step is probably too large" in traj.metadata["error"] and len(traj) < 5
+    with pytest.warns(RuntimeWarning, match="0.015 s: dt = 0.03 s in 2 substeps"):
+        simulate(models.arm(), None, None, 0.6, dt=0.03, n_substeps=2)
