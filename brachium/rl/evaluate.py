@@ -115,10 +115,11 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     duration (an episode that leaves the joint range stops there).
 
     Each Trajectory has ``metadata``: ``instance``, ``source`` (``brachium.rl``), ``env_id``,
-    ``algo``, ``return`` (sum of rewards; the success bonus is paid once), ``is_success`` (the environment's success, which ends a training
-    episode: DWELL_STEPS consecutive steps in the target band at some time; the circle: RMS
-    error < 1 cm over the episode), ``held_at_end`` (target tasks: in the band over the last
-    DWELL_STEPS steps, stricter), ``terminated``, ``model``, ``task``;
+    ``algo``, ``return`` (sum of rewards; the success bonus is paid once), ``is_success``
+    (the environment's success, which ends a training episode: DWELL_STEPS consecutive steps
+    in the target band at some time; the circle: RMS error < 1 cm over the episode),
+    ``held_at_end`` (target tasks: in the band over the last DWELL_STEPS steps, stricter),
+    ``terminated``, ``model``, ``task``;
     ``complete`` is False for an episode that left the joint range.
     """
     from brachium.rl import ENVIRONMENTS
