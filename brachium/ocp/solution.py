@@ -19,6 +19,13 @@ class SolverOptions:
         print_progress: one line per iteration (objective, infeasibility) to stderr.
         expand: expand the MX graph to SX before solving: each iteration is faster, building
             the solver (its symbolic Hessian) much slower; pays off only for many solves.
+        compiled: evaluate the NLP's functions (objective, constraints and their derivatives)
+            as compiled C, cached on disk by the content of the problem: the first solve of a
+            problem compiles for seconds (Hermite–Simpson 100: reach 1.7 s, circle 6.9 s),
+            every later one (same task, scheme, mesh and numbers, in any process) loads the
+            library in milliseconds, and the whole ``solve`` takes about half the time of the
+            virtual machine's (docs/performance.md). Same iterations and objective. Without a
+            compiler: CasADi's virtual machine with a warning. Ignores ``expand``.
     """
 
     tol: float = 1e-8
@@ -27,6 +34,7 @@ class SolverOptions:
     linear_solver: str = "mumps"
     print_progress: bool = False
     expand: bool = False
+    compiled: bool = False
 
 
 @dataclass(frozen=True, eq=False)
