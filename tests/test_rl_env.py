@@ -134,3 +134,26 @@ def test_many_substeps_run_as_a_loop_with_the_same_numbers(monkeypatch):
     for a, b in zip(flat(*args), loop(*args), strict=True):
         assert np.allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-15)
     assert np.asarray(flat(*args)[1]).size == 2  # effort and metabolic integrals
+
+
+@pytest.mark.parametrize("env_id", ["brachium/ElbowReach-v0", "brachium/ArmCircle-v0"])
+def test_simd_rows_equal_the_scalar_environment(env_id):
+    """From 4 rows up the batch runs the SIMD kernel: within 1e-12 of the single env."""
+    n = 8
+    vec = make_vec_env(env_id, n, seed=5)
+    if vec.batch.step_fn.simd_width < 2:
+        pytest.skip("no SIMD kernel on this machine")
+    dummy = DummyVecEnv([lambda: gym.make(env_id) for _ in range(n)])
+    dummy.seed(5)
+    assert np.array_equal(vec.reset(), dummy.reset())
+    actions = np.random.default_rng(2).uniform(-1, 1, (40, n, vec.action_space.shape[0]))
+    worst = 0.0
+    for a in actions:
+        o1, r1, d1, _ = vec.step(a.astype(np.float32))
+        o2, r2, d2, _ = dummy.step(a.astype(np.float32))
+        assert np.array_equal(d1, d2)
+        worst = max(worst, float(np.max(np.abs(o1 - o2))), float(np.max(np.abs(r1 - r2))))
+    assert worst < 1e-5  # float32 observations; the states agree to ~1e-14 relative
+    rows = vec.batch.x
+    singles = np.array([env.unwrapped.batch.x[0] for env in dummy.envs])
+    assert np.max(np.abs(rows - singles) / (1 + np.abs(singles))) < 1e-12

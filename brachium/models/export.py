@@ -86,6 +86,7 @@ __all__ = [
     "CompiledFunction",
     "CompiledModel",
     "CompiledRollout",
+    "CompiledRows",
     "cache_dir",
     "compile_function",
     "compile_model",
@@ -827,3 +828,80 @@ class CompiledFunction:
 def compile_function(fn: ca.Function, backend: str = "auto") -> CompiledFunction:
     """Compile a dense CasADi Function (see :class:`CompiledFunction`)."""
     return CompiledFunction(fn, backend)
+
+
+class CompiledRows:
+    """A dense scalar (SX) CasADi Function evaluated on N rows in one C call: the SIMD kernel
+    of :mod:`brachium.models.simd` (rows 2, 4 or 8 at a time in vector registers) where it is
+    available and N >= 4, else the serial ``fn.map(N)`` of :class:`CompiledFunction`.
+
+    :meth:`rows` takes each input as an (N, k) array and returns each output as (N, k). SIMD
+    results equal the scalar ones to ~1e-14 relative (vector maths library); below 4 rows and
+    in the fallback they are bit for bit the scalar function's.
+    """
+
+    def __init__(self, fn: ca.Function, n: int, backend: str = "auto") -> None:
+        self.function, self.n = fn, int(n)
+        self.simd_width = 0
+        self._out_sizes = [fn.numel_out(i) for i in range(fn.n_out())]
+        compiler = _resolve_backend(backend)
+        self._simd = None
+        if compiler is not None and self.n >= 4 and fn.is_a("SXFunction"):
+            self._simd = self._build_simd(compiler)
+        if self._simd is None:
+            mapped = fn if self.n == 1 else fn.map(f"{fn.name()}_map{self.n}", "serial",
+                                                   self.n, [], [])
+            self._fallback = CompiledFunction(mapped, backend)
+            self.backend = self._fallback.backend
+        else:
+            self.backend = "c"
+        self._lock = threading.Lock()
+
+    def _build_simd(self, compiler: str) -> tuple | None:
+        fn, n = self.function, self.n
+        name = f"brachium_{_c_name(fn.name())}_rows_simd"
+        source = simd_kernel.batch_source(fn, name)
+        if source is None:
+            return None
+
+        def check(lib: ctypes.CDLL) -> None:
+            getattr(lib, name)
+            getattr(lib, f"{name}_width")
+
+        try:
+            lib, _ = compile_cache.build(source, (*CFLAGS, *simd_kernel.SIMD_FLAGS), compiler,
+                                         check)
+        except (CompilationError, CacheUnavailableError, OSError, AttributeError) as err:
+            warnings.warn(f"brachium.compile: no SIMD kernel for {fn.name()} ({err}); using "
+                          "CasADi's serial map", RuntimeWarning, stacklevel=3)
+            return None
+        f = getattr(lib, name)
+        f.restype = ctypes.c_int
+        width = getattr(lib, f"{name}_width")
+        width.restype = ctypes.c_int
+        self.simd_width = int(width())
+        inputs = [np.zeros((n, fn.numel_in(i))) for i in range(fn.n_in())]
+        outputs = [np.zeros((n, k)) for k in self._out_sizes]
+        ins = (ctypes.c_void_p * len(inputs))(*[a.ctypes.data for a in inputs])
+        strides = (ctypes.c_longlong * len(inputs))(*[a.shape[1] for a in inputs])
+        outs = (ctypes.c_void_p * len(outputs))(*[a.ctypes.data for a in outputs])
+        out_strides = (ctypes.c_longlong * len(outputs))(*self._out_sizes)
+        args = tuple(ctypes.c_void_p(ctypes.addressof(v))
+                     for v in (ins, strides, outs, out_strides))
+        keep = (ins, strides, outs, out_strides)
+        return lib, f, inputs, outputs, args, keep
+
+    def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
+        """Evaluate on row-stacked inputs (N, k_i); return row-stacked outputs (copies)."""
+        if self._simd is None:
+            return self._fallback.rows(*inputs)
+        _, f, bufs, outs, args, _ = self._simd
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledRows called from two threads at once")
+        try:
+            for buf, value in zip(bufs, inputs, strict=True):
+                buf.reshape(-1)[:] = np.asarray(value, dtype=float).reshape(-1)
+            f(*args, ctypes.c_longlong(0), ctypes.c_longlong(self.n), ctypes.c_int(0))
+            return [o.copy() for o in outs]
+        finally:
+            self._lock.release()

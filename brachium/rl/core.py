@@ -25,7 +25,7 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import ParameterError, check_choice, check_positive, unknown_option
-from brachium.models.export import CompiledFunction, compile_function
+from brachium.models.export import CompiledRows
 from brachium.models.integrators import rk4_expression
 from brachium.models.model import Model
 from brachium.models.stepping import safe_rk4_substeps
@@ -224,8 +224,8 @@ class Batch:
             raise ParameterError(f"model {model.name!r} has no muscles to act on")
         self.outputs = self._observed_outputs()
         fn = step_function(self.task, config.control_dt, self.n_substeps, self.outputs)
-        mapped = fn if n == 1 else fn.map(f"env_step_map{n}", "serial", n, [], [])
-        self.step_fn: CompiledFunction = compile_function(mapped, backend)
+        # one C call for all rows: vector instructions across rows where available (N >= 4)
+        self.step_fn = CompiledRows(fn, n, backend)
         t, c = ca.SX.sym("t"), ca.SX.sym("c", len(self.task.instance_names))
         self._references = ca.Function("references", [t, c], [references(self.task, t, c)])
         delay = self.task.exo_delay
