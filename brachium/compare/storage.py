@@ -6,30 +6,11 @@ that stays strict (NaN written as null)."""
 from __future__ import annotations
 
 import json
-import math
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from brachium import atomic
-from brachium.trajectory import Trajectory
-
-
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy types made plain and NaN/inf turned into None (strict JSON)."""
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
+from brachium.trajectory import Trajectory, jsonable
 
 
 def write_text(path: str | Path, text: str) -> Path:
