@@ -40,17 +40,9 @@ def cache(tmp_path, monkeypatch) -> Path:
 
 
 @pytest.fixture
-def calls(monkeypatch) -> list[list[str]]:
+def calls(compiler_calls) -> list[list[str]]:
     """The compiler invocations."""
-    seen: list[list[str]] = []
-    real = compile_cache.run_compiler
-
-    def counting(cmd: list[str]) -> None:
-        seen.append(cmd)
-        real(cmd)
-
-    monkeypatch.setattr(compile_cache, "run_compiler", counting)
-    return seen
+    return compiler_calls
 
 
 def entries(directory: Path) -> list[str]:

@@ -12,25 +12,17 @@ from ocp_problems import double_integrator_task
 import brachium.models as bm
 from brachium import ocp, tasks
 from brachium.errors import ParameterError
-from brachium.models import compile_cache, schedule_rollout
+from brachium.models import schedule_rollout
 from brachium.models.schedule_rollout import compile_schedule_rollout
 from brachium.models.simulate import simulate
 from brachium.ocp.nlp import NLP_CFLAGS
 
 
 @pytest.fixture
-def calls(tmp_path, monkeypatch) -> list[list[str]]:
+def calls(tmp_path, monkeypatch, compiler_calls) -> list[list[str]]:
     """A private cache; the compiler invocations."""
     monkeypatch.setenv("BRACHIUM_CACHE_DIR", str(tmp_path))
-    seen: list[list[str]] = []
-    real = compile_cache.run_compiler
-
-    def counting(cmd: list[str]) -> None:
-        seen.append(cmd)
-        real(cmd)
-
-    monkeypatch.setattr(compile_cache, "run_compiler", counting)
-    return seen
+    return compiler_calls
 
 
 @pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])

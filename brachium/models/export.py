@@ -88,7 +88,6 @@ __all__ = [
     "CompiledRollout",
     "CompiledRows",
     "cache_dir",
-    "compile_function",
     "compile_model",
     "compile_rollout",
 ]
@@ -823,11 +822,6 @@ class CompiledFunction:
                                                                   self._out_rows, strict=True)]
         finally:
             self._lock.release()
-
-
-def compile_function(fn: ca.Function, backend: str = "auto") -> CompiledFunction:
-    """Compile a dense CasADi Function (see :class:`CompiledFunction`)."""
-    return CompiledFunction(fn, backend)
 
 
 class CompiledRows:

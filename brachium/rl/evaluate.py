@@ -282,7 +282,7 @@ def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: P
     def colour(traj: Trajectory, i: int) -> Any:
         return f"C{i % 10}" if traj.metadata.get("is_success") else "0.6"
 
-    angles = [n for n in task.model.states if n.startswith("theta_")]
+    angles = [task.model.states[i] for i in task.model.coordinates]
     fig, axes = plt.subplots(len(angles), 1, figsize=(7, 3 * len(angles)), squeeze=False)
     for ax, name in zip(axes[:, 0], angles, strict=True):
         for i, traj in enumerate(shown):
