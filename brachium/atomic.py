@@ -3,12 +3,14 @@
 - :func:`write_file`: write through a temporary file in the target's directory, ``fsync``, then
   ``os.replace`` over the target; the temporary file is removed on any failure (an exception or
   a ``KeyboardInterrupt`` in the middle).
+- :func:`write_json`: the one JSON writer: :func:`jsonable` (numpy values to plain JSON, NaN
+  and infinities to null), then :func:`write_file`.
 - :func:`replace_directory`: put a finished directory at a target path, swapping the two with
   Linux ``renameat2(RENAME_EXCHANGE)`` where the kernel and file system offer it, else two
   renames (the old one out of the way, the new one in) with the old content deleted after.
 
 Used by :meth:`brachium.trajectory.Trajectory.save` and by the run-directory writer
-(:mod:`brachium.cli.rundir`).
+(:mod:`brachium.runs`).
 """
 
 from __future__ import annotations
@@ -17,13 +19,17 @@ import contextlib
 import ctypes
 import ctypes.util
 import hashlib
+import json
+import math
 import os
 import shutil
 import sys
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
+
+import numpy as np
 
 _RENAME_EXCHANGE = 2
 _AT_FDCWD = -100
@@ -49,6 +55,42 @@ def write_file(path: str | Path, write: Callable[[BinaryIO], object] | bytes) ->
             os.unlink(tmp)
         raise
     return digest
+
+
+def jsonable(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays converted (recursively) to plain JSON types and
+    non-finite floats to None (JSON has no NaN); mapping keys become strings; paths become
+    strings."""
+    if isinstance(value, Mapping):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.generic):
+        return jsonable(value.item())
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, Path):
+        return str(value)
+    return value
+
+
+def write_json(path: str | Path, data: Any) -> str:
+    """Write ``data`` as indented JSON (through :func:`jsonable`) atomically; return the
+    SHA-256 of the bytes written."""
+    return write_file(path, (json.dumps(jsonable(data), indent=2) + "\n").encode())
+
+
+def package_version(name: str) -> str:
+    """The installed version of distribution ``name`` (``importlib.metadata``), or
+    ``"0+unknown"`` where it is not installed (a source tree on ``sys.path``)."""
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version(name)
+    except PackageNotFoundError:
+        return "0+unknown"
 
 
 def exchange(a: str | Path, b: str | Path) -> bool:

@@ -7,7 +7,11 @@ one exists, a fix. Unknown option strings list the accepted values and suggest t
 from __future__ import annotations
 
 import difflib
+import importlib
+import math
+import numbers
 from collections.abc import Iterable
+from types import ModuleType
 
 
 class BrachiumError(Exception):
@@ -38,8 +42,9 @@ class TrajectoryFileError(BrachiumError, ValueError):
 
 
 class OutputDirectoryError(BrachiumError, ValueError):
-    """A run directory cannot be used: the path is a file, its parent is not writable, or it
-    holds something that is not a brachium run."""
+    """A run directory cannot be used: the path is a file, its parent is not writable, it holds
+    something that is not a brachium run, or a run of another command or other settings. The
+    one error type for an unusable or occupied ``--out`` of every command."""
 
 
 class Interrupted(KeyboardInterrupt):
@@ -91,3 +96,45 @@ def check_range(name: str, value: float, low: float, high: float, unit: str = ""
             f"{name} must lie in [{low}, {high}]{suffix}, got {value}{suffix}"
         )
     return value
+
+
+def check_int(name: str, value: object, low: int | None = None, high: int | None = None
+              ) -> int:
+    """Return ``value`` as an int if it is a whole number (not a bool) in ``[low, high]``
+    (either bound may be None: unbounded), else raise :class:`ParameterError`."""
+    whole = (isinstance(value, numbers.Integral) and not isinstance(value, bool)) or (
+        isinstance(value, numbers.Real) and not isinstance(value, bool)
+        and math.isfinite(float(value)) and float(value).is_integer())
+    in_range = whole and (low is None or int(value) >= low) and (high is None
+                                                                 or int(value) <= high)
+    if not in_range:
+        if low is not None and high is not None:
+            wanted = f"an integer in [{low}, {high}]"
+        elif low is not None:
+            wanted = f"an integer >= {low}"
+        elif high is not None:
+            wanted = f"an integer <= {high}"
+        else:
+            wanted = "an integer"
+        raise ParameterError(f"{name} must be {wanted}, got {value!r}")
+    return int(value)
+
+
+#: extra of pyproject.toml -> what it is for, in the missing-extra message
+EXTRAS = {"rl": "reinforcement learning (gymnasium, stable-baselines3, torch)",
+          "validate": "validation against OpenSim and MuJoCo",
+          "distributed": "Dask executors"}
+
+
+def require_extra(module: str, extra: str, *, feature: str = "") -> ModuleType:
+    """Import and return ``module``; raise :class:`MissingExtraError` naming the install
+    command of ``extra`` (``pip install 'brachium[extra]'``) if it, or a module it needs, is not
+    installed. ``feature`` says what needed it (``"brachium train"``)."""
+    try:
+        return importlib.import_module(module)
+    except ModuleNotFoundError as exc:
+        what = feature or f"importing {module}"
+        raise MissingExtraError(
+            f"{what} needs the {extra!r} extra ({EXTRAS.get(extra, extra)}), which is not "
+            f"installed (no module named {exc.name!r}): pip install 'brachium[{extra}]'"
+        ) from exc

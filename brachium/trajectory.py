@@ -10,7 +10,6 @@ from __future__ import annotations
 import hashlib
 import io
 import json
-import math
 import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -108,7 +107,7 @@ class Trajectory:
             "outputs": list(self.output_names),
             "n_samples": len(self.t),
             "npz_sha256": digest,
-            "metadata": jsonable(self.metadata),
+            "metadata": atomic.jsonable(self.metadata),
         }
         text = json.dumps(meta, indent=2).encode()
         atomic.write_file(js, text)
@@ -200,17 +199,3 @@ def _read_meta(js: Path) -> dict[str, Any]:
     return meta
 
 
-def jsonable(value: Any) -> Any:
-    """``value`` with numpy scalars and arrays converted (recursively) to plain JSON types and
-    non-finite floats to None (JSON has no NaN); mapping keys become strings."""
-    if isinstance(value, Mapping):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.generic):
-        return jsonable(value.item())
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value

@@ -11,8 +11,8 @@ import sys
 
 import pytest
 
+from brachium import runs as runs_module
 from brachium.cli import main, optimise_main
-from brachium.cli import rundir as rundir_module
 
 SIM = ["simulate", "--model", "arm", "--duration", "0.01"]
 OPT = ["optimise", "reach", "--nodes", "10", "--quiet", "--no-figures"]
@@ -186,8 +186,8 @@ def _unusable(kind: str, tmp_path, monkeypatch):
         return path, "not a brachium run directory"
     parent = tmp_path / "read-only"
     parent.mkdir()
-    real = rundir_module.os.access
-    monkeypatch.setattr(rundir_module.os, "access",
+    real = runs_module.os.access
+    monkeypatch.setattr(runs_module.os, "access",
                         lambda p, mode: False if str(p) == str(parent) else real(p, mode))
     return parent / "out", "cannot write"
 

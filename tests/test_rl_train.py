@@ -17,11 +17,11 @@ import brachium  # noqa: F401 - registers the environments
 from brachium import ocp, tasks
 from brachium.cli.evaluate import add_evaluate_arguments, run_evaluate
 from brachium.cli.train import add_train_arguments, run_train
-from brachium.errors import BrachiumError
+from brachium.errors import BrachiumError, OutputDirectoryError
 from brachium.rl import behaviour_clone, demonstration_pairs, load_policy, rollout, train
 from brachium.rl.agents import DoubleDQN, hyperparameters, parse_assignments, schedule
 from brachium.rl.env import TaskEnv
-from brachium.rl.train import RunDirectoryError, latest_checkpoint, read_progress
+from brachium.rl.train import latest_checkpoint, read_progress
 from brachium.tasks import FAMILIES
 
 th.set_num_threads(1)
@@ -277,7 +277,7 @@ def test_cli_train_exit_status_and_another_run_refused(tmp_path, runs, capsys):
     cloning = config["status"]["behaviour_cloning"]
     assert cloning["n_demonstrations"] == 2 and cloning["wall_time_s"] > 0
     path = runs["ppo-continuous"][0]
-    with pytest.raises(RunDirectoryError, match="holds another run"):
+    with pytest.raises(OutputDirectoryError, match="holds another run"):
         train(ELBOW, algo="ppo", out=path, timesteps=5000, progress=False)
 
 

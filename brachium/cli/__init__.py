@@ -3,10 +3,9 @@
 One module per subcommand (:mod:`.simulate`, :mod:`.natural_frequencies`, :mod:`.optimise`,
 :mod:`.stiffness`, :mod:`.train`, :mod:`.evaluate`, :mod:`.compare`, :mod:`.sweep`), each with
 ``add_parser(subparsers)`` (``add_arguments(parser)`` for optimise) and ``run(args) -> exit
-status``; :mod:`.args` holds the parser class and the number and list types; :mod:`.rundir` is
-the one writer of run directories (``train``, ``compare`` and ``sweep`` keep their own
-resumable layouts, written file by file with :mod:`brachium.atomic`); :mod:`.interrupts` turns
-SIGINT and SIGTERM into a clean stop.
+status``; :mod:`.args` holds the parser class and the number and list types. Run directories
+are written by :mod:`brachium.runs` and signals handled by :mod:`brachium.interrupts`, both
+below every layer that writes.
 
 Exit status: 0 success; 1 a run that finished incomplete (solver not converged, integration
 diverged, posture not held); 2 bad input (one line on stderr naming the option, nothing
@@ -19,7 +18,7 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 
-from brachium.cli import interrupts
+from brachium import interrupts
 from brachium.cli.args import ArgumentParser, fail
 from brachium.errors import BrachiumError
 

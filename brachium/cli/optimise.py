@@ -11,9 +11,9 @@ from typing import Any
 import numpy as np
 
 from brachium.cli.args import integer, naming, real, real_list
-from brachium.cli.rundir import check_output_directory, run_directory
 from brachium.cli.simulate import TENDONS
 from brachium.errors import ParameterError, check_choice
+from brachium.runs import check_output_directory, run_directory
 
 TASK_NAMES = ("circle", "reach", "point-to-point")
 DYNAMICS = ("explicit", "implicit")

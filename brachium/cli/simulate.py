@@ -9,10 +9,10 @@ from typing import Any
 
 import numpy as np
 
-from brachium.cli import interrupts
+from brachium import interrupts
 from brachium.cli.args import real, real_list
-from brachium.cli.rundir import check_output_directory, run_directory
 from brachium.errors import ParameterError, check_choice
+from brachium.runs import check_output_directory, run_directory
 
 #: most RK4 steps (samples) a command-line simulation may ask for
 MAX_STEPS = 10_000_000

@@ -7,11 +7,11 @@ from typing import Any
 
 import numpy as np
 
-from brachium.cli import interrupts
+from brachium import interrupts
 from brachium.cli.args import integer, naming, real, real_list
-from brachium.cli.rundir import check_output_directory, run_directory
 from brachium.cli.simulate import TENDONS, steps
 from brachium.errors import Interrupted, check_choice
+from brachium.runs import check_output_directory, run_directory
 
 #: largest force level accepted from the command line [N]
 MAX_FORCE = 1000.0

@@ -10,7 +10,8 @@ from pathlib import Path
 from typing import Any
 
 from brachium import atomic
-from brachium.trajectory import Trajectory, jsonable
+from brachium.atomic import jsonable
+from brachium.trajectory import Trajectory
 
 
 def write_text(path: str | Path, text: str) -> Path:

@@ -21,11 +21,11 @@ from typing import Any
 
 import numpy as np
 
-from brachium.atomic import write_file
+from brachium.atomic import jsonable, write_file
 from brachium.errors import BrachiumError, ParameterError
 from brachium.tasks import Task, task_metrics
 from brachium.tasks.costs import metabolic
-from brachium.trajectory import Trajectory, jsonable
+from brachium.trajectory import Trajectory
 
 
 class RunNotFoundError(BrachiumError, FileNotFoundError):

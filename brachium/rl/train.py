@@ -32,17 +32,13 @@ from typing import Any
 
 import numpy as np
 
-from brachium.atomic import write_file
-from brachium.errors import BrachiumError, ParameterError, unknown_option
-from brachium.trajectory import Trajectory, jsonable
+from brachium.atomic import jsonable, package_version, write_file
+from brachium.errors import OutputDirectoryError, ParameterError, unknown_option
+from brachium.trajectory import Trajectory
 
 CHECKPOINT = re.compile(r"rl_model_(\d+)_steps\.zip$")
 #: checkpoints kept in checkpoints/ (older ones are deleted)
 KEEP_CHECKPOINTS = 2
-
-
-class RunDirectoryError(BrachiumError, ValueError):
-    """The output directory holds something other than this run."""
 
 
 def _versions() -> dict[str, str]:
@@ -50,9 +46,8 @@ def _versions() -> dict[str, str]:
     import stable_baselines3
     import torch
 
-    import brachium
-
-    return {"brachium": brachium.__version__, "stable_baselines3": stable_baselines3.__version__,
+    return {"brachium": package_version("brachium"),
+            "stable_baselines3": stable_baselines3.__version__,
             "gymnasium": gymnasium.__version__, "torch": torch.__version__,
             "numpy": np.__version__}
 
@@ -393,21 +388,21 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
 
 def _previous_run(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
     """The config of the run in ``out`` if it is this run; None if ``out`` is new or empty;
-    RunDirectoryError if it holds something else."""
+    OutputDirectoryError if it holds something else."""
     if not out.exists():
         return None
     if not out.is_dir():
-        raise RunDirectoryError(f"--out {out} is a file, not a run directory")
+        raise OutputDirectoryError(f"--out {out} is a file, not a run directory")
     config_path = out / "config.json"
     if not config_path.exists():
         if any(out.iterdir()):
-            raise RunDirectoryError(f"--out {out} is not empty and holds no training run "
+            raise OutputDirectoryError(f"--out {out} is not empty and holds no training run "
                                     "(no config.json); choose another directory")
         return None
     previous = json.loads(config_path.read_text())
     if _identity(previous) != _identity(run):
         differ = [k for k, v in _identity(run).items() if previous.get(k) != v]
-        raise RunDirectoryError(f"--out {out} holds another run (different "
+        raise OutputDirectoryError(f"--out {out} holds another run (different "
                                 f"{', '.join(differ)}); choose another directory to start a "
                                 "new one, or repeat its arguments to resume it")
     return previous
@@ -471,5 +466,5 @@ def _write_json(path: Path, data: Mapping[str, Any]) -> None:
     write_file(path, json.dumps(_jsonable(data), indent=2).encode())
 
 
-__all__ = ["RunDirectoryError", "latest_checkpoint", "learning_curve_figure", "plan",
+__all__ = ["latest_checkpoint", "learning_curve_figure", "plan",
            "read_progress", "save_checkpoint", "train"]

@@ -17,7 +17,7 @@ def stiffness_figures(experiment: StiffnessExperiment,
     """One figure per held posture: (left) hand displacement paths per force level, (right)
     stiffness ellipses per force level with the analytic (static) and linearised-protocol
     ellipses. ``save(name, figure)`` writes and closes each figure (e.g.
-    :meth:`brachium.cli.rundir.RunDirectory.save_figure`); the names are
+    :meth:`brachium.runs.RunDirectory.save_figure`); the names are
     ``stiffness_<posture>``."""
     import matplotlib
 

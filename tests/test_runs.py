@@ -14,10 +14,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from brachium import Trajectory, atomic
-from brachium.cli import rundir
-from brachium.cli.rundir import check_output_directory, holds_complete_result, run_directory
+from brachium import Trajectory, atomic, runs
 from brachium.errors import Interrupted, OutputDirectoryError, ParameterError
+from brachium.runs import check_output_directory, holds_complete_result, run_directory
 
 
 def _traj(n: int = 5) -> Trajectory:
@@ -219,10 +218,10 @@ def test_staging_of_a_killed_run_is_cleaned_by_the_next_run(tmp_path):
     stale = tmp_path / ".out.tmp-20000101T000000-000000"
     stale.mkdir()
     (stale / "trajectory.npz").write_bytes(b"half")
-    (stale / rundir.OWNER).write_text(f"{socket.gethostname()} {dead.pid}\n")
+    (stale / runs.OWNER).write_text(f"{socket.gethostname()} {dead.pid}\n")
     alive = tmp_path / ".out.tmp-20000101T000000-111111"  # a run still going on
     alive.mkdir()
-    (alive / rundir.OWNER).write_text(f"{socket.gethostname()} {__import__('os').getpid()}\n")
+    (alive / runs.OWNER).write_text(f"{socket.gethostname()} {__import__('os').getpid()}\n")
     _complete_run(out)
     assert not stale.exists() and alive.exists()
 

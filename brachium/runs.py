@@ -35,7 +35,7 @@ Two modes:
     - an *incomplete* run (a solver that did not converge, an integration that diverged) also
       replaces the target, unless the target holds a complete result: then it is kept as
       ``<out>.incomplete-<run_id>`` and the complete result stays;
-    - an *interrupted* run (SIGINT, SIGTERM, see :mod:`brachium.cli.interrupts`) never touches
+    - an *interrupted* run (SIGINT, SIGTERM, see :mod:`brachium.interrupts`) never touches
       the target: what was computed is kept as ``<out>.interrupted-<run_id>`` with
       ``summary.json`` saying ``interrupted: true, complete: false``; exit status 130 (SIGINT)
       or 143 (SIGTERM);
@@ -76,10 +76,9 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from brachium import atomic
-from brachium.cli import interrupts
+from brachium import atomic, interrupts
 from brachium.errors import OutputDirectoryError, ParameterError, check_choice
-from brachium.trajectory import Trajectory, jsonable
+from brachium.trajectory import Trajectory
 
 MODES = ("replace", "update")
 SUMMARY = "summary.json"
@@ -311,12 +310,10 @@ class RunDirectory:
         return self.path.parent / f"{self.path.name}.{label}-{self.run_id}"
 
     def _write_summary(self, *, complete: bool, interrupted: bool, in_progress: bool) -> None:
-        from brachium import __version__
-
         data = dict(self._summary)
         data.update({
             "run_id": self.run_id, "command": self.command, "argv": list(self.argv),
-            "brachium_version": __version__, "mode": self.mode,
+            "brachium_version": atomic.package_version("brachium"), "mode": self.mode,
             "started_utc": self._started,
             "finished_utc": None if in_progress else _utc_now(),
             "complete": complete, "interrupted": interrupted,
@@ -330,7 +327,7 @@ class RunDirectory:
         data["files"] = sorted(str(p.relative_to(self.root)) for p in self.root.rglob("*")
                                if p.is_file() and not p.name.startswith(".")
                                and p.name != SUMMARY)
-        atomic.write_file(self.root / SUMMARY, json.dumps(jsonable(data), indent=2).encode())
+        atomic.write_file(self.root / SUMMARY, json.dumps(atomic.jsonable(data), indent=2).encode())
 
     # ------------------------------------------------------------------ status
 
@@ -389,7 +386,7 @@ class RunDirectory:
     def write_json(self, name: str, obj: Any) -> Path:
         """Write ``obj`` as JSON atomically (numpy values converted, NaN as null); a mapping
         gets a ``run_id`` key."""
-        data = jsonable(obj)
+        data = atomic.jsonable(obj)
         if isinstance(data, dict):
             data = {**data, "run_id": self.run_id}
         return self.write_bytes(name, json.dumps(data, indent=2).encode())
