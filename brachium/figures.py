@@ -1,16 +1,15 @@
-"""Figures of Trajectories (matplotlib, Agg backend): the panels of seed 1's Figs. 2–7."""
+"""Figures of Trajectories: the panels of Figs. 2–7 of Ko et al. 2018 (the hopper and the
+arm tracking a circle), drawn with :mod:`brachium.plotting`."""
 
 from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
+from brachium import plotting
 from brachium.trajectory import Trajectory
 
 
@@ -18,11 +17,8 @@ def _muscles(traj: Trajectory) -> list[str]:
     return [n.removeprefix("force_") for n in traj.output_names if n.startswith("force_")]
 
 
-def _save(fig: plt.Figure, path: Path, metadata: Mapping[str, str] | None = None) -> Path:
-    fig.tight_layout()
-    fig.savefig(path, dpi=110, metadata=dict(metadata or {}))
-    plt.close(fig)
-    return path
+def _save(fig: Figure, path: Path, metadata: Mapping[str, str] | None = None) -> Path:
+    return plotting.save(fig, path, metadata=metadata)
 
 
 def trajectory_figures(traj: Trajectory, directory: str | Path,
@@ -39,14 +35,14 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
     written = []
     angles = [n for n in traj.state_names if n.startswith("theta_")]
     if angles:
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig, ax = plotting.subplots(figsize=(7, 3.5))
         for n in angles:
             ax.plot(t, np.degrees(traj[n]), label=n.removeprefix("theta_"))
         ax.set(xlabel="time [s]", ylabel="joint angle [deg]", title="Joint angles")
         ax.legend()
         written.append(_save(fig, out / "joint_angles.png", metadata))
     if "height" in traj:
-        fig, axes = plt.subplots(2, 2, figsize=(9, 6), sharex=True)
+        fig, axes = plotting.subplots(2, 2, figsize=(9, 6), sharex=True)
         for ax, name, label in zip(axes.flat, ("tendon_length", "fibre_length", "mtu_length",
                                                "height"),
                                    ("tendon length [m]", "fibre length [m]",
@@ -55,18 +51,18 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
             ax.set(ylabel=label)
         for ax in axes[1]:
             ax.set(xlabel="time [s]")
-        fig.suptitle("Hopper (seed 1 Fig. 2)")
+        fig.suptitle("Hopper (Ko et al. 2018, Fig. 2)")
         written.append(_save(fig, out / "hopper.png", metadata))
     muscles = _muscles(traj)
     if muscles:
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig, ax = plotting.subplots(figsize=(7, 3.5))
         for m in muscles:
             ax.plot(t, traj[f"activation_{m}"], label=m)
         ax.set(xlabel="time [s]", ylabel="activation [-]", title="Activations", ylim=(-0.05, 1.05))
         ax.legend(ncol=len(muscles))
         written.append(_save(fig, out / "activations.png", metadata))
 
-        fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)
+        fig, axes = plotting.subplots(3, 1, figsize=(7, 8), sharex=True)
         for m in muscles:
             for ax, kind in zip(axes, ("fibre_length", "tendon_length", "mtu_length"),
                                 strict=True):
@@ -78,14 +74,14 @@ def trajectory_figures(traj: Trajectory, directory: str | Path,
         axes[-1].set(xlabel="time [s]")
         written.append(_save(fig, out / "lengths.png", metadata))
 
-        fig, ax = plt.subplots(figsize=(7, 3.5))
+        fig, ax = plotting.subplots(figsize=(7, 3.5))
         for m in muscles:
             ax.plot(t, traj[f"force_{m}"], label=m)
         ax.set(xlabel="time [s]", ylabel="force [N]", title="Muscle forces")
         ax.legend(ncol=len(muscles))
         written.append(_save(fig, out / "forces.png", metadata))
     if "hand_x" in traj:
-        fig, ax = plt.subplots(figsize=(5, 5))
+        fig, ax = plotting.subplots(figsize=(5, 5))
         if reference is not None:
             ax.plot(reference[:, 0], reference[:, 1], "k--", lw=1, label="reference")
         ax.plot(traj["hand_x"], traj["hand_y"], lw=1, label="hand")

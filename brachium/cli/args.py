@@ -6,6 +6,8 @@
   (``--initial-angles-deg -10,90``, ``--gravity -9.81``, ``--exo-gain -1e3``).
 - :func:`real` and :func:`integer` are ``type=`` callables that refuse NaN, infinities and
   values outside a range; :func:`real_list` parses a comma list (empty items refused).
+- :func:`key_values` parses repeated ``KEY=VALUE`` options (``--hp``, ``--option``,
+  ``--fixed``, ``--param``) into a dict, each value through a parser of its own.
 
 The range checks here are the ones the user can see from the command line; library functions
 check their own arguments again (with their own parameter names).
@@ -21,7 +23,7 @@ import sys
 from collections.abc import Callable, Iterator, Sequence
 from typing import NoReturn
 
-from brachium.errors import BrachiumError
+from brachium.errors import BrachiumError, ParameterError
 
 # a negative number, or a comma list whose first item is one (argparse's own matcher accepts
 # only "-1" and "-.5" forms, so "-1e3" or "-1,2" would be taken for options)
@@ -148,6 +150,32 @@ def real_list(count: int | Sequence[int] | None = None, low: float | None = None
 
     parse.__name__ = "list"
     return parse
+
+
+def key_values(items: Sequence[str] | None, option: str,
+               parse: Callable[[str], object] = str) -> dict[str, object]:
+    """``["KEY=VALUE", ...]`` (from a repeatable option) as a dict, each value through
+    ``parse`` (a ``type=`` callable: :func:`real`, :func:`real_list`, a YAML reader, ...).
+
+    Raises :class:`~brachium.errors.ParameterError` naming ``option`` and the item for a
+    missing ``=``, an empty key, a key given twice, or a value ``parse`` refuses
+    (``argparse.ArgumentTypeError``, ``ValueError`` or a BrachiumError).
+    """
+    out: dict[str, object] = {}
+    for item in items or ():
+        key, sep, text = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ParameterError(f"{option} must look like KEY=VALUE, got {item!r}")
+        if key in out:
+            raise ParameterError(f"{option} {key} is given twice ({item!r})")
+        try:
+            out[key] = parse(text.strip())
+        except (argparse.ArgumentTypeError, ValueError, BrachiumError) as exc:
+            message = str(exc)
+            raise ParameterError(f"{option} {key} {message}" if message.startswith("must")
+                                 else f"{option} {key}: {message}") from None
+    return out
 
 
 @contextlib.contextmanager
