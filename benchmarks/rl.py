@@ -7,7 +7,7 @@ reward; one step = control_dt / substep_dt = 10 RK4 substeps) of the single envi
 ``python benchmarks/rl.py learn --env elbow --algo ppo --seed 0 [--teacher-ocp M]
 [--timesteps N] [--hp key=value ...] [--out DIR]``: one training run (``brachium.rl.train``),
 then 100 deterministic episodes on random instances drawn with seed 12345
-(``brachium.rl.evaluate``), with the wall time and the success rate. ``--teacher-ocp M`` solves
+(``brachium.rl.evaluation``), with the wall time and the success rate. ``--teacher-ocp M`` solves
 M reach OCPs (random start and target drawn with seed 777, ``hold`` 0.3 s so that the target
 is held for the success dwell; cached beside the run directory in ``teachers-M/``) and
 behaviour-clones the policy on their replay before training; the OCP time is reported
@@ -152,8 +152,8 @@ def learn(args: argparse.Namespace) -> None:
          timesteps=summary["timesteps"], hp=hp, env_options=options,
          behaviour_cloning=summary.get("behaviour_cloning"),
          training_episodes=float(np.nanmax(episodes)) if episodes is not None else None,
-         eval_success_rate_100=metrics["success_rate"],
-         eval_held_at_end_rate_100=metrics["held_at_end_rate"],
+         eval_held_at_end_rate_100=metrics["success_rate"],
+         eval_reached_rate_100=metrics["reached_rate"],
          final_error=stats.get("final_angle_error_deg") or stats.get("final_hand_error_m"),
          rms_tracking_error_m=stats.get("rms_tracking_error_m"),
          effort=stats.get("effort"), eval_wall_s=time.perf_counter() - t1,

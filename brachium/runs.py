@@ -334,7 +334,13 @@ class RunDirectory:
     @property
     def interrupted(self) -> bool:
         """Whether SIGINT or SIGTERM arrived during the run (so far)."""
-        return interrupts.received() is not None
+        return self.signal is not None
+
+    @property
+    def signal(self) -> int | None:
+        """The signal that interrupted the run (a KeyboardInterrupt counts as SIGINT), or
+        None."""
+        return getattr(self, "_signal", None) or interrupts.received()
 
     @property
     def complete(self) -> bool:
@@ -344,9 +350,8 @@ class RunDirectory:
     @property
     def exit_code(self) -> int:
         """130/143 if interrupted, else 0 for a complete run and 1 for an incomplete one."""
-        signum = getattr(self, "_signal", None) or interrupts.received()
-        if signum is not None:
-            return interrupts.exit_code(signum)
+        if self.signal is not None:
+            return interrupts.exit_code(self.signal)
         return 0 if self.complete else 1
 
     # ------------------------------------------------------------------ writing

@@ -230,6 +230,17 @@ ENTRY = {"brachium": "from brachium.cli import main",
          "optimise-trajectory": "from brachium.cli import optimise_main as main"}
 
 
+def default_sigint() -> None:
+    """``preexec_fn`` of a child that a test signals: SIGINT back to Python's default.
+
+    A test started from a non-interactive shell in the background (``make test &`` in a
+    script) inherits SIGINT ignored, and brachium keeps an ignored SIGINT ignored (as Python
+    does), so without this the child would not see the test's Ctrl-C at all."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def subprocess_env() -> dict[str, str]:
     """The environment for a subprocess that imports this tree's brachium."""
     import os

@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from brachium.compare import compare, trajectory_metrics
-from brachium.compare.metrics import ratio
+from brachium.compare import compare
 from brachium.errors import ParameterError
 from brachium.tasks import FAMILIES
+from brachium.tasks.metrics import ratio, trajectory_metrics
 from brachium.trajectory import Trajectory
 
 
@@ -99,7 +99,20 @@ def test_circle_tracking_periodicity_and_torques():
     assert m["violation_periodicity"] == pytest.approx(0.1)  # a_AD(T) − a_AD(0), scale 1
     assert m["peak_tau_muscle_shoulder_nm"] == pytest.approx(2.5)
     assert m["peak_tau_muscle_elbow_nm"] == pytest.approx(1.0, abs=1e-3)
-    assert "success" not in m  # the circle has no target
+    assert "reached" not in m and "time_to_target_s" not in m  # the circle has no target
+
+
+@pytest.mark.parametrize("offset_m, held", [(0.005, 1.0), (0.02, 0.0)])
+def test_circle_success_is_rms_within_one_centimetre(offset_m, held):
+    task = FAMILIES["circle"].build()
+    centre = task.metadata["centre_m"]
+    shifted = FAMILIES["circle"].build(centre=(centre[0] + offset_m, centre[1]))
+    t = np.linspace(0.0, task.duration, 101)
+    hand = shifted.reference_values(t)
+    traj = hand_made(task, t, hand_x=hand[:, 0], hand_y=hand[:, 1])
+    m = trajectory_metrics(task, traj)
+    assert m["rms_tracking_error_m"] == pytest.approx(offset_m, rel=1e-9)
+    assert m["success"] == held
 
 
 def test_metrics_refuse_another_models_trajectory(reach):

@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
-from test_cli_validation import subprocess_env
+from test_cli_validation import default_sigint, subprocess_env
 
 from brachium import Trajectory
 from brachium.cli import main
@@ -90,7 +90,7 @@ def test_interrupt_keeps_the_previous_result(command, signum, point, previous, t
     process = subprocess.Popen(
         [sys.executable, "-c", "import sys; from brachium.cli import main; sys.exit(main())",
          *argv], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-        env=subprocess_env())
+        env=subprocess_env(), preexec_fn=default_sigint)
     try:
         _wait(process, out, point)
         process.send_signal(signum)

@@ -148,10 +148,15 @@ def test_cli_optimise_reach(tmp_path):
     assert code == 0
     summary = json.loads((out / "summary.json").read_text())
     for key in ("task", "model", "scheme", "nodes", "status", "success", "iterations",
-                "solve_time_s", "objective", "cost_terms", "final_angle_error_deg", "effort",
-                "metabolic_cost_w_per_kg", "max_fibre_strain", "dynamic_consistency_error"):
+                "solve_time_s", "objective", "cost_terms", "final_angle_error_deg",
+                "dynamic_consistency_error", "metrics"):
         assert key in summary
     assert summary["success"] and summary["final_angle_error_deg"] < 1e-4
+    scored = summary["metrics"]  # the one scoring path, as evaluate and compare report it
+    assert scored["success"] == 1.0 and scored["final_angle_error_deg"] < 1e-4
+    assert scored["effort"] == pytest.approx(summary["cost_terms"]["effort"], rel=0.02)
+    assert scored["objective"] == pytest.approx(summary["objective"], rel=0.02)
+    assert 0 < scored["metabolic_cost_w_per_kg"] and 0 < scored["peak_fibre_strain"] < 1
     assert (out / "figures" / "joint_angles.png").exists()
 
 

@@ -199,7 +199,7 @@ def test_rollouts_are_trajectories_that_replay(runs):
         assert np.array_equal(traj.u[-1], traj.u[-2])
         assert traj.metadata["source"] == "brachium.rl"
         assert traj.metadata["instance"] == inst
-        assert isinstance(traj.metadata["is_success"], bool) and "held_at_end" in traj.metadata
+        assert isinstance(traj.metadata["is_success"], bool)
         if traj.complete:
             assert n == 101  # the whole second
         env = TaskEnv("reach", duration=1.0, terminate_on_success=False, **inst)
@@ -291,7 +291,7 @@ def test_cli_evaluate_writes_trajectories_metrics_and_figures(tmp_path, runs, ca
     metrics = json.loads((out / "metrics.json").read_text())
     assert metrics["episodes"] == 4 and len(metrics["episodes_detail"]) == 4
     for key in ("final_angle_error_deg", "effort", "metabolic_cost_w_per_kg",
-                "max_fibre_strain", "return", "success"):
+                "peak_fibre_strain", "return", "success", "reached"):
         assert set(metrics["metrics"][key]) >= {"mean", "std"}, key
     assert 0 <= metrics["success_rate"] <= 1
     assert len(list((out / "trajectories").glob("*.npz"))) == 4

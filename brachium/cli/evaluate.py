@@ -1,7 +1,8 @@
 """``brachium evaluate RUN_DIR --out DIR2``: deterministic rollouts of a trained policy.
 
-Writes the rollouts as Trajectories (the format of OCP solutions), ``metrics.json`` and figures.
-Exit status: 0 done, 2 bad input.
+Writes the rollouts as Trajectories (the format of OCP solutions), ``metrics.json``, figures and
+``summary.json`` into a run directory replaced as a whole (:mod:`brachium.runs`). Exit status: 0
+done, 2 bad input, 130/143 interrupted (what was written is kept beside ``--out``).
 """
 
 from __future__ import annotations
@@ -34,15 +35,18 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """Run ``brachium evaluate``: 0 done, 2 bad input."""
-    from brachium.rl.evaluate import evaluate
+    from brachium.rl.evaluation import evaluate
 
     try:
-        metrics = evaluate(args.run_dir, episodes=args.episodes, seed=args.seed, out=args.out)
+        metrics = evaluate(args.run_dir, episodes=args.episodes, seed=args.seed, out=args.out,
+                           argv=getattr(args, "argv", ()))
     except BrachiumError as error:
         print(f"brachium evaluate: error: {error}", file=sys.stderr)
         return 2
     stats = metrics["metrics"]
-    parts = [f"success {100 * metrics['success_rate']:.0f} %"]
+    parts = [f"held at the end {100 * metrics['success_rate']:.0f} %"]
+    if metrics.get("reached_rate") is not None:
+        parts.append(f"reached {100 * metrics['reached_rate']:.0f} %")
     for key in ("final_angle_error_deg", "final_hand_error_m", "rms_tracking_error_m",
                 "effort", "return"):
         if key in stats:

@@ -8,8 +8,6 @@ import sys
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from brachium.cli.args import integer, naming, real, real_list
 from brachium.cli.simulate import TENDONS
 from brachium.errors import ParameterError, check_choice
@@ -161,9 +159,13 @@ def build_task(args: argparse.Namespace) -> Any:
 
 
 def summary(task: Any, solution: Any, scheme: Any) -> dict[str, Any]:
-    """The figures of summary.json."""
+    """The figures of summary.json: the solver's own (status, iterations, objective and cost
+    terms by its quadrature, the task's figures) and, under ``metrics``, every figure of the
+    one scoring path (:func:`brachium.tasks.metrics.trajectory_metrics`), the same keys as
+    ``brachium evaluate`` and ``brachium compare`` report."""
+    from brachium.tasks.metrics import trajectory_metrics
+
     traj = solution.trajectory
-    strains = [traj[n] for n in traj.output_names if n.startswith("fibre_strain_")]
     out: dict[str, Any] = {
         "task": task.name, "model": task.model.name, "model_options": dict(task.model.options),
         "task_options": dict(task.metadata), "scheme": scheme.name, "scheme_detail": repr(scheme),
@@ -172,13 +174,10 @@ def summary(task: Any, solution: Any, scheme: Any) -> dict[str, Any]:
         "iterations": solution.iterations, "solve_time_s": solution.solve_time_s,
         "build_time_s": solution.build_time_s, "objective": solution.objective,
         "cost_terms": solution.cost_terms, **solution.metrics,
-        "effort": solution.cost_terms.get("effort"),
-        "metabolic_cost_w_per_kg": float(np.trapezoid(traj["metabolic_power"], traj.t)
-                                         / traj.duration) if "metabolic_power" in traj else None,
-        "max_fibre_strain": float(np.max(strains)) if strains else None,
         "dynamic_consistency_error": solution.dynamic_consistency_error,
         "max_constraint_violation": solution.max_constraint_violation,
         "final_time_s": float(traj.t[-1]),
+        "metrics": trajectory_metrics(task, traj),
     }
     return out
 

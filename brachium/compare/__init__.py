@@ -1,8 +1,7 @@
-"""Comparison: one scoring path for every Trajectory (OCP solutions, RL rollouts,
-simulations), RL-against-optimum reports, and exoskeleton sweeps on a process pool or a Dask
-cluster.
+"""Comparison: RL-against-optimum reports and exoskeleton sweeps on a process pool or a Dask
+cluster, every Trajectory scored by the one scoring path
+(:func:`brachium.tasks.metrics.trajectory_metrics`).
 
-- :mod:`~brachium.compare.metrics`: :func:`trajectory_metrics` of a Trajectory on a task.
 - :mod:`~brachium.compare.run`: :func:`compare` (and ``run_compare`` /
   ``add_compare_arguments`` for the ``brachium compare`` command).
 - :mod:`~brachium.compare.sweep`: :func:`run_sweep` (and ``add_sweep_arguments`` for
@@ -11,11 +10,9 @@ cluster.
 
 from __future__ import annotations
 
-from brachium.compare.metrics import DEFINITIONS, ratio, trajectory_metrics
 from brachium.compare.report import Comparison, score
 from brachium.compare.run import add_compare_arguments, compare, run_compare
 from brachium.compare.sweep import SweepResult, add_sweep_arguments, run_sweep
 
-__all__ = ["DEFINITIONS", "Comparison", "SweepResult", "add_compare_arguments",
-           "add_sweep_arguments", "compare", "ratio", "run_compare", "run_sweep", "score",
-           "trajectory_metrics"]
+__all__ = ["Comparison", "SweepResult", "add_compare_arguments",
+           "add_sweep_arguments", "compare", "run_compare", "run_sweep", "score"]

@@ -4,7 +4,7 @@ optimum on the same task instances, and write the comparison: ``metrics.json``,
 
 The ratio of a metric is mean(candidate) / mean(reference) over the instances; the optimality
 gap of an instance is (J_candidate − J_OCP) / J_OCP with J the task's objective evaluated on
-both trajectories by the same function (:func:`brachium.compare.metrics.objective`).
+both trajectories by the same function (:func:`brachium.tasks.metrics.objective`).
 """
 
 from __future__ import annotations
@@ -25,8 +25,8 @@ import numpy as np
 
 from brachium.compare import storage
 from brachium.compare.document import Document
-from brachium.compare.metrics import ratio, trajectory_metrics
 from brachium.tasks import Task
+from brachium.tasks.metrics import ratio, trajectory_metrics
 from brachium.trajectory import Trajectory
 
 #: metrics of the ratio table and the summary sentence, in display order
@@ -277,7 +277,7 @@ def write_comparison(out: str | Path, comparison: Comparison, tasks: Sequence[Ta
         f"{len(comparison.scores)} instances drawn from the task's distribution "
         f"(seed {comparison.settings.get('seed')}); the optimum of each solved by "
         f"{comparison.settings.get('scheme')} with {comparison.settings.get('nodes')} "
-        "intervals; both sides scored by the same functions (brachium.compare.metrics). "
+        "intervals; both sides scored by the same functions (brachium.tasks.metrics). "
         "Ratio = mean over instances of the candidate / mean of the reference.")
     doc.heading("Ratios")
     summary = comparison.summary()

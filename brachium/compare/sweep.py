@@ -143,8 +143,8 @@ def solve_point(job: PointJob) -> dict[str, Any]:
     Returns ``{"record": dict, "trajectory": Trajectory}``; the record's ``status`` is ``ok``
     or ``solver-failed`` (the metrics then describe the last iterate)."""
     from brachium import ocp
-    from brachium.compare.metrics import trajectory_metrics
     from brachium.ocp.solution import SolverOptions
+    from brachium.tasks.metrics import trajectory_metrics
 
     start = time.perf_counter()
     task = job.spec.build()
@@ -178,8 +178,8 @@ def _rl_point(job: PointJob, task: Any, optimum: Any) -> dict[str, Any]:
     import inspect
 
     from brachium import ocp
-    from brachium.compare.metrics import ratio, trajectory_metrics
     from brachium.compare.run import from_start, require_rl
+    from brachium.tasks.metrics import ratio, trajectory_metrics
 
     rl = require_rl(("train", "load_policy", "rollout"))
     if job.rl is None or job.rl_dir is None:

@@ -46,9 +46,9 @@ def make_vec_env(env_id: str, n_envs: int, seed: int | None = None, **options: A
 
 
 #: lazily imported names: name -> module
-_LAZY = {"train": "brachium.rl.train", "evaluate": "brachium.rl.evaluate",
-         "load_policy": "brachium.rl.evaluate", "rollout": "brachium.rl.evaluate",
-         "TrainedPolicy": "brachium.rl.evaluate", "demonstration_pairs": "brachium.rl.imitation",
+_LAZY = {"train": "brachium.rl.train", "evaluate": "brachium.rl.evaluation",
+         "load_policy": "brachium.rl.evaluation", "rollout": "brachium.rl.evaluation",
+         "TrainedPolicy": "brachium.rl.evaluation", "demonstration_pairs": "brachium.rl.imitation",
          "behaviour_clone": "brachium.rl.imitation", "ALGOS": "brachium.rl.agents",
          "DoubleDQN": "brachium.rl.agents", "hyperparameters": "brachium.rl.agents"}
 
@@ -62,9 +62,9 @@ def __getattr__(name: str) -> Any:
 
 
 class _Package(types.ModuleType):
-    """``brachium.rl.train`` and ``brachium.rl.evaluate`` are the functions, also after their
-    modules (of the same names) were imported, which would otherwise bind the modules over
-    them. Import the modules' other names with ``from brachium.rl.train import ...``."""
+    """``brachium.rl.train`` is the function, also after its module (of the same name) was
+    imported, which would otherwise bind the module over it. Import the module's other names
+    with ``from brachium.rl.train import ...``."""
 
     @property
     def train(self) -> Any:
@@ -72,14 +72,6 @@ class _Package(types.ModuleType):
 
     @train.setter
     def train(self, value: Any) -> None:  # the import system binding the submodule
-        pass
-
-    @property
-    def evaluate(self) -> Any:
-        return __getattr__("evaluate")
-
-    @evaluate.setter
-    def evaluate(self, value: Any) -> None:
         pass
 
 

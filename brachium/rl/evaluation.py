@@ -5,8 +5,9 @@
 batched environment, and returns Trajectories in the format of OCP solutions (``t`` on the
 control grid, ``x`` the states, ``u`` the excitations held over each interval with the last row
 repeated, ``y`` every output of the model); :func:`evaluate` writes them with ``metrics.json``
-and figures. The metrics use the task's own cost terms and :mod:`brachium.tasks.metrics`, the
-scoring path of OCP solutions, so RL and OCP numbers compare.
+and figures into a run directory (:mod:`brachium.runs`). Every metric comes from the one scoring
+path, :func:`brachium.tasks.metrics.trajectory_metrics`, which also scores OCP solutions in
+``brachium compare``; this module adds only what belongs to RL, the episode's ``return``.
 """
 
 from __future__ import annotations
@@ -21,10 +22,10 @@ from typing import Any
 
 import numpy as np
 
-from brachium.atomic import jsonable, write_file
-from brachium.errors import BrachiumError, ParameterError
-from brachium.tasks import Task, task_metrics
-from brachium.tasks.costs import metabolic
+from brachium import plotting
+from brachium.errors import BrachiumError, Interrupted, ParameterError, check_int
+from brachium.tasks import Task
+from brachium.tasks import metrics as scoring
 from brachium.trajectory import Trajectory
 
 
@@ -98,17 +99,6 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
                          run_dir, config)
 
 
-def _output_parameters(task: Task, t: np.ndarray, c: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """The parameters (len(t), np) the environment used at each sample (exoskeleton
-    reference and delayed angle included)."""
-    from brachium.models.delay import fill_history
-
-    p = task.parameter_values(t, c)
-    if task.exo_delay > 0:
-        p = fill_history(task.model, p, t, t, x, task.exo_delay)
-    return p
-
-
 def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
             deterministic: bool = True) -> list[Trajectory]:
     """One episode per instance-options dict (``brachium.tasks.FAMILIES[name].sample``'s
@@ -118,10 +108,10 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     Each Trajectory has ``metadata``: ``instance``, ``source`` (``brachium.rl``), ``env_id``,
     ``algo``, ``return`` (sum of rewards; the success bonus is paid once), ``is_success``
     (the environment's success, which ends a training episode: DWELL_STEPS consecutive steps
-    in the target band at some time; the circle: RMS error < 1 cm over the episode),
-    ``held_at_end`` (target tasks: in the band over the last DWELL_STEPS steps, stricter),
-    ``terminated``, ``model``, ``task``; ``complete`` is False for an episode that left the
-    joint range.
+    in the target band at some time; the circle: RMS error < 1 cm over the episode; the
+    scored ``success`` is :func:`trajectory_metrics`'s, held at the end), ``instance_vector``
+    (what the scoring path reads), ``terminated``, ``model``, ``task``; ``complete`` is False
+    for an episode that left the joint range.
     """
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.core import DWELL_STEPS, Batch, make_config
@@ -169,7 +159,7 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
         x = X[: m + 1, i]
         u = np.vstack([U[:m, i], U[m - 1, i][None]])
         c = batch.c[i].copy()
-        p = _output_parameters(task, t, c, x)
+        p = scoring.evaluation_parameters(task, t, x, c, periodic=False)
         y = np.asarray(model.output_function.map(m + 1)(x.T, u.T, p.T)).T
         meta = {"model": model.name, "model_options": dict(model.options),
                 "task": dict(task.metadata), "instance": dict(batch.instances[i]),
@@ -178,8 +168,6 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
                 "deterministic": deterministic, "return": float(returns[i]),
                 "is_success": bool(reached[i] if has_target else success[i]),
                 "terminated": bool(terminated_any[i])}
-        if has_target:
-            meta["held_at_end"] = bool(success[i])
         out.append(Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
                               model.controls, model.outputs, meta,
                               complete=not terminated_any[i]))
@@ -187,29 +175,11 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
 
 
 def trajectory_metrics(task: Task, traj: Trajectory) -> dict[str, float]:
-    """The figures of one rollout: ``return``, ``success``, ``held_at_end``, the task's metrics
-    (final error, tracking errors), every cost term (``cost_<name>``, unweighted, trapezoidal
-    rule as for OCP solutions), ``effort`` (∫Σu² dt [s]), ``metabolic_cost_w_per_kg`` (mean
-    metabolic power [W/kg]), ``metabolic_energy_j_per_kg`` and ``max_fibre_strain`` [-]."""
-    c = np.asarray(traj.metadata.get("instance_vector", task.instance), dtype=float)
-    p = _output_parameters(task, traj.t, c, traj.x)
-    out: dict[str, float] = {"return": float(traj.metadata.get("return", math.nan)),
-                             "success": float(bool(traj.metadata.get("is_success", False)))}
-    if "held_at_end" in traj.metadata:
-        out["held_at_end"] = float(bool(traj.metadata["held_at_end"]))
-    out.update(task_metrics(task, traj, c))
-    for term in task.terms:
-        out[f"cost_{term.name}"] = term.evaluate(traj, p, c)
-    muscles = traj.u[:, list(task.model.muscle_controls)]
-    out["effort"] = float(np.sum(muscles[:-1] ** 2 * np.diff(traj.t)[:, None]))
-    if "metabolic_power" in traj.output_names:
-        energy = metabolic(task.model, 1.0, n_instance=len(c)).evaluate(traj, p, c)
-        out["metabolic_energy_j_per_kg"] = energy
-        out["metabolic_cost_w_per_kg"] = energy / max(traj.duration, 1e-12)
-    strains = [traj[n] for n in traj.output_names if n.startswith("fibre_strain_")]
-    if strains:
-        out["max_fibre_strain"] = float(np.max(strains))
-    return out
+    """The figures of one rollout: every metric of the one scoring path
+    (:func:`brachium.tasks.metrics.trajectory_metrics`, on the instance the rollout records)
+    and the episode's ``return`` (the sum of its rewards)."""
+    return {"return": float(traj.metadata.get("return", math.nan)),
+            **scoring.trajectory_metrics(task, traj)}
 
 
 def summarise(values: Sequence[Mapping[str, float]]) -> dict[str, dict[str, float]]:
@@ -228,106 +198,108 @@ def summarise(values: Sequence[Mapping[str, float]]) -> dict[str, dict[str, floa
 
 
 def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
-             out: str | Path) -> dict[str, Any]:
+             out: str | Path, argv: Sequence[str] = ()) -> dict[str, Any]:
     """Deterministic rollouts of the run's policy on ``episodes`` instances drawn with
-    ``seed`` (the family's distribution, the env's fixed options kept), written to ``out``:
+    ``seed`` (the family's distribution, the env's fixed options kept), written to the run
+    directory ``out`` (:func:`brachium.runs.run_directory`, replaced as a whole):
     ``trajectories/episode_<i>`` (Trajectory.save), ``metrics.json`` (per-metric mean and
-    spread, success rate, per-episode values) and ``figures/`` (joint angles, excitations, hand
-    paths). Returns the metrics."""
+    spread, success rate = held at the end, reached rate, per-episode values), ``figures/``
+    (joint angles, excitations, hand paths) and ``summary.json``. Returns the metrics.
+
+    Raises:
+        ParameterError: ``episodes`` < 1 or ``seed`` outside [0, 2**32).
+        OutputDirectoryError: ``out`` cannot be used (checked before any rollout).
+        Interrupted: SIGINT or SIGTERM arrived (what was written is kept beside ``out``).
+    """
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.core import make_config
+    from brachium.runs import run_directory
     from brachium.tasks import family
 
-    if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
-        raise ParameterError(f"episodes must be an integer >= 1, got {episodes!r}")
-    if isinstance(seed, bool) or int(seed) != seed or seed < 0:
-        raise ParameterError(f"seed must be an integer >= 0, got {seed!r}")
+    episodes = check_int("episodes", episodes, 1)
+    seed = check_int("seed", seed, 0, 2**32 - 1)
+    run = run_directory(out, command="evaluate", argv=argv)
     policy = load_policy(run_dir)
     fam_name, defaults = ENVIRONMENTS[policy.env_id]
     fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
     rng = np.random.default_rng(seed)
     fam = family(fam_name)
-    instances = [fam.sample(rng, policy.task.model, fixed) for _ in range(int(episodes))]
-    trajectories = rollout(policy, instances, deterministic=True)
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    per_episode = []
-    for i, traj in enumerate(trajectories):
-        traj.save(out / "trajectories" / f"episode_{i:04d}")
-        per_episode.append(trajectory_metrics(policy.task, traj))
-    stats = summarise(per_episode)
-    metrics = {"run_dir": str(run_dir), "env_id": policy.env_id, "algo": policy.algo,
-               "episodes": int(episodes), "seed": int(seed),
-               "success_rate": stats.get("success", {}).get("mean", 0.0),
-               "held_at_end_rate": stats.get("held_at_end", {}).get("mean"),
-               "metrics": stats, "episodes_detail": per_episode, "instances": instances}
-    write_file(out / "metrics.json", json.dumps(jsonable(metrics), indent=2).encode())
-    rollout_figures(policy.task, trajectories, out / "figures")
+    instances = [fam.sample(rng, policy.task.model, fixed) for _ in range(episodes)]
+    metrics: dict[str, Any] = {}
+    with run:
+        run.summary(run_dir=str(run_dir), env_id=policy.env_id, algo=policy.algo,
+                    episodes=episodes, seed=seed)
+        trajectories = rollout(policy, instances, deterministic=True)
+        per_episode = []
+        for i, traj in enumerate(trajectories):
+            run.save_trajectory(traj, f"trajectories/episode_{i:04d}")
+            per_episode.append(trajectory_metrics(policy.task, traj))
+        stats = summarise(per_episode)
+        metrics = {"run_dir": str(run_dir), "env_id": policy.env_id, "algo": policy.algo,
+                   "episodes": episodes, "seed": seed,
+                   "success_rate": stats.get("success", {}).get("mean", 0.0),
+                   "reached_rate": stats.get("reached", {}).get("mean"),
+                   "metrics": stats, "episodes_detail": per_episode, "instances": instances}
+        run.write_json("metrics.json", metrics)
+        rollout_figures(policy.task, trajectories, run.file("figures"),
+                        metadata=run.png_metadata)
+        run.summary(complete=True, success_rate=metrics["success_rate"],
+                    reached_rate=metrics["reached_rate"])
+    if run.interrupted:
+        raise Interrupted(run.signal)
     return metrics
 
 
-def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: Path
-                    ) -> list[Path]:
+def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: Path, *,
+                    metadata: Mapping[str, str] | None = None) -> list[Path]:
     """Joint angles, excitations and (for an arm) hand paths of up to 20 rollouts, overlaid
-    (successful episodes in colour, failures in grey)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    directory.mkdir(parents=True, exist_ok=True)
+    (episodes that succeed, held at the end, in colour; the others in grey); ``metadata``
+    goes into each PNG's text chunks."""
     shown = list(trajectories)[:20]
+    held = [scoring.target_figures(task, traj).get("success", 0.0) == 1.0 for traj in shown]
     written = []
 
-    def colour(traj: Trajectory, i: int) -> Any:
-        return f"C{i % 10}" if traj.metadata.get("is_success") else "0.6"
+    def colour(i: int) -> Any:
+        return f"C{i % 10}" if held[i] else "0.6"
 
     angles = [task.model.states[i] for i in task.model.coordinates]
-    fig, axes = plt.subplots(len(angles), 1, figsize=(7, 3 * len(angles)), squeeze=False)
+    fig, axes = plotting.subplots(len(angles), 1, figsize=(7, 3 * len(angles)), squeeze=False)
     for ax, name in zip(axes[:, 0], angles, strict=True):
         for i, traj in enumerate(shown):
-            ax.plot(traj.t, np.degrees(traj[name]), color=colour(traj, i), lw=1)
+            ax.plot(traj.t, np.degrees(traj[name]), color=colour(i), lw=1)
             if task.target is not None and name in task.target.names:
-                goal = traj.metadata["instance_vector"][task.target.names.index(name)]
-                ax.axhline(math.degrees(goal), color=colour(traj, i), ls=":", lw=0.8)
+                goal = scoring.instance_of(task, traj)[task.target.instance_slice[0]
+                                                       + task.target.names.index(name)]
+                ax.axhline(math.degrees(goal), color=colour(i), ls=":", lw=0.8)
         ax.set(ylabel=f"{name} [deg]")
     axes[-1, 0].set(xlabel="time [s]")
-    axes[0, 0].set(title="Joint angles (dotted: targets; grey: failed episodes)")
-    fig.tight_layout()
-    fig.savefig(directory / "joint_angles.png", dpi=110)
-    plt.close(fig)
-    written.append(directory / "joint_angles.png")
+    axes[0, 0].set(title="Joint angles (dotted: targets; grey: not held at the end)")
+    written.append(plotting.save(fig, directory / "joint_angles.png", metadata=metadata))
 
     muscles = [task.model.controls[j] for j in task.model.muscle_controls]
-    fig, axes = plt.subplots(len(muscles), 1, figsize=(7, 2.2 * len(muscles)), sharex=True,
-                             squeeze=False)
+    fig, axes = plotting.subplots(len(muscles), 1, figsize=(7, 2.2 * len(muscles)),
+                                  sharex=True, squeeze=False)
     for j, (ax, name) in enumerate(zip(axes[:, 0], muscles, strict=True)):
         for i, traj in enumerate(shown):
             ax.step(traj.t, traj.u[:, task.model.muscle_controls[j]], where="post",
-                    color=colour(traj, i), lw=1)
+                    color=colour(i), lw=1)
         ax.set(ylabel=f"{name} [-]", ylim=(-0.05, 1.05))
     axes[-1, 0].set(xlabel="time [s]")
     axes[0, 0].set(title="Excitations")
-    fig.tight_layout()
-    fig.savefig(directory / "excitations.png", dpi=110)
-    plt.close(fig)
-    written.append(directory / "excitations.png")
+    written.append(plotting.save(fig, directory / "excitations.png", metadata=metadata))
 
     if shown and "hand_x" in shown[0].output_names:
-        fig, ax = plt.subplots(figsize=(5, 5))
+        fig, ax = plotting.subplots(figsize=(5, 5))
         for i, traj in enumerate(shown):
-            ax.plot(traj["hand_x"], traj["hand_y"], color=colour(traj, i), lw=1)
-            ref = task.reference_values(traj.t, np.asarray(traj.metadata["instance_vector"]))
+            c = scoring.instance_of(task, traj)
+            ax.plot(traj["hand_x"], traj["hand_y"], color=colour(i), lw=1)
+            ref = task.reference_values(traj.t, c)
             if ref is not None and i == 0:
                 ax.plot(ref[:, 0], ref[:, 1], "k--", lw=1, label="reference")
             if task.target is not None and task.target.kind == "output":
-                goal = task.target.values(np.asarray(traj.metadata["instance_vector"]))
-                ax.plot(*goal[:2], "x", color=colour(traj, i))
+                ax.plot(*task.target.values(c)[:2], "x", color=colour(i))
         ax.set(xlabel="hand x [m]", ylabel="hand y [m]", title="Hand paths", aspect="equal")
-        fig.tight_layout()
-        fig.savefig(directory / "hand_paths.png", dpi=110)
-        plt.close(fig)
-        written.append(directory / "hand_paths.png")
+        written.append(plotting.save(fig, directory / "hand_paths.png", metadata=metadata))
     return written
 
 
