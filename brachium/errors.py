@@ -47,6 +47,11 @@ class OutputDirectoryError(BrachiumError, ValueError):
     one error type for an unusable or occupied ``--out`` of every command."""
 
 
+class RunFileError(BrachiumError, ValueError):
+    """A file a command reads from a run directory is missing, damaged or not the one its
+    manifest records. The message names the file."""
+
+
 class Interrupted(KeyboardInterrupt):
     """The run received SIGINT or SIGTERM (``signum``); raised by brachium's signal handler.
 

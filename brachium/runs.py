@@ -76,7 +76,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from brachium import atomic, interrupts
+from brachium import atomic, interrupts, locks, manifest
 from brachium.errors import OutputDirectoryError, ParameterError, check_choice
 from brachium.trajectory import Trajectory
 
@@ -214,7 +214,9 @@ class RunDirectory:
     def __init__(self, path: str | Path, *, command: str, argv: Sequence[str] = (),
                  mode: str = "replace", option: str = "--out") -> None:
         self.mode = check_choice("run directory mode", mode, MODES)
+        self.option = option
         self.path = check_output_directory(path, option=option, mode=mode, command=command)
+        self._lock: locks.Lock | None = None
         self.command = command
         self.argv = tuple(str(a) for a in argv)
         self.run_id = new_run_id()
@@ -232,8 +234,16 @@ class RunDirectory:
         with interrupts.shielded():
             self._started = _utc_now()
             self._created = _missing_ancestors(self.path)
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            try:
+                self._lock = locks.acquire(self.path, command=self.command, option=self.option)
+            except BaseException:
+                self._remove_created_parents()
+                raise
+            if self.mode == "update":  # checked again now that no other writer can start
+                check_output_directory(self.path, option=self.option, mode=self.mode,
+                                       command=self.command)
             if self.mode == "replace":
-                self.path.parent.mkdir(parents=True, exist_ok=True)
                 _remove_dead_staging(self.path)
                 self.root = self.path.parent / f".{self.path.name}.tmp-{self.run_id}"
                 self.root.mkdir()
@@ -262,7 +272,10 @@ class RunDirectory:
             failed = exc is not None and signum is None
             if failed:
                 self._error = f"{type(exc).__name__}: {exc}"
-            self._finalise(failed)
+            try:
+                self._finalise(failed)
+            finally:
+                self._release_lock()
             if signum is not None:
                 where = self.destination if self.destination is not None else self.path
                 print(f"{self.command}: interrupted; what was computed is kept in {where} "
@@ -281,16 +294,17 @@ class RunDirectory:
                 _mark_incomplete(js)
         if self.mode == "update":
             self.destination = self.path
+            manifest.write(self.root, self.run_id, skip=(SUMMARY,))
             self._write_summary(complete=complete, interrupted=interrupted, in_progress=False)
             return
         (self.root / OWNER).unlink(missing_ok=True)
         files = [p for p in self.root.rglob("*") if p.is_file()]
         if failed and not files:
             shutil.rmtree(self.root, ignore_errors=True)
-            for directory in self._created:  # parents this run created, deepest first
-                with contextlib.suppress(OSError):
-                    directory.rmdir()
+            self._release_lock()
+            self._remove_created_parents()
             return
+        manifest.write(self.root, self.run_id, skip=(SUMMARY,))
         if interrupted:
             destination = self._sibling("interrupted")
         elif failed:
@@ -305,6 +319,16 @@ class RunDirectory:
             atomic.replace_directory(self.root, self.path)
         else:
             os.rename(self.root, destination)
+
+    def _release_lock(self) -> None:
+        if self._lock is not None:
+            self._lock.release()
+            self._lock = None
+
+    def _remove_created_parents(self) -> None:
+        for directory in self._created:  # parents this run created, deepest first
+            with contextlib.suppress(OSError):
+                directory.rmdir()
 
     def _sibling(self, label: str) -> Path:
         return self.path.parent / f"{self.path.name}.{label}-{self.run_id}"
@@ -326,8 +350,8 @@ class RunDirectory:
             data["destination"] = str(self.destination)
         data["files"] = sorted(str(p.relative_to(self.root)) for p in self.root.rglob("*")
                                if p.is_file() and not p.name.startswith(".")
-                               and p.name != SUMMARY)
-        atomic.write_file(self.root / SUMMARY, json.dumps(atomic.jsonable(data), indent=2).encode())
+                               and p.name not in (SUMMARY, manifest.MANIFEST))
+        atomic.write_json(self.root / SUMMARY, data)
 
     # ------------------------------------------------------------------ status
 

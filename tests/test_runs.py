@@ -75,7 +75,7 @@ def test_rerun_replaces_everything_no_stale_file(tmp_path, monkeypatch):
     monkeypatch.setattr(atomic, "exchange", lambda a, b: False)
     third = _complete_run(out, "p2p.png")
     assert sorted(p.name for p in out.iterdir()) == [
-        "p2p.png", "summary.json", "trajectory.json", "trajectory.npz"]
+        "manifest.json", "p2p.png", "summary.json", "trajectory.json", "trajectory.npz"]
     assert json.loads((out / "summary.json").read_text())["run_id"] == third.run_id
     assert _siblings(tmp_path, out) == []
 
@@ -231,3 +231,70 @@ def test_parents_created_by_a_run_that_wrote_nothing_are_removed(tmp_path):
                                                       command="toy"):
         raise ParameterError("late")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_second_writer_is_refused_naming_the_holder(tmp_path):
+    out = tmp_path / "out"
+    for mode in ("replace", "update"):
+        with run_directory(out, command="toy", mode=mode) as run:
+            with pytest.raises(OutputDirectoryError, match=r"in use by toy \(pid \d+ on "):
+                with run_directory(out, command="toy", mode=mode):
+                    pass
+            run.write_json("a.json", {"value": 1})
+            run.summary(complete=True)
+        assert not runs.locks.lock_path(out).exists()  # released at the end
+    assert json.loads((out / "a.json").read_text())["value"] == 1
+
+
+def test_the_lock_of_a_killed_process_is_taken_over(tmp_path):
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    script = ("import sys, time; from brachium.runs import run_directory\n"
+              f"with run_directory({str(out)!r}, command='holder', mode='update'):\n"
+              "    print('held', flush=True); time.sleep(60)\n")
+    holder = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        with pytest.raises(OutputDirectoryError, match=f"pid {holder.pid}"):
+            run_directory(out, command="holder", mode="update").__enter__()
+    finally:
+        holder.send_signal(signal.SIGKILL)
+        holder.wait(timeout=30)
+    time.sleep(0.05)
+    assert runs.locks.lock_path(out).exists()  # left behind by SIGKILL
+    with run_directory(out, command="holder", mode="update") as run:
+        assert run.resumed
+        run.summary(complete=True)
+    assert holds_complete_result(out)
+
+
+def test_the_manifest_names_a_damaged_or_missing_file(tmp_path):
+    from brachium import manifest
+    from brachium.errors import RunFileError
+
+    out = tmp_path / "out"
+    _complete_run(out)
+    with run_directory(tmp_path / "traj", command="toy") as run:
+        run.save_trajectory(_traj())
+        run.summary(complete=True)
+    data = json.loads((tmp_path / "traj" / "manifest.json").read_text())
+    assert set(data["files"]) == {"trajectory.npz", "trajectory.json"}
+    assert data["run_id"] == json.loads((tmp_path / "traj" / "summary.json").read_text())[
+        "run_id"]
+    assert manifest.verify(out) == []
+    text = (out / "a.json").read_text()
+    (out / "a.json").write_text(text.replace('"value": 1', '"value": 2'))  # same size
+    with pytest.raises(RunFileError, match=r"a\.json: damaged .*SHA-256"):
+        manifest.check(out)
+    (out / "a.json").write_text(text + " ")
+    assert f"damaged ({len(text) + 1} bytes" in manifest.verify(out)[0]
+    (out / "a.json").unlink()
+    with pytest.raises(RunFileError, match=r"a\.json: missing"):
+        manifest.check(out, ["a.json"])
+    (out / "manifest.json").write_text("{")
+    with pytest.raises(RunFileError, match="damaged manifest"):
+        manifest.check(out)

@@ -24,6 +24,7 @@ import numpy as np
 
 from brachium import plotting
 from brachium.errors import BrachiumError, Interrupted, ParameterError, check_int
+from brachium.statistics import describe_each
 from brachium.tasks import Task
 from brachium.tasks import metrics as scoring
 from brachium.trajectory import Trajectory
@@ -182,29 +183,16 @@ def trajectory_metrics(task: Task, traj: Trajectory) -> dict[str, float]:
             **scoring.trajectory_metrics(task, traj)}
 
 
-def summarise(values: Sequence[Mapping[str, float]]) -> dict[str, dict[str, float]]:
-    """Mean, standard deviation, median, 5th and 95th percentiles of each metric."""
-    keys = sorted({k for v in values for k in v})
-    out = {}
-    for key in keys:
-        a = np.array([v[key] for v in values if key in v], dtype=float)
-        a = a[np.isfinite(a)]
-        if not len(a):
-            continue
-        out[key] = {"mean": float(a.mean()), "std": float(a.std()), "median": float(
-            np.median(a)), "p05": float(np.percentile(a, 5)), "p95": float(np.percentile(a, 95)),
-            "n": int(len(a))}
-    return out
-
-
 def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
              out: str | Path, argv: Sequence[str] = ()) -> dict[str, Any]:
     """Deterministic rollouts of the run's policy on ``episodes`` instances drawn with
     ``seed`` (the family's distribution, the env's fixed options kept), written to the run
     directory ``out`` (:func:`brachium.runs.run_directory`, replaced as a whole):
-    ``trajectories/episode_<i>`` (Trajectory.save), ``metrics.json`` (per-metric mean and
-    spread, success rate = held at the end, reached rate, per-episode values), ``figures/``
-    (joint angles, excitations, hand paths) and ``summary.json``. Returns the metrics.
+    ``trajectories/episode_<i>`` (Trajectory.save), ``metrics.json`` (per metric
+    :func:`brachium.statistics.describe`: mean, spread, percentiles, IQM with its 95 %
+    bootstrap interval; success rate = held at the end, reached rate; per-episode values),
+    ``figures/`` (joint angles, excitations, hand paths) and ``summary.json``. Returns the
+    metrics.
 
     Raises:
         ParameterError: ``episodes`` < 1 or ``seed`` outside [0, 2**32).
@@ -234,7 +222,7 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
         for i, traj in enumerate(trajectories):
             run.save_trajectory(traj, f"trajectories/episode_{i:04d}")
             per_episode.append(trajectory_metrics(policy.task, traj))
-        stats = summarise(per_episode)
+        stats = describe_each(per_episode, seed=seed)
         metrics = {"run_dir": str(run_dir), "env_id": policy.env_id, "algo": policy.algo,
                    "episodes": episodes, "seed": seed,
                    "success_rate": stats.get("success", {}).get("mean", 0.0),
@@ -304,4 +292,4 @@ def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: P
 
 
 __all__ = ["RunNotFoundError", "TrainedPolicy", "evaluate", "load_policy", "rollout",
-           "rollout_figures", "summarise", "trajectory_metrics"]
+           "rollout_figures", "trajectory_metrics"]
