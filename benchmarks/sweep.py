@@ -33,8 +33,8 @@ import brachium
 from brachium.compare.cluster import subprocess_cluster
 from brachium.compare.sweep import run_sweep
 
-GRID = dict(task="circle", exo_joints="shoulder", exo_gains="0,10,25,50,100,200",
-            exo_delays="0,0.01", scheme="hermite-simpson", nodes=100, progress=False)
+GRID = dict(task="circle", exo_joints=("shoulder",), exo_gains=(0, 10, 25, 50, 100, 200),
+            exo_delays=(0, 0.01), scheme="hermite-simpson", nodes=100, progress=False)
 
 
 def timed(**kwargs) -> float:
@@ -55,7 +55,7 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp, \
             subprocess_cluster(2, env={"PYTHONPATH": pythonpath}) as cluster:
         # warm the Dask workers' imports once (a pool imports afresh every run: counted)
-        run_sweep(**{**GRID, "exo_gains": "0", "exo_delays": "0"}, report=False,
+        run_sweep(**{**GRID, "exo_gains": (0,), "exo_delays": (0,)}, report=False,
                   executor=cluster.executor, out=Path(tmp) / "warm")
         last = None
         for r in range(args.repeats):

@@ -32,8 +32,10 @@ def subplots(nrows: int = 1, ncols: int = 1, *, figsize: tuple[float, float] = (
 
 def png_bytes(fig: Figure, *, dpi: int = DPI, metadata: Mapping[str, str] | None = None
               ) -> bytes:
-    """``fig`` laid out tightly and rendered as PNG bytes (``metadata``: PNG text chunks)."""
-    fig.tight_layout()
+    """``fig`` rendered as PNG bytes (``metadata``: PNG text chunks), laid out tightly unless
+    it has a layout engine of its own (``fig.set_layout_engine("constrained")``)."""
+    if fig.get_layout_engine() is None:
+        fig.tight_layout()
     buffer = io.BytesIO()
     fig.savefig(buffer, format="png", dpi=dpi, metadata=dict(metadata or {}))
     return buffer.getvalue()

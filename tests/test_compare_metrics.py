@@ -156,7 +156,7 @@ def test_compare_checks_its_options(tmp_path):
 def test_the_command_line_options_reach_compare(tmp_path):
     import argparse
 
-    from brachium.compare.run import add_compare_arguments, run_compare_from_args
+    from brachium.cli.compare import add_compare_arguments, run_compare_from_args
 
     parser = argparse.ArgumentParser()
     add_compare_arguments(parser)

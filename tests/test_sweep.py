@@ -18,10 +18,10 @@ import pytest
 
 import brachium
 from brachium.compare.sweep import run_sweep
-from brachium.errors import MissingExtraError, ParameterError
+from brachium.errors import MissingExtraError, OutputDirectoryError, ParameterError
 
-GRID = dict(task="reach", exo_joints="elbow", exo_gains="0,5", exo_delays="0,0.025",
-            params=["gravity=0,9.81"], scheme="trapezoidal", nodes=20, progress=False)
+GRID = dict(task="reach", exo_joints=("elbow",), exo_gains=(0, 5), exo_delays=(0, 0.025),
+            params={"gravity": (0, 9.81)}, scheme="trapezoidal", nodes=20, progress=False)
 REPO = str(Path(brachium.__file__).resolve().parent.parent)
 VOLATILE = {"wall_s", "solve_time_s"}
 
@@ -66,23 +66,27 @@ def test_resume_skips_stored_points_and_is_fast(pool_sweep, tmp_path):
     assert table(out) == before
     # a grown grid computes only the new points
     grown = run_sweep(out=out, executor="local:2", report=False,
-                      **{**GRID, "exo_gains": "0,5,10"})
+                      **{**GRID, "exo_gains": (0, 5, 10)})
     assert (grown.computed, grown.reused) == (4, 8)
 
 
-def test_other_settings_in_the_same_directory_are_refused(pool_sweep):
+def test_other_settings_in_the_same_directory_are_refused(pool_sweep, tmp_path):
     out, _ = pool_sweep
-    with pytest.raises(ParameterError, match="nodes"):
+    with pytest.raises(OutputDirectoryError, match="nodes"):
         run_sweep(out=out, executor="local:2", **{**GRID, "nodes": 40})
 
 
 def test_bad_options_are_named(tmp_path):
     with pytest.raises(ParameterError, match=r"--exo-delay 0\.01"):
-        run_sweep(out=tmp_path, **{**GRID, "exo_delays": "0,0.01"})
+        run_sweep(out=tmp_path, **{**GRID, "exo_delays": (0, 0.01)})
     with pytest.raises(ParameterError, match="--exo-joint shoulder"):
-        run_sweep(out=tmp_path, **{**GRID, "exo_joints": "shoulder"})
+        run_sweep(out=tmp_path, **{**GRID, "exo_joints": ("shoulder",)})
     with pytest.raises(ParameterError, match="--param mass"):
-        run_sweep(out=tmp_path, **{**GRID, "params": ["mass=1,2"]})
+        run_sweep(out=tmp_path, **{**GRID, "params": {"mass": (1, 2)}})
+    with pytest.raises(ParameterError, match="--exo-joint"):  # a string, not a sequence
+        run_sweep(out=tmp_path, **{**GRID, "exo_joints": "elbow"})
+    with pytest.raises(ParameterError, match="--nodes must be an integer >= 2"):
+        run_sweep(out=tmp_path, **{**GRID, "nodes": 2.5})
     with pytest.raises(ParameterError, match="--executor"):
         run_sweep(out=tmp_path, executor="threads", **GRID)
     assert not any(tmp_path.iterdir())  # nothing written
@@ -91,8 +95,8 @@ def test_bad_options_are_named(tmp_path):
 def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
     # gravity 100 m/s² is more than the elbow's muscles can hold at the target: infeasible
     result = run_sweep(out=tmp_path, executor="local:2", max_iter=100,
-                       **{**GRID, "exo_gains": "0", "exo_delays": "0",
-                          "params": ["gravity=0,100"]})
+                       **{**GRID, "exo_gains": (0,), "exo_delays": (0,),
+                          "params": {"gravity": (0, 100)}})
     rows = table(tmp_path)
     assert result.failed == 1 and len(rows) == 2
     bad, good = rows["elbow_g0_d0_gravity100"], rows["elbow_g0_d0_gravity0"]
@@ -101,8 +105,8 @@ def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
     assert "Failed points" in (tmp_path / "report.md").read_text()
     # a rerun keeps the failure unless asked to retry it
     assert run_sweep(out=tmp_path, executor="local:2", max_iter=100, report=False,
-                     **{**GRID, "exo_gains": "0", "exo_delays": "0",
-                        "params": ["gravity=0,100"]}).computed == 0
+                     **{**GRID, "exo_gains": (0,), "exo_delays": (0,),
+                        "params": {"gravity": (0, 100)}}).computed == 0
 
 
 def test_missing_dask_names_the_extra(monkeypatch, tmp_path):
@@ -164,7 +168,7 @@ def test_a_killed_worker_loses_no_finished_point(cluster, tmp_path):
 
     watcher = threading.Thread(target=kill_after_first_point)
     watcher.start()
-    grid = {**GRID, "exo_gains": "0,2,5,8", "nodes": 40, "exo_delays": "0,0.0125"}
+    grid = {**GRID, "exo_gains": (0, 2, 5, 8), "nodes": 40, "exo_delays": (0, 0.0125)}
     result = run_sweep(out=tmp_path, executor=cluster.executor, **grid)
     watcher.join()
     assert cluster.workers[1].poll() is not None, "the worker was not killed"
@@ -216,7 +220,7 @@ def test_a_killed_pool_worker_breaks_the_pool_but_loses_no_point(tmp_path):
 
     watcher = threading.Thread(target=kill_a_worker)
     watcher.start()
-    grid = {**GRID, "exo_gains": "0,2,5,8", "nodes": 40, "exo_delays": "0,0.0125"}
+    grid = {**GRID, "exo_gains": (0, 2, 5, 8), "nodes": 40, "exo_delays": (0, 0.0125)}
     result = run_sweep(out=tmp_path, executor="local:2", report=False, **grid)
     watcher.join()
     assert killed and 0 < len(seen) < 16
@@ -238,7 +242,8 @@ def test_ctrl_c_leaves_every_finished_point_on_disk(tmp_path):
         "from brachium.compare.sweep import run_sweep\n"
         "if __name__ == '__main__':\n"
         f"    run_sweep(out={str(tmp_path)!r}, executor='local:1', task='reach',\n"
-        "              exo_joints='elbow', exo_gains='0,2,4,6,8,10', exo_delays='0,0.0125',\n"
+        "              exo_joints=('elbow',), exo_gains=(0, 2, 4, 6, 8, 10),\n"
+        "              exo_delays=(0, 0.0125),\n"
         "              scheme='trapezoidal', nodes=40, progress=False)\n")
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([REPO, os.environ.get("PYTHONPATH",
                                                                                "")])}
@@ -260,6 +265,9 @@ def test_ctrl_c_leaves_every_finished_point_on_disk(tmp_path):
         assert record["status"] == "ok"
         assert (points / key / "trajectory.npz").exists()
     assert sorted(table(tmp_path)) == stored
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["command"] == "sweep" and summary["interrupted"] is True
+    assert summary["complete"] is False and summary["stored"] == len(stored)
 
 
 def test_with_rl_without_the_rl_extra_names_it(monkeypatch, tmp_path):
@@ -278,7 +286,7 @@ def test_a_sweep_with_rl(tmp_path):
     with pytest.raises(ParameterError, match=r"--exo-delay 0\.025.*control interval"):
         run_sweep(out=tmp_path, with_rl=True, **GRID)  # the env delays by 10 ms steps
     result = run_sweep(out=tmp_path, executor="local:1", with_rl=True, timesteps=2048,
-                       **{**GRID, "exo_gains": "0", "exo_delays": "0", "params": None})
+                       **{**GRID, "exo_gains": (0,), "exo_delays": (0,), "params": None})
     (row,) = result.rows
     assert row["status"] == "ok" and row["rl_status"] == "ok", row.get("rl_error")
     assert math.isfinite(row["rl_objective"]) and math.isfinite(row["ratio_effort"])
@@ -288,7 +296,7 @@ def test_a_sweep_with_rl(tmp_path):
 def test_the_command_line_options_reach_run_sweep(tmp_path):
     import argparse
 
-    from brachium.compare.sweep import add_sweep_arguments, run_sweep_from_args
+    from brachium.cli.sweep import add_sweep_arguments, run_sweep_from_args
 
     parser = argparse.ArgumentParser()
     add_sweep_arguments(parser)
@@ -300,6 +308,8 @@ def test_the_command_line_options_reach_run_sweep(tmp_path):
     assert [r["key"] for r in result.rows] == ["elbow_g0_d0", "elbow_g5_d0"]
     with pytest.raises(ParameterError, match="--exo-gain"):
         run_sweep_from_args(parser.parse_args(["--exo-gain", "a,b", "--out", str(tmp_path)]))
+    with pytest.raises(ParameterError, match="--param gravity must be a number"):
+        run_sweep_from_args(parser.parse_args(["--param", "gravity=x", "--out", str(tmp_path)]))
 
 
 def test_an_rl_point_with_a_stand_in_policy(monkeypatch, tmp_path):

@@ -12,11 +12,13 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+from brachium import interrupts
+from brachium.cli.args import integer, key_values, real
+from brachium.compare.report import Comparison
+
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
     """Add ``compare`` to the subcommands."""
-    from brachium.compare.run import add_compare_arguments
-
     parser = sub.add_parser("compare", help="RL policy against the optimum on the same task",
                             description="Draw task instances, solve the OCP of each, roll the "
                             "policy out on the same instances and score both alike.")
@@ -25,12 +27,52 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
     return parser
 
 
-def run(args: argparse.Namespace) -> int:
-    """Run the comparison; print its sentence and where the report is."""
-    from brachium.compare.report import sentence
-    from brachium.compare.run import run_compare_from_args
+def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
+    """The options of ``brachium compare`` (see :func:`brachium.compare.compare`)."""
+    parser.add_argument("--task", default="reach", help="reach (default), circle or "
+                        "point-to-point")
+    parser.add_argument("--policy", help="training run directory of the policy")
+    parser.add_argument("--ocp", help="directory of stored OCP solutions to reuse")
+    parser.add_argument("--instances", type=integer(1), default=10,
+                        help="instances drawn (10)")
+    parser.add_argument("--seed", type=integer(), default=0, help="seed of the instances (0)")
+    parser.add_argument("--fixed", action="append", default=[], metavar="NAME=VALUE",
+                        help="hold an instance option fixed (repeatable), e.g. target_deg=110")
+    parser.add_argument("--scheme", default="hermite-simpson", help="OCP transcription")
+    parser.add_argument("--nodes", type=integer(2), default=100,
+                        help="OCP mesh intervals (100)")
+    parser.add_argument("--max-iter", type=integer(1), default=1000,
+                        help="Ipopt iteration limit (1000)")
+    parser.add_argument("--figure-instances", type=integer(0), default=1,
+                        help="instances with overlaid figures (1)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    parser.add_argument("--out", required=True, help="output directory (resumable)")
 
-    comparison = run_compare_from_args(args)
+
+def run_compare_from_args(args: argparse.Namespace) -> Comparison:
+    """:func:`brachium.compare.compare` with the options of :func:`add_compare_arguments`
+    (``--fixed`` parsed here: ParameterError naming it)."""
+    from brachium.compare.run import compare
+
+    return compare(args.task, args.policy, args.ocp, instances=args.instances, seed=args.seed,
+                   out=args.out, scheme=args.scheme, nodes=args.nodes, max_iter=args.max_iter,
+                   fixed=key_values(args.fixed, "--fixed", real()),
+                   figure_instances=args.figure_instances, progress=not args.no_progress,
+                   argv=getattr(args, "argv", ()))
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the comparison; print its sentence and where the report is. 130/143 when
+    interrupted (the run directory says what it kept)."""
+    from brachium.compare.report import sentence
+
+    try:
+        comparison = run_compare_from_args(args)
+    except KeyboardInterrupt as exc:
+        return interrupts.exit_code(getattr(exc, "signum", None) or interrupts.received() or 2)
     print(sentence(comparison))
     print(f"wrote {args.out}/report.md, report.html, metrics.json, instances.csv")
     return 0
+
+
+__all__ = ["add_compare_arguments", "add_parser", "run", "run_compare_from_args"]

@@ -3,19 +3,19 @@ simulations), RL-against-optimum reports, and exoskeleton sweeps on a process po
 cluster.
 
 - :mod:`~brachium.compare.metrics`: :func:`trajectory_metrics` of a Trajectory on a task.
-- :mod:`~brachium.compare.run`: :func:`compare` (and ``run_compare`` /
-  ``add_compare_arguments`` for the ``brachium compare`` command).
-- :mod:`~brachium.compare.sweep`: :func:`run_sweep` (and ``add_sweep_arguments`` for
-  ``brachium sweep``).
+- :mod:`~brachium.compare.run`: :func:`compare` (the ``brachium compare`` command:
+  :mod:`brachium.cli.compare`), scored and written by :mod:`~brachium.compare.report`.
+- :mod:`~brachium.compare.sweep`: :func:`run_sweep` (``brachium sweep``:
+  :mod:`brachium.cli.sweep`), its report in :mod:`~brachium.compare.sweep_report`.
+- :mod:`~brachium.compare.teacher`: OCP solutions as demonstrations for RL.
 """
 
 from __future__ import annotations
 
 from brachium.compare.metrics import DEFINITIONS, ratio, trajectory_metrics
 from brachium.compare.report import Comparison, score
-from brachium.compare.run import add_compare_arguments, compare, run_compare
-from brachium.compare.sweep import SweepResult, add_sweep_arguments, run_sweep
+from brachium.compare.run import compare
+from brachium.compare.sweep import SweepResult, run_sweep
 
-__all__ = ["DEFINITIONS", "Comparison", "SweepResult", "add_compare_arguments",
-           "add_sweep_arguments", "compare", "ratio", "run_compare", "run_sweep", "score",
+__all__ = ["DEFINITIONS", "Comparison", "SweepResult", "compare", "ratio", "run_sweep", "score",
            "trajectory_metrics"]

@@ -1,23 +1,25 @@
 """A report as a list of blocks (headings, paragraphs, tables, figures), rendered twice: to
 Markdown with the figures as PNG files beside it, and to one self-contained HTML page with the
-same figures embedded (base64), so the page can be mailed or archived on its own."""
+same figures embedded (base64), so the page can be mailed or archived on its own. Figures are
+:class:`matplotlib.figure.Figure` objects (:mod:`brachium.plotting`: no pyplot, no backend
+chosen), rendered once when the report is written, with the run id in their PNG metadata."""
 
 from __future__ import annotations
 
 import base64
 import html
-import io
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import matplotlib
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from brachium import plotting
+from brachium.runs import RunDirectory
 
-from brachium.compare import storage
+#: resolution of a report's figures [dots per inch]
+DPI = 100
 
 _STYLE = ("body{font-family:system-ui,sans-serif;max-width:60em;margin:2em auto;padding:0 1em;"
           "color:#222}table{border-collapse:collapse;margin:1em 0}td,th{border:1px solid #bbb;"
@@ -41,16 +43,6 @@ def fmt(value: Any, digits: int = 4) -> str:
     return str(value)
 
 
-def png(fig: plt.Figure) -> bytes:
-    """The figure as PNG bytes (closed afterwards)."""
-    buffer = io.BytesIO()
-    if fig.get_layout_engine() is None:
-        fig.tight_layout()
-    fig.savefig(buffer, format="png", dpi=100)
-    plt.close(fig)
-    return buffer.getvalue()
-
-
 @dataclass
 class Document:
     """Blocks of a report; :meth:`write` renders ``report.md``, ``report.html`` and
@@ -68,8 +60,8 @@ class Document:
     def table(self, header: Sequence[str], rows: Sequence[Sequence[Any]]) -> None:
         self.blocks.append(("table", (list(header), [list(r) for r in rows])))
 
-    def figure(self, name: str, fig: plt.Figure, caption: str) -> None:
-        self.blocks.append(("figure", (name, png(fig), caption)))
+    def figure(self, name: str, fig: Figure, caption: str) -> None:
+        self.blocks.append(("figure", (name, fig, caption)))
 
     def markdown(self) -> str:
         """The report in Markdown (figures as ``figures/<name>.png``)."""
@@ -90,8 +82,9 @@ class Document:
                 lines += [f"![{caption}](figures/{name}.png)", "", f"*{caption}*", ""]
         return "\n".join(lines)
 
-    def html(self) -> str:
-        """The report as one HTML page, figures embedded."""
+    def html(self, images: Mapping[str, bytes]) -> str:
+        """The report as one HTML page, the figures embedded from ``images`` (PNG bytes by
+        figure name)."""
         body = [f"<h1>{html.escape(self.title)}</h1>"]
         for kind, data in self.blocks:
             if kind == "heading":
@@ -107,8 +100,8 @@ class Document:
                     body.append(f"<tr>{tds}</tr>")
                 body.append("</table>")
             else:
-                name, data_png, caption = data
-                encoded = base64.b64encode(data_png).decode("ascii")
+                name, _, caption = data
+                encoded = base64.b64encode(images[name]).decode("ascii")
                 body.append(f'<figure><img alt="{html.escape(name)}" '
                             f'src="data:image/png;base64,{encoded}"><figcaption>'
                             f"{html.escape(caption)}</figcaption></figure>")
@@ -116,17 +109,15 @@ class Document:
                 f"{html.escape(self.title)}</title><style>{_STYLE}</style></head><body>"
                 + "\n".join(body) + "</body></html>\n")
 
-    def write(self, directory: str | Path) -> list[Path]:
-        """Write ``report.md``, ``report.html`` and ``figures/<name>.png`` atomically."""
-        out = Path(directory)
-        written = []
-        for kind, data in self.blocks:
-            if kind == "figure":
-                written.append(storage.write_bytes(out / "figures" / f"{data[0]}.png",
-                                                   data[1]))
-        written.append(storage.write_text(out / "report.md", self.markdown()))
-        written.append(storage.write_text(out / "report.html", self.html()))
+    def write(self, run: RunDirectory) -> list[Path]:
+        """Write ``figures/<name>.png``, ``report.md`` and ``report.html`` into the run
+        directory ``run``, each atomically."""
+        images = {data[0]: plotting.png_bytes(data[1], dpi=DPI, metadata=run.png_metadata)
+                  for kind, data in self.blocks if kind == "figure"}
+        written = [run.write_bytes(f"figures/{name}.png", png) for name, png in images.items()]
+        written.append(run.write_bytes("report.md", self.markdown().encode()))
+        written.append(run.write_bytes("report.html", self.html(images).encode()))
         return written
 
 
-__all__ = ["Document", "fmt", "png"]
+__all__ = ["DPI", "Document", "fmt"]

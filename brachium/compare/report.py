@@ -17,15 +17,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
-from brachium.compare import storage
+from brachium import plotting
 from brachium.compare.document import Document
 from brachium.compare.metrics import ratio, trajectory_metrics
+from brachium.runs import RunDirectory
 from brachium.tasks import Task
 from brachium.trajectory import Trajectory
 
@@ -171,8 +169,10 @@ def sentence(comparison: Comparison) -> str:
 
 def _overlay(reference: Trajectory, candidate: Trajectory, names: Sequence[str],
              labels: tuple[str, str], ylabel: str, scale: float = 1.0,
-             title: str = "") -> plt.Figure:
-    fig, ax = plt.subplots(figsize=(7, 3.4))
+             title: str = "") -> Figure:
+    """``names`` of both trajectories against time [s] (× ``scale``): reference solid,
+    candidate dashed."""
+    fig, ax = plotting.subplots(figsize=(7, 3.4))
     for k, name in enumerate(names):
         colour = f"C{k % 10}"
         ax.plot(reference.t, scale * reference[name], "-", color=colour,
@@ -215,7 +215,7 @@ def figures(doc: Document, task: Task, reference: Trajectory, candidate: Traject
                                                 f"muscle forces, instance {index}"),
                    f"Muscle forces of instance {index}.")
     if "hand_x" in reference.output_names:
-        fig, ax = plt.subplots(figsize=(4.6, 4.6))
+        fig, ax = plotting.subplots(figsize=(4.6, 4.6))
         ref_path = task.reference_values(np.linspace(0, task.duration, 361))
         if ref_path is not None:
             ax.plot(100 * ref_path[:, 0], 100 * ref_path[:, 1], ":", color="0.5",
@@ -261,14 +261,13 @@ def _cell(value: Any) -> Any:
     return "" if value is None else value
 
 
-def write_comparison(out: str | Path, comparison: Comparison, tasks: Sequence[Task],
+def write_comparison(run: RunDirectory, comparison: Comparison, tasks: Sequence[Task],
                      reference: Sequence[Trajectory], candidate: Sequence[Trajectory],
                      figure_instances: int = 1) -> list[Path]:
     """Write ``metrics.json``, ``instances.csv``, ``report.md``, ``report.html`` and
-    ``figures/`` into ``out``."""
-    out = Path(out)
-    written = [storage.write_json(out / "metrics.json", comparison.to_json()),
-               storage.write_text(out / "instances.csv", instances_csv(comparison))]
+    ``figures/`` into the run directory ``run``."""
+    written = [run.write_json("metrics.json", comparison.to_json()),
+               run.write_bytes("instances.csv", instances_csv(comparison).encode())]
     ref_label, cand_label = comparison.labels
     doc = Document(f"{cand_label} against {ref_label}: {comparison.task}")
     doc.heading("Result")
@@ -303,7 +302,7 @@ def write_comparison(out: str | Path, comparison: Comparison, tasks: Sequence[Ta
     doc.heading("Figures")
     for i in range(min(figure_instances, len(comparison.scores))):
         figures(doc, tasks[i], reference[i], candidate[i], comparison.labels, i)
-    return written + doc.write(out)
+    return written + doc.write(run)
 
 
 def _short(value: Any) -> str:

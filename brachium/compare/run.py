@@ -2,8 +2,9 @@
 solved neighbour, reusing solutions already stored), roll a policy out on the same instances,
 score both with the same functions and write the report.
 
-Layout of the output directory::
+Layout of the output directory (a resumable :mod:`brachium.runs` directory)::
 
+    summary.json              the run: command, run id, complete/interrupted
     compare.json              settings
     ocp/instance_<i>/         the optimum of instance i: trajectory.npz/.json, solution.json,
                               instance.json (options, scheme, task: what reuse checks)
@@ -12,44 +13,26 @@ Layout of the output directory::
 
 from __future__ import annotations
 
-import argparse
-import dataclasses
-import math
+import json
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from brachium.compare import storage
+from brachium import interrupts
+from brachium.atomic import jsonable
 from brachium.compare.progress import bar as progress_bar
 from brachium.compare.report import Comparison, score, write_comparison
-from brachium.compare.sweep import INTERRUPTED_STATUSES
-from brachium.errors import MissingExtraError, ParameterError, check_choice
-from brachium.tasks import FAMILIES, Family, Task, replace_instance
+from brachium.errors import Interrupted, ParameterError, check_choice, check_int, require_extra
+from brachium.runs import RunDirectory, check_output_directory, run_directory
+from brachium.tasks import FAMILIES, Task, from_start, replace_instance
 from brachium.trajectory import Trajectory
 
 #: the task families ``compare`` accepts
 COMPARE_TASKS = ("reach", "circle", "point-to-point")
-
-
-def require_rl(names: Sequence[str] = ("load_policy", "rollout")) -> Any:
-    """The ``brachium.rl`` module with the functions ``names``: MissingExtraError naming
-    ``brachium[rl]`` when its dependencies (gymnasium, stable-baselines3, torch) are missing,
-    NotImplementedError when this installation's RL layer lacks one of the functions."""
-    try:
-        from brachium import rl
-
-        for name in names:
-            getattr(rl, name)
-    except ImportError as exc:
-        raise MissingExtraError("comparing with a policy needs the rl extra: pip install "
-                                "'brachium[rl]'") from exc
-    except AttributeError as exc:
-        raise NotImplementedError(f"brachium.rl has no {exc.name or 'such'} function: the RL "
-                                  "layer of this installation predates the comparison "
-                                  "API") from exc
-    return rl
+#: the command name in the directory's ``summary.json``
+COMMAND = "compare"
 
 
 def _vector(options: Mapping[str, Any]) -> np.ndarray:
@@ -78,24 +61,16 @@ def _stored_solutions(*folders: Path | None) -> list[tuple[Path, dict[str, Any]]
                               *folder.glob("ocp/*/instance.json")]):
             if marker.exists() and (marker.parent / "trajectory.json").exists():
                 try:
-                    found.append((marker.parent, storage.read_json(marker)))
+                    found.append((marker.parent, json.loads(marker.read_text())))
                 except (OSError, ValueError):
                     continue
     return found
 
 
-def from_start(family: Family, task: Task, options: Mapping[str, Any]) -> Task:
-    """``task`` with the instance's start state fixed (what an environment's reset gives)
-    and no periodicity: the problem a rollout of the instance solves."""
-    x0, _ = family.start(task, options)
-    return dataclasses.replace(task, initial_state=dict(zip(task.model.states, x0.tolist(),
-                                                            strict=True)), periodic=())
-
-
 def _key(task: Task) -> dict[str, Any]:
     """What a stored solution must match besides its instance options and scheme."""
-    return storage.jsonable({**dict(task.metadata), "initial_state": dict(task.initial_state),
-                             "periodic": list(task.periodic)})
+    return jsonable({**dict(task.metadata), "initial_state": dict(task.initial_state),
+                     "periodic": list(task.periodic)})
 
 
 def solution_summary(solution: Any) -> dict[str, Any]:
@@ -107,20 +82,21 @@ def solution_summary(solution: Any) -> dict[str, Any]:
             "final_time_s": float(solution.trajectory.t[-1])}
 
 
-def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]], out: Path,
-                    *, scheme: str = "hermite-simpson", nodes: int = 100,
+def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
+                    run: RunDirectory, *, scheme: str = "hermite-simpson", nodes: int = 100,
                     max_iter: int = 1000, ocp_dir: Path | None = None,
                     progress: bool = True) -> tuple[list[Trajectory], list[str], int]:
-    """The optimum of every instance: reused from ``out/ocp`` or ``ocp_dir`` when a stored
-    converged solution has the same instance, task and scheme, otherwise solved (warm-started
-    from the nearest instance solved so far, from the task's own guess if that fails) and
-    stored. A solve stopped by a signal raises KeyboardInterrupt, storing nothing. Returns the
-    trajectories, their statuses and the number solved now."""
+    """The optimum of every instance: reused from the run's ``ocp/`` or ``ocp_dir`` when a
+    stored converged solution has the same instance, task and scheme, otherwise solved
+    (warm-started from the nearest instance solved so far, from the task's own guess if that
+    fails) and stored in ``ocp/instance_<i>/``. A solve stopped by a signal raises
+    KeyboardInterrupt, storing nothing. Returns the trajectories, their statuses and the
+    number solved now."""
     from brachium import ocp
     from brachium.ocp.solution import SolverOptions
 
     transcription = ocp.transcription(scheme, nodes)
-    stored = _stored_solutions(out / "ocp", ocp_dir)
+    stored = _stored_solutions(run.path / "ocp", ocp_dir)
     trajectories: list[Trajectory | None] = [None] * len(tasks)
     statuses = [""] * len(tasks)
     for i, (task, opts) in enumerate(zip(tasks, options, strict=True)):
@@ -142,21 +118,23 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
             nearest = min(done, key=lambda j: float(np.linalg.norm(_vector(options[j]) - here)))
             guess = trajectories[nearest]
         solution = ocp.solve(tasks[i], transcription, guess=guess, options=settings)
-        if not solution.success and not isinstance(guess, str) and \
-                solution.status not in INTERRUPTED_STATUSES:
+        if not solution.success and not isinstance(guess, str) and not solution.interrupted:
             solution = ocp.solve(tasks[i], transcription, options=settings)
-        if solution.status in INTERRUPTED_STATUSES:
+        if solution.interrupted:
             raise KeyboardInterrupt(f"instance {i}: Ipopt {solution.status}")
-        folder = out / "ocp" / f"instance_{i:03d}"
-        storage.save_trajectory(solution.trajectory, folder / "trajectory")
-        storage.write_json(folder / "solution.json", solution_summary(solution))
+        folder = f"ocp/instance_{i:03d}"
         status = "ok" if solution.success else f"solver-failed: {solution.status}"
-        storage.write_json(folder / "instance.json", {
+        run.save_trajectory(solution.trajectory, f"{folder}/trajectory")
+        run.write_json(f"{folder}/solution.json", solution_summary(solution))
+        run.write_json(f"{folder}/instance.json", {  # the marker: written last
             "options": dict(options[i]), "scheme": repr(transcription),
             "task": _key(tasks[i]), "status": status})
         trajectories[i] = solution.trajectory
         statuses[i] = status
         solved += 1
+        signum = interrupts.received()  # a signal that arrived while the files were written
+        if signum is not None:
+            raise Interrupted(signum)
     return [t for t in trajectories if t is not None], statuses, solved
 
 
@@ -164,12 +142,13 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
             ocp_dir: str | Path | None = None, *, instances: int = 10, seed: int = 0,
             out: str | Path, scheme: str = "hermite-simpson", nodes: int = 100,
             max_iter: int = 1000, task_options: Mapping[str, Any] | None = None,
-            fixed: Mapping[str, Any] | None = None, figure_instances: int = 1,
-            progress: bool = True) -> Comparison:
+            fixed: Mapping[str, float] | None = None, figure_instances: int = 1,
+            progress: bool = True, argv: Sequence[str] = ()) -> Comparison:
     """Compare a policy with the optimum on ``instances`` instances of ``task_family``.
 
     Each instance's OCP starts from the instance's start state (``Family.start``: the state an
-    environment's reset gives) with no periodicity, so that both sides solve the same problem.
+    environment's reset gives) with no periodicity (:func:`brachium.tasks.from_start`), so
+    that both sides solve the same problem.
 
     Args:
         task_family: ``reach``, ``circle`` or ``point-to-point``.
@@ -179,21 +158,29 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
             ``ocp/``) to reuse where instance, task and scheme match.
         instances: N, the number of instances drawn (>= 1).
         seed: seed of the numpy Generator that draws them.
-        out: the output directory (its stored solutions are reused).
-        scheme, nodes, max_iter: the transcription, its intervals and Ipopt's limit.
+        out: the output directory, a resumable run directory (its stored solutions are
+            reused).
+        scheme, nodes, max_iter: the transcription, its intervals (>= 2) and Ipopt's limit
+            (>= 1).
         task_options: options of the family's builder (without a policy; a policy brings
             its own task).
-        fixed: instance options held fixed (e.g. ``{"target_deg": 110}``); a policy's own
-            fixed instance options are added.
-        figure_instances: how many instances get overlaid figures.
+        fixed: instance options held fixed (e.g. ``{"target_deg": 110}``, in the option's
+            unit); a policy's own fixed instance options are added.
+        figure_instances: how many instances get overlaid figures (>= 0).
         progress: progress bar over OCP solves.
+        argv: the command line, recorded in ``summary.json``.
+
+    Raises:
+        ParameterError: a bad option (named), before any work.
+        OutputDirectoryError: ``out`` is unusable or holds a run of another command.
+        KeyboardInterrupt: a signal; the solutions finished so far are stored.
     """
     check_choice("--task", task_family, COMPARE_TASKS)
-    if int(instances) != instances or instances < 1:
-        raise ParameterError(f"--instances must be a positive integer, got {instances}")
-    if int(nodes) != nodes or nodes < 2:
-        raise ParameterError(f"--nodes must be an integer >= 2, got {nodes}")
-    out = Path(out)
+    instances = check_int("--instances", instances, 1)
+    nodes = check_int("--nodes", nodes, 2)
+    max_iter = check_int("--max-iter", max_iter, 1)
+    figure_instances = check_int("--figure-instances", figure_instances, 0)
+    target = check_output_directory(out, mode="update", command=COMMAND)
     family = FAMILIES[task_family]
     fixed = dict(fixed or {})
     unknown = [k for k in fixed if k not in family.instance_options]
@@ -204,7 +191,8 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     if policy_run_dir is not None:
         if not Path(policy_run_dir).is_dir():
             raise ParameterError(f"--policy {policy_run_dir}: no such directory")
-        rl = require_rl()
+        require_extra("stable_baselines3", "rl", feature="comparing with a policy")
+        rl = require_extra("brachium.rl", "rl", feature="comparing with a policy")
         policy = rl.load_policy(policy_run_dir)
         if policy.family != task_family:
             raise ParameterError(f"--policy {policy_run_dir} was trained on task "
@@ -221,90 +209,35 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     if ocp_dir is not None and not Path(ocp_dir).is_dir():
         raise ParameterError(f"--ocp {ocp_dir}: no such directory")
     rng = np.random.default_rng(seed)
-    drawn = [family.sample(rng, base.model, fixed) for _ in range(int(instances))]
+    drawn = [family.sample(rng, base.model, fixed) for _ in range(instances)]
     tasks = [from_start(family, replace_instance(base, **opts), opts) for opts in drawn]
-    settings = {"task": task_family, "seed": seed, "instances": int(instances),
-                "scheme": scheme, "nodes": int(nodes), "fixed": fixed,
+    settings = {"task": task_family, "seed": seed, "instances": instances,
+                "scheme": scheme, "nodes": nodes, "fixed": fixed,
                 "policy": None if policy_run_dir is None else str(policy_run_dir),
                 "ocp_dir": None if ocp_dir is None else str(ocp_dir)}
-    storage.write_json(out / "compare.json", settings)
-    reference, statuses, solved = solve_instances(
-        tasks, drawn, out, scheme=scheme, nodes=int(nodes), max_iter=max_iter,
-        ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
-    settings["ocp_solved"] = solved
-    if policy is not None:
-        candidate = list(rl.rollout(policy, drawn, deterministic=True))
-        labels = ("OCP", f"{getattr(policy, 'algo', 'RL')}".upper())
-    else:
-        candidate = reference
-        labels = ("OCP", "OCP (self-check)")
-    comparison = score(tasks, reference, candidate, drawn, labels, statuses, settings)
-    write_comparison(out, comparison, tasks, reference, candidate, figure_instances)
+    interrupted: KeyboardInterrupt | None = None
+    with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
+        try:
+            run.write_json("compare.json", settings)
+            reference, statuses, solved = solve_instances(
+                tasks, drawn, run, scheme=scheme, nodes=nodes, max_iter=max_iter,
+                ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
+            settings["ocp_solved"] = solved
+            if policy is not None:
+                candidate = list(rl.rollout(policy, drawn, deterministic=True))
+                labels = ("OCP", f"{getattr(policy, 'algo', 'RL')}".upper())
+            else:
+                candidate = reference
+                labels = ("OCP", "OCP (self-check)")
+            comparison = score(tasks, reference, candidate, drawn, labels, statuses, settings)
+            write_comparison(run, comparison, tasks, reference, candidate, figure_instances)
+            run.summary(instances=instances, ocp_solved=solved, complete=True)
+        except KeyboardInterrupt as exc:  # the run directory records it; the caller sees it
+            interrupted = exc
+            raise
+    if interrupted is not None:
+        raise interrupted
     return comparison
 
 
-# ----------------------------------------------------------------------------- CLI glue
-
-
-def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``brachium compare`` (see :func:`compare`)."""
-    parser.add_argument("--task", default="reach", help="reach (default), circle or "
-                        "point-to-point")
-    parser.add_argument("--policy", help="training run directory of the policy")
-    parser.add_argument("--ocp", help="directory of stored OCP solutions to reuse")
-    parser.add_argument("--instances", type=int, default=10, help="instances drawn (10)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the instances (0)")
-    parser.add_argument("--fixed", action="append", default=[], metavar="NAME=VALUE",
-                        help="hold an instance option fixed (repeatable), e.g. target_deg=110")
-    parser.add_argument("--scheme", default="hermite-simpson", help="OCP transcription")
-    parser.add_argument("--nodes", type=int, default=100, help="OCP mesh intervals (100)")
-    parser.add_argument("--max-iter", type=int, default=1000, help="Ipopt iteration limit")
-    parser.add_argument("--figure-instances", type=int, default=1,
-                        help="instances with overlaid figures (1)")
-    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
-    parser.add_argument("--out", required=True, help="output directory (resumable)")
-
-
-def parse_fixed(values: Sequence[str]) -> dict[str, float]:
-    """``NAME=VALUE`` pairs as a dict of floats; ParameterError naming ``--fixed``."""
-    out = {}
-    for text in values:
-        name, sep, value = text.partition("=")
-        try:
-            number = float(value)
-        except ValueError:
-            number = math.nan
-        if not sep or not name.strip() or not math.isfinite(number):
-            raise ParameterError(f"--fixed must look like NAME=NUMBER, got {text!r}")
-        out[name.strip()] = number
-    return out
-
-
-def run_compare(*, task: str = "reach", policy: str | Path | None = None,
-                ocp: str | Path | None = None, instances: int = 10, seed: int = 0,
-                fixed: Sequence[str] | Mapping[str, float] = (), scheme: str = "hermite-simpson",
-                nodes: int = 100, max_iter: int = 1000, figure_instances: int = 1,
-                progress: bool = True, out: str | Path) -> Comparison:
-    """:func:`compare` with the option names of ``brachium compare`` (validated; bad values
-    raise ParameterError naming the option)."""
-    if int(max_iter) != max_iter or max_iter < 1:
-        raise ParameterError(f"--max-iter must be a positive integer, got {max_iter}")
-    if int(figure_instances) != figure_instances or figure_instances < 0:
-        raise ParameterError(f"--figure-instances must be >= 0, got {figure_instances}")
-    fixed_options = dict(fixed) if isinstance(fixed, Mapping) else parse_fixed(fixed)
-    return compare(task, policy, ocp, instances=instances, seed=seed, out=out, scheme=scheme,
-                   nodes=nodes, max_iter=int(max_iter), fixed=fixed_options,
-                   figure_instances=int(figure_instances), progress=progress)
-
-
-def run_compare_from_args(args: argparse.Namespace) -> Comparison:
-    """:func:`run_compare` with the options of :func:`add_compare_arguments`."""
-    return run_compare(task=args.task, policy=args.policy, ocp=args.ocp,
-                       instances=args.instances, seed=args.seed, fixed=args.fixed,
-                       scheme=args.scheme, nodes=args.nodes, max_iter=args.max_iter,
-                       figure_instances=args.figure_instances,
-                       progress=not args.no_progress, out=args.out)
-
-
-__all__ = ["COMPARE_TASKS", "add_compare_arguments", "compare", "parse_fixed", "require_rl",
-           "run_compare", "run_compare_from_args", "solve_instances"]
+__all__ = ["COMMAND", "COMPARE_TASKS", "compare", "solution_summary", "solve_instances"]

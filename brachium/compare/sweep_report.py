@@ -1,23 +1,22 @@
-"""The report of an exoskeleton sweep: heatmaps against gain and delay (seed 1's Figs. 8–11:
-metabolic cost, peak fibre strain, mean activation, tracking error) and a paragraph answering
-seed 1's question: does a shoulder or an elbow exoskeleton lower the metabolic cost more, at
-which gain and delay?"""
+"""The report of an exoskeleton sweep: heatmaps against gain and delay (Ko et al. 2018,
+Figs. 8–11: metabolic cost, peak fibre strain, mean activation, tracking error) and a paragraph
+answering Ko et al. 2018's question: does a shoulder or an elbow exoskeleton lower the
+metabolic cost more, at which gain and delay?"""
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
-from brachium.compare import storage
+from brachium import plotting
 from brachium.compare.document import Document
+from brachium.runs import RunDirectory
 
 #: the metrics drawn as heatmaps (key, title, unit, scale for display)
 HEATMAPS = (
@@ -27,7 +26,7 @@ HEATMAPS = (
     ("rms_tracking_error_m", "RMS tracking error", "mm", 1000.0),
     ("final_angle_error_deg", "final angle error", "deg", 1.0),
 )
-#: seed 1's reported range of the lowest metabolic cost [W/kg] (RL policies, Lan 2008 arm)
+#: Ko et al. 2018's reported range of the lowest metabolic cost [W/kg] (RL policies, Lan 2008 arm)
 PAPER_W_PER_KG = {"shoulder": (0.19, 0.21), "elbow": (0.26, 0.30)}
 
 
@@ -41,14 +40,15 @@ def _value(row: Mapping[str, Any], key: str) -> float:
 
 
 def heatmap(rows: Sequence[Mapping[str, Any]], key: str, title: str, unit: str,
-            scale: float) -> plt.Figure | None:
+            scale: float) -> Figure | None:
     """``key`` against gain (columns) and delay (rows), one panel per joint; failed points
     blank. None when no row has the metric."""
     if not any(row.get(key) is not None for row in rows):
         return None
     joints = list(dict.fromkeys(row["exo_joint"] for row in rows))
-    fig, axes = plt.subplots(1, len(joints), figsize=(4.6 * len(joints), 3.6), squeeze=False,
-                             layout="constrained")
+    fig, axes = plotting.subplots(1, len(joints), figsize=(4.6 * len(joints), 3.6),
+                                  squeeze=False)
+    fig.set_layout_engine("constrained")  # room for the shared colour bar
     values = [_value(r, key) * scale for r in rows if _ok(r)]
     finite = [v for v in values if math.isfinite(v)]
     vmin, vmax = (min(finite), max(finite)) if finite else (0.0, 1.0)
@@ -81,12 +81,12 @@ def heatmap(rows: Sequence[Mapping[str, Any]], key: str, title: str, unit: str,
 
 
 def gain_curves(rows: Sequence[Mapping[str, Any]], key: str = "metabolic_cost_w_per_kg"
-                ) -> plt.Figure | None:
-    """``key`` against gain, one line per joint and delay (seed 1's Fig. 11 a, c)."""
+                ) -> Figure | None:
+    """``key`` against gain, one line per joint and delay (Ko et al. 2018, Fig. 11 a, c)."""
     good = [r for r in rows if _ok(r) and r.get(key) is not None]
     if not good:
         return None
-    fig, ax = plt.subplots(figsize=(6.5, 3.8))
+    fig, ax = plotting.subplots(figsize=(6.5, 3.8))
     styles = {"shoulder": "-", "elbow": "--"}
     delays = sorted({float(r["exo_delay_s"]) for r in good})
     for joint in dict.fromkeys(r["exo_joint"] for r in good):
@@ -107,13 +107,13 @@ def gain_curves(rows: Sequence[Mapping[str, Any]], key: str = "metabolic_cost_w_
     for joint, (lo, hi) in PAPER_W_PER_KG.items():  # on the per-muscle scale
         ax.axhspan(n_muscles * lo, n_muscles * hi, alpha=0.12,
                    color="0.3" if joint == "shoulder" else "C3",
-                   label=f"seed 1, {joint} (right scale)")
+                   label=f"Ko et al. 2018, {joint} (right scale)")
     ax.set_xlabel("exoskeleton gain [N m/rad]")
     ax.set_ylabel("metabolic cost, all muscles [W/kg]")
     right = ax.twinx()
     right.set_ylim(*(v / n_muscles for v in ax.get_ylim()))
     right.set_ylabel(f"per muscle (÷ {n_muscles}) [W/kg]")
-    ax.set_title("metabolic cost against gain; bands: seed 1's minima per muscle")
+    ax.set_title("metabolic cost against gain; bands: Ko et al. 2018's minima per muscle")
     ax.legend(fontsize=7, ncol=2)
     return fig
 
@@ -138,7 +138,7 @@ def best_points(rows: Sequence[Mapping[str, Any]], key: str = "metabolic_cost_w_
 
 def answer(rows: Sequence[Mapping[str, Any]]) -> str:
     """A paragraph stating which exoskeleton lowers the metabolic cost more, where, and how
-    that compares with seed 1's numbers."""
+    that compares with Ko et al. 2018's numbers."""
     key = "metabolic_cost_w_per_kg"
     best = best_points(rows, key)
     if not best:
@@ -166,10 +166,10 @@ def answer(rows: Sequence[Mapping[str, Any]]) -> str:
                   for j, info in best.items()}
     if all(v is not None for v in per_muscle.values()):
         sentence += (" Divided by the number of muscles (the mean over muscles, one reading of "
-                     "seed 1's 'averaged across all muscles'), the lowest costs are "
+                     "Ko et al. 2018's 'averaged across all muscles'), the lowest costs are "
                      + " and ".join(f"{v:.3f} W/kg ({j})" for j, v in per_muscle.items())
                      + ".")
-    sentence += (" Seed 1 reports 0.19–0.21 W/kg with a shoulder exoskeleton against "
+    sentence += (" Ko et al. 2018 report 0.19–0.21 W/kg with a shoulder exoskeleton against "
                  "0.26–0.30 W/kg with an elbow one (RL policies on the Lan 2008 arm).")
     return sentence
 
@@ -182,12 +182,12 @@ def _group_by_parameters(rows: Sequence[Mapping[str, Any]], names: Sequence[str]
     return groups
 
 
-def write_sweep_report(out: str | Path, rows: Sequence[Mapping[str, Any]],
+def write_sweep_report(run: RunDirectory, rows: Sequence[Mapping[str, Any]],
                        settings: Mapping[str, Any]) -> list[Path]:
-    """Write ``figures/*.png``, ``report.md`` and ``report.html`` of a sweep into ``out``."""
-    out = Path(out)
-    grid = storage.read_json(out / "sweep.json").get("grid", {}) \
-        if (out / "sweep.json").exists() else {}
+    """Write ``figures/*.png``, ``report.md`` and ``report.html`` of a sweep into its run
+    directory ``run`` (the grid read from its ``sweep.json``)."""
+    grid = json.loads((run.path / "sweep.json").read_text()).get("grid", {}) \
+        if run.exists("sweep.json") else {}
     param_names = sorted(grid.get("parameters", {}))
     doc = Document(f"Exoskeleton sweep: {settings.get('task')}")
     n_ok = sum(_ok(r) for r in rows)
@@ -242,7 +242,7 @@ def write_sweep_report(out: str | Path, rows: Sequence[Mapping[str, Any]],
             "rms_tracking_error_m", "objective", "iterations"]
     doc.table(["point", "status", *keys],
               [[r["key"], r.get("status"), *[r.get(k) for k in keys]] for r in rows])
-    return doc.write(out)
+    return doc.write(run)
 
 
 __all__ = ["HEATMAPS", "PAPER_W_PER_KG", "answer", "best_points", "gain_curves", "heatmap",

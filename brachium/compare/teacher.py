@@ -23,10 +23,10 @@ from typing import Any
 import numpy as np
 
 from brachium import ocp
-from brachium.errors import ParameterError, unknown_option
+from brachium.errors import check_int, unknown_option
 from brachium.rl import ENVIRONMENTS
 from brachium.rl.core import DWELL_STEPS, make_config, substeps_of
-from brachium.tasks import FAMILIES
+from brachium.tasks import FAMILIES, from_start
 from brachium.trajectory import Trajectory
 
 
@@ -47,8 +47,7 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
     """
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
-    if isinstance(m, bool) or int(m) != m or m < 1:
-        raise ParameterError(f"--teacher-ocp must be an integer >= 1, got {m!r}")
+    m = check_int("--teacher-ocp", m, 1)
     family_name, defaults = ENVIRONMENTS[env_id]
     config = make_config(family_name, **{**defaults, **env_options})
     family = FAMILIES[family_name]
@@ -62,14 +61,10 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
     rng = np.random.default_rng(seed)
     demos: list[Trajectory] = []
     previous: Trajectory | str = "task"
-    for i in range(int(m)):
+    for i in range(m):
         options = family.sample(rng, base.model, dict(config.fixed))
-        task = family.build(**task_options, **options)
-        x0, _ = family.start(task, options)
         # the environment's start state, exactly (a periodic circle would start elsewhere)
-        task = dataclasses.replace(task, initial_state=dict(zip(task.model.states,
-                                                                x0.tolist(), strict=True)),
-                                   periodic=())
+        task = from_start(family, family.build(**task_options, **options), options)
         sol = ocp.solve(task, scheme, guess=previous)
         if verbose or not sol.success:
             print(f"teacher {i + 1}/{m} {options}: {sol.status}, {sol.iterations} iterations, "

@@ -6,6 +6,10 @@ from dataclasses import dataclass, field
 
 from brachium.trajectory import Trajectory
 
+#: Ipopt's statuses when a signal stopped it: CasADi's interface checks for signals between
+#: iterations and ends the solve with one of these, returning normally
+INTERRUPTED_STATUSES = ("User_Requested_Stop", "NonIpopt_Exception_Thrown")
+
 
 @dataclass(frozen=True)
 class SolverOptions:
@@ -59,3 +63,9 @@ class Solution:
     scheme: str = ""
     intervals: int = 0
     history: list[tuple[int, float, float]] = field(default_factory=list)
+
+    @property
+    def interrupted(self) -> bool:
+        """Whether a signal (Ctrl-C, SIGTERM) stopped the solve: the result is neither an
+        optimum nor a solver failure (:data:`INTERRUPTED_STATUSES`)."""
+        return self.status in INTERRUPTED_STATUSES

@@ -21,6 +21,7 @@ from brachium.tasks import costs
 from brachium.tasks import point_to_point as _point_to_point
 from brachium.tasks import reach as _reach
 from brachium.tasks.metrics import task_metrics
+from brachium.tasks.start import from_start
 from brachium.tasks.task import (
     Exoskeleton,
     Target,
@@ -77,5 +78,5 @@ def family(name: str) -> Family:
 
 
 __all__ = ["FAMILIES", "TASKS", "Exoskeleton", "Family", "Target", "Task", "TaskSpec", "circle",
-           "costs", "family", "point_to_point", "reach", "replace_instance", "task_metrics",
-           "with_exoskeleton"]
+           "costs", "family", "from_start", "point_to_point", "reach", "replace_instance",
+           "task_metrics", "with_exoskeleton"]
