@@ -46,7 +46,7 @@ def fmt(value: Any, digits: int = 4) -> str:
 @dataclass
 class Document:
     """Blocks of a report; :meth:`write` renders ``report.md``, ``report.html`` and
-    ``figures/*.png`` into a directory."""
+    ``figures/*.png`` into a run directory (:class:`brachium.runs.RunDirectory`)."""
 
     title: str
     blocks: list[tuple[str, Any]] = field(default_factory=list)
