@@ -7,7 +7,7 @@ reward; one step = control_dt / substep_dt = 10 RK4 substeps) of the single envi
 ``python benchmarks/rl.py learn --env elbow --algo ppo --seed 0 [--teacher-ocp M]
 [--timesteps N] [--hp key=value ...] [--out DIR]``: one training run (``brachium.rl.train``),
 then 100 deterministic episodes on random instances drawn with seed 12345
-(``brachium.rl.evaluate``), with the wall time and the success rate. ``--teacher-ocp M`` solves
+(``brachium.rl.evaluation``), with the wall time and the success rate. ``--teacher-ocp M`` solves
 M reach OCPs (random start and target drawn with seed 777, ``hold`` 0.3 s so that the target
 is held for the success dwell; cached beside the run directory in ``teachers-M/``) and
 behaviour-clones the policy on their replay before training; the OCP time is reported
@@ -118,12 +118,13 @@ def learn(args: argparse.Namespace) -> None:
     import torch
 
     torch.set_num_threads(1)
+    from brachium.cli.args import key_values
     from brachium.rl import evaluate, train
-    from brachium.rl.agents import parse_assignments
+    from brachium.rl.agents import parse_value
 
     env_id = ENVS[args.env]
-    hp = parse_assignments(args.hp)
-    options = parse_assignments(args.option, "--option")
+    hp = key_values(args.hp, "--hp", parse_value)
+    options = key_values(args.option, "--option", parse_value)
     demos, ocp_time = None, 0.0
     out = Path(args.out or tempfile.mkdtemp(prefix="brachium-rl-"))
     if args.teacher_ocp:
@@ -137,7 +138,7 @@ def learn(args: argparse.Namespace) -> None:
     t1 = time.perf_counter()
     metrics = evaluate(out, episodes=100, seed=12345, out=out / "evaluation")
     stats = metrics["metrics"]
-    from brachium.rl.train import read_progress
+    from brachium.rl.progress import read_progress
 
     progress = read_progress(out)
     curve = []

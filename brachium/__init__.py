@@ -72,13 +72,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted([*globals(), *_LAZY])
-
-
-try:  # the environments are registered with gymnasium on import, when the rl extra is there
-    import gymnasium as _gymnasium  # noqa: F401
-except ImportError:  # pragma: no cover - without the rl extra
-    pass
-else:
-    from brachium.rl import register as _register
-
-    _register()

@@ -10,11 +10,12 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-import brachium  # noqa: F401 - registers the environments
+import brachium.rl  # noqa: F401 - registers the environments
 from brachium import ocp, tasks
 from brachium.errors import ParameterError, UnknownOptionError
 from brachium.rl import ENVIRONMENTS, make_vec_env
-from brachium.rl.env import TaskEnv
+from brachium.rl.config import make_config
+from brachium.rl.environments import ArmCircleEnv, ElbowReachEnv
 
 CASES = [(env_id, mode) for env_id in ENVIRONMENTS
          for mode in ("continuous", "increment", "levels")]
@@ -105,25 +106,25 @@ def test_ocp_solution_replayed_through_the_environment():
 
 def test_bad_options_are_refused():
     with pytest.raises(UnknownOptionError, match="Did you mean 'increment'"):
-        TaskEnv("reach", action_mode="incremnt")
+        ElbowReachEnv(action_mode="incremnt")
     with pytest.raises(UnknownOptionError, match="task family"):
-        TaskEnv("reech")
+        make_config("reech")
     with pytest.raises(ParameterError, match="multiple of substep_dt"):
-        TaskEnv("reach", control_dt=0.0105, substep_dt=1e-3)
+        ElbowReachEnv(control_dt=0.0105, substep_dt=1e-3)
     with pytest.raises(ParameterError, match="target_deg must lie in"):
-        TaskEnv("reach", target_deg=170)
+        ElbowReachEnv(target_deg=170)
     with pytest.raises(ParameterError, match="noorani2025"):
-        TaskEnv("circle", reward="noorani2025")
+        ArmCircleEnv(reward="noorani2025")
     with pytest.raises(UnknownOptionError, match="environment"):
         make_vec_env("brachium/ElbowReech-v0", 2)
     with pytest.raises(UnknownOptionError, match="Did you mean 'target_deg'"):
-        TaskEnv("reach", target_dg=100)
+        ElbowReachEnv(target_dg=100)
 
 
 def test_many_substeps_run_as_a_loop_with_the_same_numbers(monkeypatch):
     """Beyond UNROLL_SUBSTEPS the interval is a mapaccum loop (compliant tendons need hundreds
     of substeps): the same arithmetic as the flat expression."""
-    import brachium.rl.core as core
+    import brachium.rl.step as core
 
     task = tasks.reach(metabolic_weight=1.0)
     flat = core.step_function(task, 0.01, 12, ())
@@ -157,3 +158,40 @@ def test_simd_rows_equal_the_scalar_environment(env_id):
     rows = vec.batch.x
     singles = np.array([env.unwrapped.batch.x[0] for env in dummy.envs])
     assert np.max(np.abs(rows - singles) / (1 + np.abs(singles))) < 1e-12
+
+
+@pytest.mark.parametrize(("blocked", "statement"), [
+    (("torch", "stable_baselines3"), "import brachium.rl.training"),
+    (("gymnasium",), "from brachium.rl.environments import ElbowReachEnv"),
+    (("stable_baselines3",), "import brachium.rl; brachium.rl.make_vec_env("
+                             "'brachium/ElbowReach-v0', 2)"),
+])
+def test_a_missing_rl_extra_names_its_install_command(blocked, statement):
+    """Without the rl extra, ``import brachium.rl`` works (nothing to register) and the
+    environments and training raise MissingExtraError naming ``pip install 'brachium[rl]'``."""
+    import subprocess
+    import sys
+
+    code = (f"import sys\nfor m in {blocked!r}: sys.modules[m] = None\n"
+            "import brachium.rl\nfrom brachium.errors import MissingExtraError\n"
+            f"try:\n    {statement}\nexcept MissingExtraError as e:\n    print(e)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert "pip install 'brachium[rl]'" in done.stdout
+
+
+def test_registration_by_import_of_brachium_rl_not_of_brachium():
+    """gymnasium's convention for a third-party package: importing brachium.rl registers the
+    ids (``import brachium`` does not import it); ``module:id`` imports it for gym.make."""
+    import subprocess
+    import sys
+
+    code = ("import sys, gymnasium as gym, brachium\nassert 'brachium.rl' not in sys.modules\n"
+            "env = gym.make('brachium.rl:brachium/ArmReach-v0')\n"
+            "print(type(env.unwrapped).__name__, env.unwrapped.config.task_options)\n")
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=120, check=True)
+    assert done.stdout.split()[0] == "ArmReachEnv"
+    assert gym.spec("brachium/ElbowReach-v0").entry_point == \
+        "brachium.rl.environments:ElbowReachEnv"
+    assert type(gym.make("brachium/ArmCircle-v0").unwrapped) is ArmCircleEnv

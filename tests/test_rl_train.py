@@ -13,15 +13,17 @@ import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-import brachium  # noqa: F401 - registers the environments
+import brachium.rl  # noqa: F401 - registers the environments
 from brachium import ocp, tasks
+from brachium.cli.args import key_values
 from brachium.cli.evaluate import add_evaluate_arguments, run_evaluate
 from brachium.cli.train import add_train_arguments, run_train
 from brachium.errors import BrachiumError, OutputDirectoryError
 from brachium.rl import behaviour_clone, demonstration_pairs, load_policy, rollout, train
-from brachium.rl.agents import DoubleDQN, hyperparameters, parse_assignments, schedule
-from brachium.rl.env import TaskEnv
-from brachium.rl.train import latest_checkpoint, read_progress
+from brachium.rl.agents import DoubleDQN, hyperparameters, parse_value, schedule
+from brachium.rl.checkpoints import latest_checkpoint
+from brachium.rl.environments import ElbowReachEnv
+from brachium.rl.progress import read_progress
 from brachium.tasks import FAMILIES
 
 th.set_num_threads(1)
@@ -145,11 +147,12 @@ def test_double_dqn_decays_exploration_per_episode():
 
 def test_hyperparameters_from_the_packaged_files_with_overrides():
     hp = hyperparameters(ELBOW, "ddqn")
-    assert hp["learning_rate"] == pytest.approx(2e-4)  # seed 2
+    assert hp["learning_rate"] == pytest.approx(2e-4)  # Noorani et al. 2025
     assert hp["policy_kwargs"] == {"net_arch": [64, 64]}
     assert hp["env_kwargs"] == {"action_mode": "increment"}
-    over = hyperparameters(ELBOW, "ppo", parse_assignments(
-        ["learning_rate=1e-3", "policy_kwargs={net_arch: [32, 32]}", "normalize=false"]))
+    over = hyperparameters(ELBOW, "ppo", key_values(
+        ["learning_rate=1e-3", "policy_kwargs={net_arch: [32, 32]}", "normalize=false"], "--hp",
+        parse_value))
     assert over["learning_rate"] == 1e-3 and over["normalize"] is False
     assert over["policy_kwargs"]["net_arch"] == [32, 32]
     assert over["policy_kwargs"]["log_std_init"] == -0.5  # merged, not replaced
@@ -177,7 +180,7 @@ def test_every_algorithm_trains_saves_and_reloads(runs, name):
     assert policy.env_id == ELBOW and policy.family == "reach"
     assert policy.env_options["action_mode"] == CASES[name][1]
     assert (policy.vecnormalize is not None) == (CASES[name][0] == "ppo")
-    obs = np.array([TaskEnv("reach", action_mode=CASES[name][1]).reset(seed=s)[0]
+    obs = np.array([ElbowReachEnv(action_mode=CASES[name][1], duration=0.5).reset(seed=s)[0]
                     for s in range(5)])
     venv = model.get_vec_normalize_env()
     seen = venv.normalize_obs(obs) if venv is not None else obs
@@ -202,7 +205,7 @@ def test_rollouts_are_trajectories_that_replay(runs):
         assert isinstance(traj.metadata["is_success"], bool) and "held_at_end" in traj.metadata
         if traj.complete:
             assert n == 101  # the whole second
-        env = TaskEnv("reach", duration=1.0, terminate_on_success=False, **inst)
+        env = ElbowReachEnv(terminate_on_success=False, **inst)
         env.reset(seed=0)
         assert np.array_equal(env.batch.x[0], traj.x[0])
         for k in range(n - 1):
@@ -244,7 +247,7 @@ def test_an_interrupted_run_resumes_to_the_same_total(tmp_path, algo):
     ({"env_id": "brachium/ElbowReech-v0", "algo": "ppo"}, "Did you mean"),
     ({"env_id": ELBOW, "algo": "a2c"}, "unknown algorithm"),
     ({"env_id": ELBOW, "algo": "ppo", "action_mode": "incremnt"}, "Did you mean 'increment'"),
-    ({"env_id": ELBOW, "algo": "ppo", "timesteps": 0}, "timesteps must be a positive"),
+    ({"env_id": ELBOW, "algo": "ppo", "timesteps": 0}, "timesteps must be an integer >= 1"),
     ({"env_id": ELBOW, "algo": "sac", "action_mode": "increment"},
      "'sac' cannot take the Discrete actions"),
     ({"env_id": ELBOW, "algo": "ddqn", "action_mode": "continuous"},

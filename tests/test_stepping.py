@@ -37,7 +37,8 @@ def test_rigid_models_take_one_step_and_compliant_ones_substeps():
 
 
 def test_rl_environment_defaults_to_the_safe_substeps():
-    from brachium.rl.core import Batch, make_config
+    from brachium.rl.batch import Batch
+    from brachium.rl.config import make_config
 
     core = Batch(make_config("reach"), 1, backend="casadi")
     assert core.n_substeps == 10  # 10 ms control interval, rigid elbow: 1 ms steps

@@ -319,8 +319,8 @@ def test_an_rl_point_with_a_stand_in_policy(monkeypatch, tmp_path):
     def train(env_id, algo, timesteps, out, **options):
         calls.append((env_id, algo, timesteps, out, options))
 
-    # rl.train is a property of the package that reads the module's function
-    monkeypatch.setattr(importlib.import_module("brachium.rl.train"), "train", train)
+    # rl.train is the function of brachium.rl.training, looked up at each call
+    monkeypatch.setattr(importlib.import_module("brachium.rl.training"), "train", train)
     monkeypatch.setattr(rl, "load_policy", lambda run_dir: _ConstantPolicy(), raising=False)
     monkeypatch.setattr(rl, "rollout", _constant_rollout, raising=False)
     point = SweepPoint("elbow", 5.0, 0.05)

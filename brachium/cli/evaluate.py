@@ -34,7 +34,7 @@ def add_evaluate_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run_evaluate(args: argparse.Namespace) -> int:
     """Run ``brachium evaluate``: 0 done, 2 bad input."""
-    from brachium.rl.evaluate import evaluate
+    from brachium.rl.evaluation import evaluate
 
     try:
         metrics = evaluate(args.run_dir, episodes=args.episodes, seed=args.seed, out=args.out)

@@ -14,6 +14,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from brachium.cli.args import key_values
 from brachium.errors import BrachiumError
 
 ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn")
@@ -56,25 +57,32 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, metavar="DIR", help="run directory")
 
 
-def train_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of :func:`brachium.rl.train.train` from parsed arguments."""
-    from brachium.rl.agents import parse_assignments
+def env_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The environment options of parsed arguments (``--option``, ``--action-mode``)."""
+    from brachium.rl.agents import parse_value
 
-    options = parse_assignments(args.option, "--option")
+    options = key_values(args.option, "--option", parse_value)
     if args.action_mode is not None:
         options["action_mode"] = args.action_mode
+    return options
+
+
+def train_options(args: argparse.Namespace) -> dict[str, Any]:
+    """The keyword arguments of :func:`brachium.rl.training.train` from parsed arguments."""
+    from brachium.rl.agents import parse_value
+
     return {"algo": args.algo, "out": Path(args.out), "timesteps": args.timesteps,
             "n_envs": args.n_envs, "seed": args.seed,
-            "hp": parse_assignments(args.hp, "--hp"), "progress": not args.no_progress,
-            **options}
+            "hp": key_values(args.hp, "--hp", parse_value), "progress": not args.no_progress,
+            **env_options(args)}
 
 
 def run_train(args: argparse.Namespace) -> int:
     """Run ``brachium train`` (see the module docstring for the exit status)."""
-    from brachium.rl.train import plan, train
-
     demonstrations = getattr(args, "demonstrations", None)
     try:
+        from brachium.rl.training import plan, train
+
         kwargs = train_options(args)
         if args.teacher_ocp < 0:
             raise BrachiumError(f"--teacher-ocp must be >= 0, got {args.teacher_ocp}")
@@ -82,12 +90,9 @@ def run_train(args: argparse.Namespace) -> int:
             from brachium.compare.teacher import teacher_demonstrations
 
             plan(args.env, **{k: v for k, v in kwargs.items() if k not in ("out", "progress")})
-            env_options = {k: v for k, v in kwargs.items()
-                           if k not in ("algo", "out", "timesteps", "n_envs", "seed", "hp",
-                                        "progress")}
             print(f"brachium train: solving {args.teacher_ocp} teacher OCPs", file=sys.stderr)
             demonstrations = teacher_demonstrations(args.env, args.teacher_ocp, seed=args.seed,
-                                                    verbose=True, **env_options)
+                                                    verbose=True, **env_options(args))
         out = train(args.env, demonstrations=demonstrations, **kwargs)
     except BrachiumError as error:
         print(f"brachium train: error: {error}", file=sys.stderr)
@@ -100,4 +105,4 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["add_parser", "add_train_arguments", "run_train", "train_options"]
+__all__ = ["add_parser", "add_train_arguments", "env_options", "run_train", "train_options"]

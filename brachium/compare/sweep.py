@@ -320,7 +320,7 @@ def _validate_rl_delays(task: str, delays: Sequence[float]) -> None:
     """ParameterError naming ``--exo-delay`` unless every delay is a multiple of the RL
     environment's control interval (the environments delay by whole steps)."""
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.core import make_config
+    from brachium.rl.config import make_config
 
     family, defaults = ENVIRONMENTS[ENV_IDS[task]]
     step = make_config(family, **defaults).control_dt

@@ -25,7 +25,7 @@ import numpy as np
 from brachium import ocp
 from brachium.errors import ParameterError, unknown_option
 from brachium.rl import ENVIRONMENTS
-from brachium.rl.core import DWELL_STEPS, make_config, substeps_of
+from brachium.rl.config import DWELL_STEPS, make_config, substeps_of
 from brachium.tasks import FAMILIES
 from brachium.trajectory import Trajectory
 

@@ -1,16 +1,24 @@
 """Reinforcement learning on the compiled models (gymnasium environments, an SB3 VecEnv,
 agents, training runs, rollouts and behaviour cloning from OCP solutions).
 
-The environments are registered with gymnasium when brachium is imported (if gymnasium is
-installed: the ``rl`` extra). The training side (:func:`train`, :func:`evaluate`,
-:func:`load_policy`, :func:`rollout`, :func:`demonstration_pairs`, :func:`behaviour_clone`)
-is imported on first use, so ``import brachium`` does not import torch.
+Importing this package registers the environments with gymnasium (when gymnasium, of the ``rl``
+extra, is installed), gymnasium's convention for a third-party package::
+
+    import gymnasium as gym
+    import brachium.rl
+
+    gym.register_envs(brachium.rl)           # optional: marks the import as used
+    env = gym.make("brachium/ElbowReach-v0")
+
+``gym.make("brachium.rl:brachium/ElbowReach-v0")`` imports it for you. ``import brachium`` does
+not import this package. The training side (:func:`train`, :func:`evaluate`,
+:func:`load_policy`, :func:`rollout`, :func:`demonstration_pairs`, :func:`behaviour_clone`) is
+imported on first use, so importing this package does not import torch.
 """
 
 from __future__ import annotations
 
-import sys
-import types
+import importlib
 from typing import Any
 
 #: registered environment ids: (family, default options)
@@ -20,15 +28,19 @@ ENVIRONMENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "brachium/ArmCircle-v0": ("circle", {}),
 }
 
+#: the class of each id in :mod:`brachium.rl.environments`
+_CLASSES = {"brachium/ElbowReach-v0": "ElbowReachEnv", "brachium/ArmReach-v0": "ArmReachEnv",
+            "brachium/ArmCircle-v0": "ArmCircleEnv"}
+
 
 def register() -> None:
-    """Register the environments with gymnasium (idempotent)."""
+    """Register the environments with gymnasium (idempotent; done on import)."""
     import gymnasium
 
-    for env_id, (fam, defaults) in ENVIRONMENTS.items():
+    for env_id in ENVIRONMENTS:
         if env_id not in gymnasium.registry:
-            gymnasium.register(env_id, entry_point="brachium.rl.env:TaskEnv",
-                               kwargs={"family": fam, **defaults})
+            gymnasium.register(env_id,
+                               entry_point=f"brachium.rl.environments:{_CLASSES[env_id]}")
 
 
 def make_vec_env(env_id: str, n_envs: int, seed: int | None = None, **options: Any) -> Any:
@@ -46,46 +58,31 @@ def make_vec_env(env_id: str, n_envs: int, seed: int | None = None, **options: A
 
 
 #: lazily imported names: name -> module
-_LAZY = {"train": "brachium.rl.train", "evaluate": "brachium.rl.evaluate",
-         "load_policy": "brachium.rl.evaluate", "rollout": "brachium.rl.evaluate",
-         "TrainedPolicy": "brachium.rl.evaluate", "demonstration_pairs": "brachium.rl.imitation",
+_LAZY = {"train": "brachium.rl.training", "evaluate": "brachium.rl.evaluation",
+         "load_policy": "brachium.rl.evaluation", "rollout": "brachium.rl.evaluation",
+         "TrainedPolicy": "brachium.rl.evaluation",
+         "demonstration_pairs": "brachium.rl.imitation",
          "behaviour_clone": "brachium.rl.imitation", "ALGOS": "brachium.rl.agents",
-         "DoubleDQN": "brachium.rl.agents", "hyperparameters": "brachium.rl.agents"}
+         "DoubleDQN": "brachium.rl.agents", "hyperparameters": "brachium.rl.agents",
+         "ElbowReachEnv": "brachium.rl.environments", "ArmReachEnv": "brachium.rl.environments",
+         "ArmCircleEnv": "brachium.rl.environments"}
 
 
 def __getattr__(name: str) -> Any:
     if name in _LAZY:
-        import importlib
-
         return getattr(importlib.import_module(_LAZY[name]), name)
     raise AttributeError(f"module 'brachium.rl' has no attribute {name!r}")
 
 
-class _Package(types.ModuleType):
-    """``brachium.rl.train`` and ``brachium.rl.evaluate`` are the functions, also after their
-    modules (of the same names) were imported, which would otherwise bind the modules over
-    them. Import the modules' other names with ``from brachium.rl.train import ...``."""
-
-    @property
-    def train(self) -> Any:
-        return __getattr__("train")
-
-    @train.setter
-    def train(self, value: Any) -> None:  # the import system binding the submodule
-        pass
-
-    @property
-    def evaluate(self) -> Any:
-        return __getattr__("evaluate")
-
-    @evaluate.setter
-    def evaluate(self, value: Any) -> None:
-        pass
+try:  # gymnasium's convention: a package registers its environments when it is imported
+    importlib.import_module("gymnasium")
+except ModuleNotFoundError:  # without the rl extra: nothing to register with
+    pass
+else:
+    register()
 
 
-sys.modules[__name__].__class__ = _Package
-
-
-__all__ = ["ALGOS", "ENVIRONMENTS", "DoubleDQN", "TrainedPolicy", "behaviour_clone",
-           "demonstration_pairs", "evaluate", "hyperparameters", "load_policy", "make_vec_env",
-           "register", "rollout", "train"]
+__all__ = ["ALGOS", "ENVIRONMENTS", "ArmCircleEnv", "ArmReachEnv", "DoubleDQN",
+           "ElbowReachEnv", "TrainedPolicy", "behaviour_clone", "demonstration_pairs",
+           "evaluate", "hyperparameters", "load_policy", "make_vec_env", "register", "rollout",
+           "train"]

@@ -5,7 +5,7 @@ AAAI 2016) replaces DQN's target ``r + γ max_a Q_target(s', a)`` by
 ``r + γ Q_target(s', argmax_a Q_online(s', a))``: the online network chooses the action, the
 target network values it, which removes the max operator's overestimation bias. SB3's ``DQN``
 is the vanilla one (its docs; issues #487 and #1737), so :class:`DoubleDQN` subclasses it and
-overrides :meth:`DoubleDQN.train`. Seed 2 (Noorani et al. 2025) trains this agent on the elbow.
+overrides :meth:`DoubleDQN.train`. Noorani et al. 2025 train this agent on the elbow.
 
 Hyperparameters per (environment, algorithm) live in YAML files shipped in the package
 (``brachium/rl/hyperparams/<algo>.yml``, rl-zoo3's layout: one mapping per environment id with
@@ -15,7 +15,6 @@ algorithm's own keyword arguments), read by :func:`hyperparameters`.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping
 from importlib import resources
 from typing import Any
@@ -28,7 +27,7 @@ from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-from brachium.errors import BrachiumError, ParameterError, check_choice, unknown_option
+from brachium.errors import BrachiumError, ParameterError, check_choice, check_int, unknown_option
 
 
 class AlgorithmError(BrachiumError, ValueError):
@@ -41,7 +40,8 @@ class DoubleDQN(DQN):
     Args:
         exploration_decay: if given, ε = max(``exploration_final_eps``,
             ``exploration_initial_eps`` × decay^episodes), decayed per finished episode as in
-            seed 2 (0.998), instead of SB3's linear schedule over the training fraction.
+            Noorani et al. 2025 (0.998), instead of SB3's linear schedule over the training
+            fraction.
         *args, **kwargs: those of :class:`stable_baselines3.DQN`.
     """
 
@@ -160,17 +160,13 @@ def hyperparameters(env_id: str, algo: str, overrides: Mapping[str, Any] | None 
             raise unknown_option(f"hyperparameter of {algo}", key, [*accepted, *TRAIN_KEYS])
     for key in ("n_envs", "n_timesteps"):
         if key in hp:
-            value = hp[key]
-            if isinstance(value, bool) or not float(value) > 0 or \
-                    float(value) != math.floor(float(value)):
-                raise ParameterError(f"hyperparameter {key} must be a positive integer, "
-                                     f"got {value!r}")
-            hp[key] = int(float(value))
+            hp[key] = check_int(f"hyperparameter {key}", hp[key], low=1)
     return hp
 
 
 def parse_value(text: str) -> Any:
-    """A ``--hp key=value`` value: YAML (numbers, booleans, lists, flow mappings), with
+    """A ``--hp key=value`` or ``--option key=value`` value (the parser of
+    :func:`brachium.cli.args.key_values`): YAML (numbers, booleans, lists, flow mappings), with
     ``1e-3``-style floats that YAML 1.1 reads as strings converted."""
     value = yaml.safe_load(text)
     if isinstance(value, str):
@@ -179,17 +175,6 @@ def parse_value(text: str) -> Any:
         except ValueError:
             return value
     return value
-
-
-def parse_assignments(items: list[str] | None, what: str = "--hp") -> dict[str, Any]:
-    """``["key=value", ...]`` as a dict (ParameterError naming a malformed item)."""
-    out: dict[str, Any] = {}
-    for item in items or []:
-        key, sep, text = item.partition("=")
-        if not sep or not key:
-            raise ParameterError(f"{what} expects key=value, got {item!r}")
-        out[key.strip()] = parse_value(text)
-    return out
 
 
 def schedule(value: Any) -> Any:
@@ -215,5 +200,5 @@ def policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
 
 
 __all__ = ["ACCEPTS", "ALGOS", "TRAIN_KEYS", "AlgorithmError", "DoubleDQN", "algorithm",
-           "check_action_space", "hyperparameters", "parse_assignments", "parse_value",
+           "check_action_space", "hyperparameters", "parse_value",
            "policy_kwargs", "schedule"]

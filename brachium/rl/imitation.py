@@ -64,7 +64,8 @@ def demonstration_pairs(env_id: str, trajectories: Sequence[Trajectory], **env_o
     """
     from brachium.errors import unknown_option
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.core import LEVELS, Batch, make_config
+    from brachium.rl.batch import Batch
+    from brachium.rl.config import LEVELS, make_config
 
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)

@@ -1,8 +1,8 @@
 """A native stable-baselines3 ``VecEnv``: every row stepped by one batched compiled call.
 
-Physics, observations and rewards of all N rows come from one :class:`brachium.rl.core.Batch`
-(the same code as the single :class:`~brachium.rl.env.TaskEnv`). SB3's contract is honoured:
-``reset()`` returns observations only (infos in ``reset_infos``); on a finished row
+Physics, observations and rewards of all N rows come from one :class:`brachium.rl.batch.Batch`
+(the same code as the single environments, :mod:`brachium.rl.environments`). SB3's contract
+is honoured: ``reset()`` returns observations only (infos in ``reset_infos``); on a finished row
 ``step_wait`` puts its last observation in ``infos[i]["terminal_observation"]``, sets
 ``infos[i]["TimeLimit.truncated"]``, and returns the first observation of the next episode;
 each row keeps its own numpy Generator, seeded ``seed + i`` by :meth:`seed` (as
@@ -14,28 +14,33 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.utils import seeding
-from stable_baselines3.common.vec_env.base_vec_env import VecEnv, VecEnvIndices
 
-from brachium.errors import ParameterError
-from brachium.rl.core import Batch, make_config
+from brachium.errors import check_int, require_extra
+from brachium.rl.batch import Batch
+from brachium.rl.config import make_config
 from brachium.rl.env import action_space, observation_space
+
+gym = require_extra("gymnasium", "rl", feature="the batched VecEnv")
+require_extra("stable_baselines3", "rl", feature="the batched VecEnv")
+
+from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402 - after the check
+    VecEnv,
+    VecEnvIndices,
+)
 
 
 class BatchedVecEnv(VecEnv):
     """N episodes of one task family (see the module docstring)."""
 
     def __init__(self, family: str, n_envs: int, backend: str = "auto", **options: Any) -> None:
-        if isinstance(n_envs, bool) or int(n_envs) != n_envs or n_envs < 1:
-            raise ParameterError(f"n_envs must be an integer >= 1, got {n_envs!r}")
+        n_envs = check_int("n_envs", n_envs, low=1)
         self.config = make_config(family, **options)
-        self.batch = Batch(self.config, int(n_envs), backend)
+        self.batch = Batch(self.config, n_envs, backend)
         self.render_mode = None
-        self._rngs: list[np.random.Generator | None] = [None] * int(n_envs)
+        self._rngs: list[np.random.Generator | None] = [None] * n_envs
         self._actions: np.ndarray | None = None
-        super().__init__(int(n_envs), observation_space(self.batch), action_space(self.batch))
+        super().__init__(n_envs, observation_space(self.batch), action_space(self.batch))
 
     @property
     def task(self) -> Any:
@@ -44,9 +49,9 @@ class BatchedVecEnv(VecEnv):
 
     def _rng(self, i: int) -> np.random.Generator:
         if self._seeds[i] is not None:
-            self._rngs[i] = seeding.np_random(self._seeds[i])[0]
+            self._rngs[i] = gym.utils.seeding.np_random(self._seeds[i])[0]
         elif self._rngs[i] is None:
-            self._rngs[i] = seeding.np_random(None)[0]
+            self._rngs[i] = gym.utils.seeding.np_random(None)[0]
         return self._rngs[i]
 
     def reset(self) -> np.ndarray:

@@ -1,10 +1,10 @@
-# Double DQN (van Hasselt et al. 2016) with seed 2's settings (Noorani et al. 2025): two hidden
+# Double DQN (van Hasselt et al. 2016) with Noorani et al. 2025's settings: two hidden
 # layers of 64, learning rate 2e-4, a soft target update every 4 steps, ε from 1 to 0.01
 # decayed by 0.998 per episode, the `increment` actions (nothing, biceps ±0.5 %, triceps ±0.5 %).
 # Not given by the paper, so SB3's / the cited DQN tutorial's values: τ = 1e-3 per soft update,
 # a 1e5 replay buffer, batches of 64, γ = 0.99. SB3 counts train_freq and
 # target_update_interval in calls of the VecEnv: with 4 rows, one gradient step per 4
-# transitions (seed 2: one every 4 steps) and a soft update every call (= 4 transitions).
+# transitions (Noorani et al. 2025: one every 4 steps) and a soft update every call (= 4 transitions).
 default:
   n_envs: 4
   n_timesteps: !!float 3e5

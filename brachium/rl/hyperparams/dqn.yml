@@ -1,4 +1,4 @@
-# Vanilla DQN (Mnih et al. 2015) with seed 2's settings (see ddqn.yml) but SB3's linear
+# Vanilla DQN (Mnih et al. 2015) with Noorani et al. 2025's settings (see ddqn.yml) but SB3's linear
 # ε schedule; it needs a Discrete action space: the `increment` action mode.
 default:
   n_envs: 4

@@ -1,202 +1,41 @@
-"""The batched core of the environments: N independent episodes of one task, stepped together.
+"""N independent episodes of one task, stepped together.
 
 One :class:`Batch` holds N rows (states, held excitations, times, task instances, delay
-histories) and advances all of them with **one call** of a compiled function per control
-interval (:func:`step_function`): ``control_dt / substep_dt`` RK4 substeps of the model, the
-task's running-cost integrands integrated with the same stages (the reward's quadrature), and
-the observed outputs at the new state. The single environment (:class:`brachium.rl.env.TaskEnv`)
-is a Batch of one row; the SB3 VecEnv (:class:`brachium.rl.vec_env.BatchedVecEnv`) a Batch of N
-rows: both run the same code, which is why they agree step for step.
-
-The task instance ``c`` (target, phase), the base parameters (gravity, exoskeleton gain) and the
-delayed joint angles are **inputs** of the compiled function, so one function serves every
-episode, every row and every exoskeleton setting.
+histories) and advances all of them with **one call** of the compiled control-interval function
+(:func:`brachium.rl.step.step_function`, compiled for N rows). The single environments
+(:mod:`brachium.rl.env`) are a Batch of one row; the SB3 VecEnv
+(:class:`brachium.rl.vec_env.BatchedVecEnv`) a Batch of N rows: both run the same code, which is
+why they agree step for step. A step's reward is one function of :mod:`brachium.rl.rewards`,
+given the step's :class:`~brachium.rl.rewards.StepOutcome`.
 """
 
 from __future__ import annotations
 
-import inspect
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
 import numpy as np
 
-from brachium.errors import ParameterError, check_choice, check_positive, unknown_option
+from brachium.errors import ParameterError
 from brachium.models.export import CompiledRows
-from brachium.models.integrators import rk4_expression
-from brachium.models.model import Model
-from brachium.models.stepping import safe_rk4_substeps
+from brachium.rl.config import DWELL_STEPS, INCREMENT, LEVELS, EnvConfig, substeps_of
+from brachium.rl.rewards import REWARDS, StepOutcome
+from brachium.rl.step import references, step_function
 from brachium.tasks import Family, Task, family
 
-ACTION_MODES = ("continuous", "increment", "levels")
-REWARDS = ("task", "noorani2025", "ko2018")
-#: excitation change per step of the ``increment`` mode (seed 2: ±0.5 %)
-INCREMENT = 0.005
-#: number of excitation levels of the ``levels`` mode (seed 1's code: 0, 0.1, ..., 0.9)
-LEVELS = 10
-#: consecutive control steps inside the target band that make a success (seed 2)
-DWELL_STEPS = 10
-#: shaping of the ``task`` reward (documented in docs/rl.md)
-DISTANCE_WEIGHT = 1.0  # per second, on the distance normalised by DISTANCE_SCALE
-SUCCESS_BONUS = 1.0
-FAILURE_PENALTY = 1.0
-#: substeps up to which one control interval is one flat expression (beyond: a loop)
-UNROLL_SUBSTEPS = 16
 #: the scale [rad or m] of the normalised target distance, by target kind
 DISTANCE_SCALE = {"state": 1.0, "output": 0.1}
 
 
-@dataclass(frozen=True)
-class EnvConfig:
-    """The options of an environment, validated.
-
-    Attributes:
-        family: task family name.
-        action_mode: ``continuous``, ``increment`` or ``levels``.
-        reward: ``task``, ``noorani2025`` or ``ko2018``.
-        control_dt: control interval [s].
-        substep_dt: RK4 step inside one control interval [s]; None: the fewest substeps within
-            the model's measured safe step (:func:`brachium.models.stepping.safe_rk4_substeps`:
-            1 ms for rigid tendons, shorter for compliant ones).
-        fixed: instance options held fixed (the others drawn at every reset).
-        task_options: the remaining options of the family's builder (duration, weights,
-            exoskeleton...).
-        terminate_on_success: end the episode on success (False: run to the time limit).
-    """
-
-    family: str
-    action_mode: str
-    reward: str
-    control_dt: float
-    substep_dt: float | None
-    fixed: tuple[tuple[str, Any], ...]
-    task_options: tuple[tuple[str, Any], ...]
-    terminate_on_success: bool = True
-
-
-def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
-                control_dt: float = 0.01, substep_dt: float | None = None,
-                terminate_on_success: bool = True, **options: Any) -> EnvConfig:
-    """Validate options into an :class:`EnvConfig` (clear errors naming the option)."""
-    fam = family(family_name)
-    check_choice("action_mode", action_mode, ACTION_MODES)
-    check_choice("reward", reward, REWARDS)
-    control_dt = check_positive("control_dt", control_dt, "s")
-    if substep_dt is not None:
-        substep_dt = check_positive("substep_dt", substep_dt, "s")
-        n_sub = control_dt / substep_dt
-        if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
-            raise ParameterError(f"control_dt ({control_dt} s) must be a whole multiple of "
-                                 f"substep_dt ({substep_dt} s)")
-    if reward == "noorani2025" and family_name != "reach":
-        raise ParameterError("reward='noorani2025' (seed 2) is defined for the reach task "
-                             f"(brachium/ElbowReach-v0), not {family_name!r}")
-    accepted = set(inspect.signature(fam.build).parameters)
-    for key in options:
-        if key not in accepted:
-            raise unknown_option(f"option of the {family_name} environment", key,
-                                 [*accepted, "action_mode", "reward", "control_dt",
-                                  "substep_dt", "terminate_on_success"])
-    fixed = {k: options.pop(k) for k in list(options) if k in fam.instance_options}
-    return EnvConfig(family_name, action_mode, reward, control_dt, substep_dt,
-                     tuple(sorted(fixed.items())), tuple(sorted(options.items())),
-                     bool(terminate_on_success))
-
-
-# --------------------------------------------------------------------------- compiled step
-
-
-def substeps_of(config: EnvConfig, model: Model) -> int:
-    """RK4 substeps per control interval: ``control_dt / substep_dt``, or with
-    ``substep_dt=None`` the model's safe number
-    (:func:`brachium.models.stepping.safe_rk4_substeps`)."""
-    if config.substep_dt is None:
-        return safe_rk4_substeps(model, config.control_dt)
-    return int(round(config.control_dt / config.substep_dt))
-
-
-def step_function(task: Task, control_dt: float, n_substeps: int,
-                  outputs: tuple[str, ...]) -> ca.Function:
-    """``(x, u, p0, t0, c, d) -> (x_next, q, y, r)`` over one control interval.
-
-    ``p0`` the base parameters, ``d`` the delayed values of the model's delay links (used when
-    ``p0``'s delay switch is 1); the exoskeleton references ``exo_ref_<j>`` follow the task's
-    ``joint_reference(t, c)`` at every stage; ``q`` the running-cost integrals (unweighted, in
-    the order of the task's terms with an integrand); ``y`` the ``outputs`` at the new state;
-    ``r`` the task's references at the new time (:func:`references`).
-    """
-    model = task.model
-    x = ca.SX.sym("x", model.nx)
-    u = ca.SX.sym("u", model.nu)
-    p0 = ca.SX.sym("p0", model.n_params)
-    t0 = ca.SX.sym("t0")
-    c = ca.SX.sym("c", len(task.instance_names))
-    d = ca.SX.sym("d", len(model.delays))
-    running = [term.integrand for term in task.terms if term.integrand is not None]
-
-    def params(t: ca.SX) -> ca.SX:
-        p = ca.SX(p0)
-        if task.joint_reference is not None:
-            q_ref = task.joint_reference(t, c)
-            for j, joint in enumerate(model.joints):
-                name = f"exo_ref_{joint}"
-                if name in model.parameters and j < q_ref.shape[0]:
-                    p[model.parameter_index(name)] = q_ref[j]
-        for k, link in enumerate(model.delays):
-            p[link.parameter] = d[k]
-        return p
-
-    def rhs(t: ca.SX, z: ca.SX) -> ca.SX:
-        xz, p = z[: model.nx], params(t)
-        return ca.vertcat(model.dynamics(xz, u, p), *[L(t, xz, u, p, c) for L in running])
-
-    z0 = ca.vertcat(x, ca.SX.zeros(len(running)))
-    names_in, names_out = ["x", "u", "p0", "t0", "c", "d"], ["x_next", "q", "y", "r"]
-    x_end, t_end = ca.SX.sym("x_end", model.nx), ca.SX.sym("t_end")
-    y_all = model.output_function(x_end, u, params(t_end))
-    finish = ca.Function("finish", [x_end, u, p0, t_end, c, d],
-                         [ca.vertcat(*[y_all[model.output_index(n)] for n in outputs]),
-                          references(task, t_end, c)])
-    if n_substeps <= UNROLL_SUBSTEPS:  # one flat expression: the fastest code
-        z = rk4_expression(rhs, z0, t0, control_dt, n_substeps)
-        y, r = finish(z[: model.nx], u, p0, t0 + control_dt, c, d)
-        return ca.Function("env_step", [x, u, p0, t0, c, d], [z[: model.nx], z[model.nx:], y, r],
-                           names_in, names_out)
-    # many substeps (stiff compliant tendons): a loop over one substep in the generated code,
-    # which compiles in seconds where the unrolled expression takes minutes
-    h = control_dt / n_substeps
-    zs, ts = ca.SX.sym("z", z0.shape[0]), ca.SX.sym("t")
-    one = ca.Function("substep", [zs, ts, u, p0, c, d], [rk4_expression(rhs, zs, ts, h, 1),
-                                                         ts + h])
-    loop = one.mapaccum("substeps", n_substeps, [0, 1], [0, 1])
-    xm, um, pm, tm, cm, dm = (ca.MX.sym(n, v.sparsity()) for n, v in
-                              zip(names_in, (x, u, p0, t0, c, d), strict=True))
-    zz, _ = loop(ca.vertcat(xm, ca.MX.zeros(len(running))), tm, um, pm, cm, dm)
-    z_end = zz[:, -1]
-    y, r = finish(z_end[: model.nx], um, pm, tm + control_dt, cm, dm)
-    return ca.Function("env_step", [xm, um, pm, tm, cm, dm],
-                       [z_end[: model.nx], z_end[model.nx:], y, r], names_in, names_out)
-
-
-def references(task: Task, t: Any, c: Any) -> Any:
-    """The hand reference (2 entries, if the task has one) and the joint reference (one entry
-    per coordinate, if any) at time ``t`` for instance ``c``, stacked."""
-    parts = []
-    if task.reference is not None:
-        parts.append(task.reference(t, c))
-    if task.joint_reference is not None:
-        parts.append(task.joint_reference(t, c))
-    return ca.vertcat(*parts) if parts else ca.DM.zeros(0, 1)
-
-
-# --------------------------------------------------------------------------- the batch
-
-
 class Batch:
     """N episodes of one task stepped together (see the module docstring).
+
+    The rows' state lives in arrays of N rows: ``x`` states, ``u`` held controls, ``t`` times
+    [s], ``k`` control steps taken, ``c`` task instances, ``y`` observed outputs, ``r`` the
+    task's references, ``dwell`` consecutive steps in the target band, ``history`` the delayed
+    joint angles [rad].
 
     Args:
         config: the environment options.
@@ -261,6 +100,12 @@ class Batch:
                                              for n in target.speed_names])
         self._hand_rows = np.array([self.outputs.index(n) for n in ("hand_x", "hand_y")]) \
             if "hand_x" in self.outputs else None
+        # the frame of a periodic hand reference (the circle): centre [m], radius [m] and
+        # period [s] from the task's provenance metadata, which normalise its observation
+        meta = self.task.metadata
+        self._reference_frame = (np.array(meta.get("centre_m", (0.0, 0.0))),
+                                 float(meta.get("radius_m", 1.0)),
+                                 float(meta.get("period_s", 1.0)))
         self._alloc()
 
     # ----------------------------------------------------------------- set-up helpers
@@ -399,8 +244,13 @@ class Batch:
         tracking = self._tracking_error()
         if tracking is not None:
             self.sq_err += tracking**2
-        reward = self._reward(running_cost, distance, in_band, success, out_of_range,
-                              tracking)
+        outcome = StepOutcome(
+            control_dt=dt, running_cost=running_cost, distance=distance,
+            distance_scale=self.scale, in_band=in_band, success=success, failed=out_of_range,
+            timeout=(self.k >= self.n_steps) & ~self.succeeded, tracking=tracking,
+            coordinates=x_next[:, self._coords], joint_reference=self._joint_reference(),
+            speeds=x_next[:, self._speeds], levels=LEVELS * self.u[:, self._muscle_idx])
+        reward = REWARDS[cfg.reward](outcome)
         terminated = out_of_range | (success & cfg.terminate_on_success)
         truncated = (self.k >= self.n_steps) & ~terminated
         done = terminated | truncated
@@ -456,34 +306,6 @@ class Batch:
         diff = self.y[:, self._hand_rows] - ref
         return np.sqrt(np.einsum("ij,ij->i", diff, diff))
 
-    def _reward(self, running_cost: np.ndarray, distance: np.ndarray | None,
-                in_band: np.ndarray, success: np.ndarray, failed: np.ndarray,
-                tracking: np.ndarray | None) -> np.ndarray:
-        cfg = self.config
-        dt = cfg.control_dt
-        if cfg.reward == "task":
-            r = -running_cost
-            if distance is not None:
-                r = r - DISTANCE_WEIGHT * distance / self.scale * dt
-                r = r + SUCCESS_BONUS * success
-            return r - FAILURE_PENALTY * failed
-        if cfg.reward == "noorani2025":  # seed 2, angles in rad
-            err = distance
-            omega = self.x[:, self.model.state_index("omega_elbow")]
-            r = -0.1 * err**2 - 0.1 * omega**2 + 1.0 * in_band
-            timeout = (self.k >= self.n_steps) & ~self.succeeded
-            return r + 50.0 * success - 10.0 * (failed | timeout)
-        # ko2018: seed 1's released code
-        q = self.x[:, self._coords]
-        q_ref = self._joint_reference()
-        levels = LEVELS * self.u[:, self._muscle_idx]
-        r = np.exp(-10.0 * np.sum((q - q_ref) ** 2, axis=1)) - 1e-4 * np.sum(levels**2, axis=1)
-        if tracking is not None:
-            r = r + np.exp(-50.0 * tracking**2)
-        elif distance is not None:
-            r = r + np.exp(-50.0 * distance**2)
-        return r - FAILURE_PENALTY * failed
-
     def _joint_reference(self) -> np.ndarray:
         if self.task.joint_reference is None:
             return self.x[:, self._coords]
@@ -514,10 +336,7 @@ class Batch:
                       (value - goal) / self.scale]
         ref = self.reference()
         if ref is not None:
-            meta = self.task.metadata
-            centre = np.array(meta.get("centre_m", (0.0, 0.0)))
-            radius = float(meta.get("radius_m", 1.0))
-            period = float(meta.get("period_s", 1.0))
+            centre, radius, period = self._reference_frame
             phi = self.c[rows, 0] + 2 * math.pi * self.t[rows] / period
             hand = self.y[rows][:, self._hand_rows]
             parts += [(ref[rows] - centre) / radius, np.column_stack([np.cos(phi), np.sin(phi)]),
@@ -525,3 +344,5 @@ class Batch:
         parts.append((self.t[rows] / self.task.duration)[:, None])
         return np.hstack(parts).astype(np.float32)
 
+
+__all__ = ["DISTANCE_SCALE", "Batch"]

@@ -1,6 +1,6 @@
 """Trained policies: loading a run, deterministic rollouts as Trajectories, metrics.
 
-:func:`load_policy` reads a run directory written by :func:`brachium.rl.train.train`;
+:func:`load_policy` reads a run directory written by :func:`brachium.rl.training.train`;
 :func:`rollout` runs one episode per task instance, all instances stepped together on one
 batched environment, and returns Trajectories in the format of OCP solutions (``t`` on the
 control grid, ``x`` the states, ``u`` the excitations held over each interval with the last row
@@ -72,7 +72,7 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     ``vecnormalize.pkl`` if it normalised observations)."""
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.agents import algorithm
-    from brachium.rl.core import make_config
+    from brachium.rl.config import make_config
     from brachium.tasks import family
 
     run_dir = Path(run_dir)
@@ -124,7 +124,8 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     joint range.
     """
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.core import DWELL_STEPS, Batch, make_config
+    from brachium.rl.batch import Batch
+    from brachium.rl.config import DWELL_STEPS, make_config
 
     if not instances:
         raise ParameterError("rollout needs at least one instance")
@@ -235,7 +236,7 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
     spread, success rate, per-episode values) and ``figures/`` (joint angles, excitations, hand
     paths). Returns the metrics."""
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.core import make_config
+    from brachium.rl.config import make_config
     from brachium.tasks import family
 
     if isinstance(episodes, bool) or int(episodes) != episodes or episodes < 1:
