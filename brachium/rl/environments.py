@@ -121,7 +121,7 @@ class ArmReachEnv(BrachiumEnv):
 
     The ``point-to-point`` task of :mod:`brachium.tasks` on the Table II arm (shoulder and
     elbow, 4 muscles): from rest at ``start``, bring the hand to ``end`` [m, from the shoulder]
-    and hold it there.
+    and arrive there at rest.
 """ + _ACTIONS + """
     ## Observation Space
 
