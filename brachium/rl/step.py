@@ -31,6 +31,12 @@ def step_function(task: Task, control_dt: float, n_substeps: int,
     ``joint_reference(t, c)`` at every stage; ``q`` the running-cost integrals (unweighted, in
     the order of the task's terms with an integrand); ``y`` the ``outputs`` at the new state;
     ``r`` the task's references at the new time (:func:`references`).
+
+    Args:
+        task: the task (its model, running-cost terms, references and delay links).
+        control_dt: control interval [s].
+        n_substeps: RK4 substeps per interval (beyond :data:`UNROLL_SUBSTEPS`: a loop).
+        outputs: names of the model outputs returned in ``y``.
     """
     model = task.model
     x = ca.SX.sym("x", model.nx)
