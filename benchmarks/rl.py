@@ -118,12 +118,13 @@ def learn(args: argparse.Namespace) -> None:
     import torch
 
     torch.set_num_threads(1)
+    from brachium.cli.args import key_values
     from brachium.rl import evaluate, train
-    from brachium.rl.agents import parse_assignments
+    from brachium.rl.agents import parse_value
 
     env_id = ENVS[args.env]
-    hp = parse_assignments(args.hp)
-    options = parse_assignments(args.option, "--option")
+    hp = key_values(args.hp, "--hp", parse_value)
+    options = key_values(args.option, "--option", parse_value)
     demos, ocp_time = None, 0.0
     out = Path(args.out or tempfile.mkdtemp(prefix="brachium-rl-"))
     if args.teacher_ocp:
@@ -137,7 +138,7 @@ def learn(args: argparse.Namespace) -> None:
     t1 = time.perf_counter()
     metrics = evaluate(out, episodes=100, seed=12345, out=out / "evaluation")
     stats = metrics["metrics"]
-    from brachium.rl.train import read_progress
+    from brachium.rl.progress import read_progress
 
     progress = read_progress(out)
     curve = []

@@ -149,7 +149,7 @@ def check_rl_delays(task: str, delays: Sequence[float]) -> None:
     """ParameterError naming ``--exo-delay`` unless every delay [s] is a multiple of the RL
     environment's control interval (the environments delay by whole steps)."""
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.core import make_config
+    from brachium.rl.config import make_config
 
     family, defaults = ENVIRONMENTS[environment(task)]
     step = make_config(family, **defaults).control_dt
