@@ -1,4 +1,4 @@
-"""Simulation speed of the compiled models (brachium.models.export) and MuJoCo, as JSON lines.
+"""Simulation speed of the compiled models (brachium.models.compiled) and MuJoCo, as JSON lines.
 
 Run: ``python benchmarks/simulate.py`` (about a minute). Every line is one JSON object::
 
@@ -27,9 +27,11 @@ from benchmark_common import machine_info as common_machine_info
 
 import brachium.models as bm
 from brachium.models.arm import ARM_MUSCLES
-from brachium.models.export import CFLAGS, compile_model, compile_rollout
+from brachium.models.compiled import compile_model
 from brachium.models.integrators import rk4_step
+from brachium.models.kernels import CFLAGS
 from brachium.models.mjcf import arm_mjcf
+from brachium.models.rollout import compile_rollout
 
 DT = 1e-3
 N_STEPS = 1000  # 1 s

@@ -14,7 +14,7 @@ import pytest
 
 import brachium.models as bm
 from brachium.models import compile_cache
-from brachium.models.export import compile_model
+from brachium.models.compiled import compile_model
 
 DT = 1e-3
 U = np.array([1.0, -2.0])

@@ -1,4 +1,4 @@
-"""Compiled export of the symbolic models (brachium.models.export)."""
+"""Compiled export of the symbolic models (brachium.models.compiled, rollout, kernels)."""
 
 from __future__ import annotations
 
@@ -7,8 +7,9 @@ import pytest
 
 import brachium.models as bm
 from brachium.errors import MissingExtraError, ParameterError, UnknownOptionError
-from brachium.models.export import compile_model, compile_rollout
+from brachium.models.compiled import compile_model
 from brachium.models.integrators import rk4_step
+from brachium.models.rollout import compile_rollout
 
 DT = 1e-3
 #: a compiler failure falls back with a RuntimeWarning: make that a test failure

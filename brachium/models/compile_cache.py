@@ -19,7 +19,8 @@ Guarantees (tested in ``tests/test_cache.py``):
 - **An unusable directory is not fatal.** If the cache directory cannot be created or written,
   a per-user directory under the system temporary directory is used, with a
   :class:`RuntimeWarning` that names both; if that fails too, :class:`CacheUnavailableError`
-  is raised (the callers then fall back to CasADi's virtual machine, with a warning).
+  is raised (the callers then fall back to CasADi's virtual machine, with a warning:
+  :func:`build_or_fall_back`, the one place where a failed build turns into a fallback).
 - **Stale temporaries are removed.** Temporary files older than :data:`STALE_TMP_S` (left by a
   killed compiler) are deleted whenever a library is built.
 """
@@ -37,6 +38,7 @@ import time
 import warnings
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TypeVar
 
 import casadi as ca
 
@@ -47,6 +49,7 @@ __all__ = [
     "CacheUnavailableError",
     "CompilationError",
     "build",
+    "build_or_fall_back",
     "cache_dir",
     "find_compiler",
 ]
@@ -291,3 +294,39 @@ def build(source: str | Callable[[], str], flags: Sequence[str], compiler: str,
     text = source() if callable(source) else source
     path = _compile_into(directory, key, text, flags, compiler, libs)
     return _dlopen(path, check), path
+
+
+_Built = TypeVar("_Built")
+
+
+def build_or_fall_back(make: Callable[[], _Built], *, what: str, fallback: str,
+                       required: bool = False) -> _Built | None:
+    """``make()`` (a call of :func:`build`), or None with a :class:`RuntimeWarning` when the
+    library cannot be had.
+
+    The one compile-or-warn-and-fall-back of brachium: the compiled models' libraries, their
+    SIMD kernels, the schedule rollout and the compiled NLP are all built through it. A build
+    fails when the C source cannot be written or compiled (:class:`CompilationError`), no
+    cache directory is writable (:class:`CacheUnavailableError`), or the library still fails
+    its check once rebuilt (``OSError``, ``AttributeError``). The warning reads
+    ``brachium.compile: no <what> (<reason>); <fallback>``.
+
+    Args:
+        make: builds and loads the library, e.g. ``lambda: build(source, flags, compiler,
+            check)``.
+        what: what the caller goes without (``"compiled library"``, ``"SIMD batch kernel"``).
+        fallback: what the caller does instead (``"falling back to CasADi's virtual machine
+            (backend='casadi')"``).
+        required: re-raise the error instead of warning (``backend="c"``).
+
+    Returns:
+        What ``make`` returned, or None (after the warning).
+    """
+    try:
+        return make()
+    except (CompilationError, CacheUnavailableError, OSError, AttributeError) as err:
+        if required:
+            raise
+        warnings.warn(f"brachium.compile: no {what} ({err}); {fallback}", RuntimeWarning,
+                      stacklevel=4)
+        return None

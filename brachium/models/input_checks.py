@@ -1,9 +1,11 @@
-"""The checked mode of the compiled models: refuse non-finite inputs and controls outside their
-bounds, naming the entry (see :func:`brachium.models.export.compile_model`, ``checked``)."""
+"""The inputs of the compiled models: :func:`fill` refuses a wrong size, and the checked mode
+refuses non-finite inputs and controls outside their bounds, naming the entry (see
+:func:`brachium.models.compiled.compile_model`, ``checked``)."""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -11,11 +13,30 @@ import numpy as np
 from brachium.errors import ParameterError
 from brachium.models.model import Model
 
-__all__ = ["BOUND_TOLERANCE", "bad_inputs", "input_flag", "refuse"]
+__all__ = ["BOUND_TOLERANCE", "bad_inputs", "fill", "input_flag", "refuse"]
 
 #: Controls may exceed their bounds by this much [control units] (as in ``simulate``).
 BOUND_TOLERANCE = 1e-12
 _BIG = float(np.finfo(float).max)
+
+
+def fill(buf: np.ndarray, value: Any, what: str, model: Model) -> None:
+    """Copy ``value`` into ``buf`` or raise ParameterError naming the expected size.
+
+    ``what`` is ``"x"``, ``"u"`` or ``"p"`` (``x0`` for rollouts).
+    """
+    if type(value) is np.ndarray and value.shape == buf.shape:  # fast path
+        buf[:] = value
+        return
+    a = np.asarray(value, dtype=float)
+    if a.size != buf.size:
+        names = {"x": model.states, "x0": model.states, "u": model.controls,
+                 "p": model.parameters}[what]
+        raise ParameterError(
+            f"{what} of model {model.name!r} must have {buf.size} entries "
+            f"({', '.join(names)}), got {a.size} (shape {a.shape})"
+        )
+    buf[:] = a.reshape(-1)
 
 
 def input_flag(model: Model, x: ca.SX, u: ca.SX, p: ca.SX) -> ca.SX:

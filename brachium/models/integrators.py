@@ -2,9 +2,10 @@
 
 Every fixed-step integration in brachium is built here: forward simulation
 (:func:`brachium.models.simulate.simulate`), the compiled steppers and rollouts
-(:mod:`brachium.models.export`), multiple shooting (:mod:`brachium.ocp.transcriptions.shooting`)
-and the reinforcement-learning environments, whose rewards integrate the tasks' running-cost
-integrands alongside the state with the same stages (the quadratures).
+(:mod:`brachium.models.compiled`, :mod:`brachium.models.rollout`), multiple shooting
+(:mod:`brachium.ocp.transcriptions.shooting`) and the reinforcement-learning environments,
+whose rewards integrate the tasks' running-cost integrands alongside the state with the same
+stages (the quadratures).
 """
 
 from __future__ import annotations
@@ -43,6 +44,15 @@ def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> ca.Function:
     x_next = rk4_expression(lambda t, z: model.dynamics(z, u, p), x, 0.0, dt, n_substeps)
     return ca.Function(f"{model.name}_rk4", [x, u, p], [ca.densify(x_next)], ["x", "u", "p"],
                        ["x_next"])
+
+
+def rk4_symbols(model: Model, dt: float, n_substeps: int = 1
+                ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+    """``(x, u, p, x_next)``: fresh SX symbols and :func:`rk4_step` applied to them."""
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", model.n_params)
+    return x, u, p, rk4_step(model, dt, n_substeps)(x, u, p)
 
 
 def rk4_interval(dynamics: ca.Function, integrands: Sequence[ca.Function], n_substeps: int,

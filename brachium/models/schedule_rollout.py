@@ -9,7 +9,6 @@ from __future__ import annotations
 import ctypes
 import hashlib
 import threading
-import warnings
 from typing import Any
 
 import casadi as ca
@@ -17,10 +16,9 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_positive
 from brachium.models import compile_cache
-from brachium.models.compile_cache import CacheUnavailableError, CompilationError
-from brachium.models.export import CFLAGS, _c_name, _generate, _resolve_backend
 from brachium.models.input_checks import refuse
 from brachium.models.integrators import rk4_expression
+from brachium.models.kernels import CFLAGS, VM_FALLBACK, c_name, generate, resolve_backend
 from brachium.models.model import Model
 from brachium.models.stepping import check_substeps
 
@@ -40,34 +38,32 @@ class ScheduleRollout:
 
     def __init__(self, model: Model, *, backend: str, checked: bool = True) -> None:
         self.model, self.checked = model, bool(checked)
-        compiler = _resolve_backend(backend)
+        compiler = resolve_backend(backend)
         x = ca.SX.sym("x", model.nx)
         u = ca.SX.sym("u", model.nu)
         p = ca.SX.sym("p", model.n_params)
         h = ca.SX.sym("h")
         x_next = ca.densify(rk4_expression(lambda t, z: model.dynamics(z, u, p), x, 0.0, h))
-        self._step = ca.Function(f"brachium_{_c_name(model.name)}_hstep", [x, u, p, h],
+        self._step = ca.Function(f"brachium_{c_name(model.name)}_hstep", [x, u, p, h],
                                  [x_next])
         self.backend, self.library_path = "casadi", None
         self._f: Any = None
+        name = f"brachium_{c_name(model.name)}_schedule_rollout"
+        built = None
         if compiler is not None:
-            name = f"brachium_{_c_name(model.name)}_schedule_rollout"
-            source = _generate([self._step]) + _SCHEDULE_DRIVER.format(
+            source = generate([self._step]) + _SCHEDULE_DRIVER.format(
                 name=name, nx=model.nx, nu=model.nu, sz_w=self._step.sz_w() + 1,
                 sz_iw=self._step.sz_iw() + 1)
-            try:
-                lib, self.library_path = compile_cache.build(
-                    source, CFLAGS, compiler, lambda lib: getattr(lib, name))
-            except (CompilationError, CacheUnavailableError) as err:
-                if backend == "c":
-                    raise
-                warnings.warn(f"brachium.compile: {err}; falling back to CasADi's virtual "
-                              "machine (backend='casadi')", RuntimeWarning, stacklevel=3)
-            else:
-                self._lib = lib
-                self._f = getattr(lib, name)
-                self._f.restype = ctypes.c_int
-                self.backend = "c"
+            built = compile_cache.build_or_fall_back(
+                lambda: compile_cache.build(source, CFLAGS, compiler,
+                                            lambda lib: getattr(lib, name)),
+                what="compiled schedule rollout", fallback=VM_FALLBACK,
+                required=backend == "c")
+        if built is not None:
+            self._lib, self.library_path = built
+            self._f = getattr(self._lib, name)
+            self._f.restype = ctypes.c_int
+            self.backend = "c"
         self._lock = threading.Lock()
 
     def __call__(self, x0: Any, U: Any, P: Any, dt: float, n_substeps: int = 1) -> np.ndarray:
@@ -151,14 +147,15 @@ def _fingerprint(model: Model) -> str:
 def compile_schedule_rollout(model: Model, backend: str = "auto") -> ScheduleRollout:
     """Compile RK4 under time-varying controls and parameters with a run-time step size.
 
-    One library per model (cached on disk like :func:`compile_model`, and in memory per
+    One library per model (cached on disk like
+    :func:`~brachium.models.compiled.compile_model`, and in memory per
     process by a fingerprint of the model's dynamics, so that a model rebuilt with the same
     content reuses it without code generation): any number of steps and any ``dt`` use it.
     The OCP's dynamic-consistency check runs on it.
 
     Args:
         model: the symbolic model.
-        backend: as for :func:`compile_model`.
+        backend: as for :func:`~brachium.models.compiled.compile_model`.
 
     Returns:
         A :class:`ScheduleRollout` ``(x0, U, P, dt) -> X`` of shape (n + 1, nx).

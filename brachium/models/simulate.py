@@ -25,11 +25,13 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import ParameterError, check_choice, check_positive
+from brachium.models.compiled import compile_model
 from brachium.models.delay import require_delays
 from brachium.models.excitation import SquareWave, Waveform, as_waveform
-from brachium.models.export import BACKENDS, compile_model, compile_rollout
 from brachium.models.integrators import rk4_step
+from brachium.models.kernels import BACKENDS
 from brachium.models.model import Model
+from brachium.models.rollout import compile_rollout
 from brachium.models.stepping import check_substeps, safe_rk4_substeps
 from brachium.trajectory import Trajectory
 
@@ -82,9 +84,9 @@ def simulate(
         parameters: parameter values by name, constants or callables of time [s].
         exo_delay: exoskeleton delay δ [s] (``rk4`` only); 0 uses the current joint angle.
         rtol, atol: tolerances of the adaptive integrators.
-        backend: the words of :func:`brachium.models.export.compile_model`: ``casadi``
+        backend: the words of :func:`brachium.models.compiled.compile_model`: ``casadi``
             (CasADi's virtual machine, the default), ``c`` (generated C code,
-            :func:`~brachium.models.export.compile_rollout`; ``rk4`` only) or ``auto`` (C if a
+            :func:`~brachium.models.rollout.compile_rollout`; ``rk4`` only) or ``auto`` (C if a
             compiler exists, else CasADi).
         metadata: extra metadata stored in the Trajectory.
 

@@ -198,14 +198,10 @@ def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any]) 
         for name in ("nlp", "nlp_f", "nlp_g", "nlp_jac_g", "nlp_hess_l"):
             getattr(lib, name)
 
-    try:
-        _, path = compile_cache.build(source, NLP_CFLAGS, compiler, check, key=key)
-    except (compile_cache.CompilationError, compile_cache.CacheUnavailableError,
-            OSError, AttributeError) as err:
-        warnings.warn(f"compiled NLP unavailable ({err}); using CasADi's virtual machine",
-                      RuntimeWarning, stacklevel=3)
-        return None
-    return path
+    built = compile_cache.build_or_fall_back(
+        lambda: compile_cache.build(source, NLP_CFLAGS, compiler, check, key=key),
+        what="compiled NLP", fallback="using CasADi's virtual machine")
+    return None if built is None else built[1]
 
 
 class _Progress(ca.Callback):

@@ -1,5 +1,5 @@
 """The perturbations: constant hand forces from the held posture, all cases stepped together
-by the compiled batched RK4 stepper (:meth:`brachium.models.export.CompiledModel.step_batch`)."""
+by the compiled batched RK4 stepper (:meth:`brachium.models.compiled.CompiledModel.step_batch`)."""
 
 from __future__ import annotations
 
@@ -66,7 +66,7 @@ def perturb(model: Model, held: HeldPosture, forces: Sequence[float], directions
         SolverError: a perturbed state turned non-finite (a force far too large for the
             posture, or a step too large), naming the force level and the step.
     """
-    from brachium.models.export import compile_model
+    from brachium.models.compiled import compile_model
 
     lay = layout(model)
     forces = np.asarray(forces, dtype=float)
