@@ -1,4 +1,5 @@
-"""Natural frequencies of the two-link arm with one joint locked (seed 1, section IV).
+"""Natural frequencies of the two-link arm with one joint locked (Ko et al. 2018,
+section IV).
 
 For each locked case the free joint is a compound pendulum. Linearised about the equilibrium
 that the locked case actually has (the paper's formulas evaluated at θ = (0, π/2) give 0 Hz for

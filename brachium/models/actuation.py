@@ -1,6 +1,7 @@
 """Torques from outside the muscles: exoskeleton, hand force, joint limits.
 
-- Exoskeleton (seed 1, eq. 13, with a real delay): ``τ_exo = K (θ_ref(t) - θ(t - δ))`` per joint.
+- Exoskeleton (Ko et al. 2018, eq. 13, with a real delay): ``τ_exo = K (θ_ref(t) - θ(t - δ))``
+  per joint.
   The model takes ``exo_gain_<j>`` [N m/rad], ``exo_ref_<j>`` [rad], ``exo_delayed_<j>`` [rad]
   (θ(t - δ), supplied by the caller from the state history) and ``exo_delay_on`` (0: use the
   current angle, exact for δ = 0; 1: use ``exo_delayed_<j>``).

@@ -1,7 +1,8 @@
 """Calibrated muscle–tendon lengths: fibres that work in a physiological range.
 
-Seed 1's Table I lengths, put on the Pigeon elbow and the constant-arm shoulder, leave the
-biceps at 0.37–0.54 l_opt past 90° of elbow flexion; seed 2's elbow spans 1.15 l_opt of biceps
+The Table I lengths of Ko et al. 2018, put on the Pigeon elbow and the constant-arm shoulder,
+leave the biceps at 0.37–0.54 l_opt past 90° of elbow flexion; the elbow of Noorani et al.
+2025 spans 1.15 l_opt of biceps
 length over 0–150°. Musculoskeletal practice calibrates the tendon slack length (and the optimal
 fibre length) so that the fibres work in their physiological range over the range of motion
 (Manal & Buchanan 2004, J Biomech Eng 126:174; Modenese, Ceseracciu, Reggiani & Lloyd 2016,
@@ -14,12 +15,12 @@ millimetres), normalised fibre length ``l_k = (L(θ_k) − l_s) / l_opt``, the o
     minimise over (l_opt, l_s):  (1/N) Σ_k [(1 − fl(l_k))² + fp(l_k)²] + w ln²(l_opt / l_opt,0)
 
 with De Groote et al. (2016)'s active and passive curves (OpenSim's ``DeGrooteFregly2016Muscle``
-defaults, the common reference of both seeds' curve families), ``l_opt,0`` the seed's optimal
+defaults, the common reference of both papers' curve families), ``l_opt,0`` the paper's optimal
 fibre length and ``w`` = :data:`LOPT_WEIGHT`. The first term asks for full active force capacity
 and no passive force across the whole range, which centres the fibre's operating range on the
-plateau and its ascending limb; the second keeps the optimal fibre length near the seed's
+plateau and its ascending limb; the second keeps the optimal fibre length near the paper's
 (without it a long fibre would make the range of normalised lengths arbitrarily narrow).
-Solved with ``scipy.optimize.minimize`` (Nelder–Mead, from the seed's values, tolerances 1e-10).
+Solved with ``scipy.optimize.minimize`` (Nelder–Mead, from the paper's values, tolerances 1e-10).
 The maximum isometric force is kept; the maximum shortening velocity keeps its value in l_opt
 per second.
 """

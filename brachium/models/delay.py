@@ -4,8 +4,8 @@ A model records each link with :meth:`ModelBuilder.delayed` (``Model.delays``: p
 ← state index, and ``Model.delay_switch``, the parameter that selects the delayed value). The
 model itself stays an ODE; whoever integrates it supplies the past values: forward simulation by
 interpolating its own history (method of steps), the OCP from the grid points ``m`` steps
-earlier, the RL environments from their step history. Seed 1 (eq. 13) describes the delay; its
-released code has none.
+earlier, the RL environments from their step history. Ko et al. 2018 (eq. 13) describe the
+delay; their released code has none.
 """
 
 from __future__ import annotations

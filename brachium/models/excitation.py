@@ -1,5 +1,5 @@
-"""Excitation waveforms: square waves (seed 1 section V), the hopper's pulse train, arrays and
-callables, all turned into a function ``t [s] -> (len(t), n_controls)``."""
+"""Excitation waveforms: square waves (Ko et al. 2018, section V), the hopper's pulse train,
+arrays and callables, all turned into a function ``t [s] -> (len(t), n_controls)``."""
 
 from __future__ import annotations
 
@@ -56,7 +56,7 @@ class SquareWave:
         return np.where(phase < duty, peak, background)
 
 
-#: Seed 1 section V cases (order AD, PD, BB, TB; activations; 3 Hz, duty 0.5).
+#: Ko et al. 2018, section V cases (order AD, PD, BB, TB; activations; 3 Hz, duty 0.5).
 CASES: Mapping[str, SquareWave] = {
     "fig4": SquareWave(peak=[0, 0, 1, 0.8], background=[0, 0, 0.5, 0], delay=[0, 0, 0, 0.5]),
     "fig5": SquareWave(peak=[1, 1, 0, 0], background=[0, 0, 0.5, 0], delay=[0.5, 0, 0, 0]),

@@ -1,4 +1,5 @@
-"""The single-muscle hopper of seed 1 (after the course "virtual hopper"; docs/models.md)."""
+"""The single-muscle hopper of Ko et al. 2018 (after the course "virtual hopper";
+docs/models.md)."""
 
 from __future__ import annotations
 
@@ -27,7 +28,7 @@ def hopper(
     lever: float = LEVER,
     gravity: float = 9.81,
 ) -> Model:
-    """The hopper of seed 1, always in stance: ``m x'' = lever F - m g``,
+    """The hopper of Ko et al. 2018, always in stance: ``m x'' = lever F - m g``,
     ``L_MTU = 0.292 - lever x``.
 
     Args:

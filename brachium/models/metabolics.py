@@ -2,7 +2,7 @@
 
 Two models, both functions of activation and fibre state:
 
-- :func:`alexander_power` — the formula of the family of Alexander (1997) used by seed 1
+- :func:`alexander_power` — the formula of the family of Alexander (1997) used by Ko et al. 2018
   (docs/models.md §5.1): ``P = F_max a |v_max| phi(r)``, ``r = -v_M / v_max`` (shortening positive),
   ``phi = 0.23 - 0.16 exp(-8 r)`` shortening, ``0.01 - 0.11 r + 0.06 exp(23 r)`` lengthening.
 - :func:`umberger_power` — Umberger, Gerritsen & Martin (2003), Comput Methods Biomech Biomed
@@ -24,7 +24,8 @@ SPECIFIC_TENSION = 0.25e6
 
 
 def alexander_power(muscle: MuscleParameters, a: Sym, vm: Sym) -> Sym:
-    """Alexander-type metabolic power [W] of seed 1, activation ``a``, fibre velocity [m/s]."""
+    """Alexander-type metabolic power [W] of Ko et al. 2018, activation ``a``, fibre velocity
+    [m/s]."""
     r = -vm / muscle.v_max
     shortening = 0.23 - 0.16 * ca.exp(-8.0 * r)
     lengthening = 0.01 - 0.11 * r + 0.06 * ca.exp(23.0 * r)

@@ -1,6 +1,6 @@
 """Muscle–tendon units: rigid tendon, and compliant tendon in explicit and implicit form.
 
-No pennation (none of the seed models has any). With ``l`` the normalised fibre length,
+No pennation (none of the papers' models has any). With ``l`` the normalised fibre length,
 ``v`` the normalised fibre velocity (lengthening positive) and ``a`` the activation:
 
 - fibre force ``F_M = F_max (a fl(l) fv(v) + fp(l))`` (Hill 1938; Zajac 1989);
@@ -11,9 +11,10 @@ No pennation (none of the seed models has any). With ``l`` the normalised fibre 
   ``ε (fv(v) - 1)`` with ``ε = 0.001`` (zero when isometric, monotone in v; near v = 0 a damping
   of 0.001 fv'(0) = 0.0025 F_max per v_max for the De Groote curve). It removes the singularity
   of the explicit form at zero activation, where ``a fl fv`` vanishes for every velocity, and is
-  small enough to leave seed 1's hopper and OpenSim's compliant muscle as they are (the former
-  0.05 cost the hopper 17 % of its peak force; docs/models.md §4.2). It makes the explicit form
-  stiff where ``a fl`` is small: :mod:`brachium.models.stepping` picks RK4 substeps for it;
+  small enough to leave the hopper of Ko et al. 2018 and OpenSim's compliant muscle as they are
+  (the former 0.05 cost the hopper 17 % of its peak force; docs/models.md §4.2). It makes the
+  explicit form stiff where ``a fl`` is small: :mod:`brachium.models.stepping` picks RK4
+  substeps for it;
   - *explicit*: the equilibrium ``f_T = a fl fv + fp + ε (fv - 1)`` solved for ``fv`` in closed
     form, ``fv = (f_T - fp + ε) / (a fl + ε)``, clamped into the curve's invertible range and
     inverted, ``v_M = v_max fv^-1(fv)``; then ``df_T/dt = (dL_MTU/dt - v_M) / (dl_T/df_T)``;

@@ -1,4 +1,4 @@
-"""Rigid-body mechanics of the planar two-link arm (seed 1, eqs. 1–7).
+"""Rigid-body mechanics of the planar two-link arm (Ko et al. 2018, eqs. 1–7).
 
 θ1 (shoulder) and θ2 (elbow) are zero with the arm hanging down, positive lifting it forward;
 x forward, y up, origin at the shoulder. ``M q'' + C q' + τ_G = τ``.
@@ -52,11 +52,12 @@ class Segments:
         return self.i2 + self.m2 * self.r2**2
 
 
-#: Seed 1 Table II (humerus; ulna + radius), inertias in kg m² (the table's unit is a misprint).
+#: Ko et al. 2018, Table II (humerus; ulna + radius), inertias in kg m² (the table's unit is a
+#: misprint).
 TABLE_II = Segments(m1=1.79, l1=0.30, r1=0.1308, i1=0.01321, m2=1.09, l2=0.2525, r2=0.1004,
                     i2=0.00563)
-#: The arm of seed 1's released RL code (Lan 2008): COM at mid-link, I = m l²/3 about the joint,
-#: i.e. m l²/12 about the COM, damping 0.5 N m s/rad.
+#: The arm of the released RL code of Ko et al. 2018 (Lan 2008): COM at mid-link, I = m l²/3
+#: about the joint, i.e. m l²/12 about the COM, damping 0.5 N m s/rad.
 LAN2008 = Segments(m1=2.1, l1=0.30, r1=0.15, i1=2.1 * 0.30**2 / 12, m2=1.0, l2=0.51, r2=0.255,
                    i2=1.0 * 0.51**2 / 12, damping=0.5)
 

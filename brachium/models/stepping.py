@@ -19,14 +19,15 @@ from __future__ import annotations
 
 import math
 
-from brachium.errors import ParameterError
+from brachium.errors import check_int
 from brachium.models.model import Model
 
 #: Largest RK4 step [s], stable and within 1e-3 of CVODES, measured by
 #: ``docs/measure_rk4_steps.py`` on a ladder 1 ms / 2^k, keyed by (model, curves, geometry),
 #: for compliant tendons. Steps are powers-of-two fractions of 1 ms. The compliant elbow with
-#: seed 1's curves (its absolute tendon stiffness makes the 300 N muscles' tendons strain 0.9 %
-#: at F_max) misses 1e-3 even at the ladder's smallest step, 1 ms / 512, which it gets.
+#: the curves of Ko et al. 2018 (their absolute tendon stiffness makes the 300 N muscles'
+#: tendons strain 0.9 % at F_max) misses 1e-3 even at the ladder's smallest step, 1 ms / 512,
+#: which it gets.
 RK4_MAX_STEP_COMPLIANT: dict[tuple[str, str, str], float] = {
     ("hopper", "ko2018", "seed"): 0.0005,
     ("elbow", "ko2018", "seed"): 3.90625e-06,
@@ -58,9 +59,7 @@ def compliant_max_step(model: str, curves: str, geometry: str = "seed") -> float
 
 def check_substeps(n_substeps: int) -> int:
     """``n_substeps`` as an int >= 1, or ParameterError."""
-    if isinstance(n_substeps, bool) or int(n_substeps) != n_substeps or n_substeps < 1:
-        raise ParameterError(f"n_substeps must be an integer >= 1, got {n_substeps!r}")
-    return int(n_substeps)
+    return check_int("n_substeps", n_substeps, low=1)
 
 
 def safe_rk4_substeps(model: Model, dt: float) -> int:

@@ -1,4 +1,5 @@
-"""Circle: the hand tracks a circle counter-clockwise (seed 1's task, on the Table II arm).
+"""Circle: the hand tracks a circle counter-clockwise (the task of Ko et al. 2018, on the Table II
+arm).
 
 Instance ``c = (phase,)`` [rad]: the angle on the circle at t = 0, measured from its lowest
 point (0: the circle starts at the bottom, as in the OCP). The distribution of instances: phase
@@ -34,8 +35,8 @@ INSTANCE = ("phase",)
 
 
 def default_model(preset: str = "table2") -> Model:
-    """The arm used by the optimiser: seed 1's own (ko2018) curves, rigid tendon, activation
-    dynamics on (excitations are the controls), Table II or Lan 2008 segments.
+    """The arm used by the optimiser: the curves of Ko et al. 2018 (ko2018), rigid tendon,
+    activation dynamics on (excitations are the controls), Table II or Lan 2008 segments.
 
     The De Groote curves are smoother, but with Table II's muscles and the Pigeon lengths the
     biceps works at 0.54 l_opt when the elbow passes 90°, where De Groote's force–length curve

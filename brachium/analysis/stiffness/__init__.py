@@ -1,4 +1,4 @@
-"""Endpoint stiffness of the arm by hand-force perturbations (seed 3, Sapounaki et al.).
+"""Endpoint stiffness of the arm by hand-force perturbations (Sapounaki et al.).
 
 Protocol: hold a posture with constant muscle activations, apply a constant hand force ``F``
 for ``duration`` (100 ms) in ``n`` directions 45° apart, record the hand displacement ``dx``
@@ -42,7 +42,7 @@ Conventions (all SI, angles in radians inside, degrees in reports):
 Modules: :mod:`.postures` (the named postures, parsing), :mod:`.layout` (where angles, hand
 force and hand position sit in the model's vectors), :mod:`.holding` (static optimisation),
 :mod:`.perturbation` (the batched perturbations through
-:meth:`brachium.models.export.CompiledModel.step_batch_outputs`), :mod:`.fitting`,
+:meth:`brachium.models.compiled.CompiledModel.step_batch_outputs`), :mod:`.fitting`,
 :mod:`.ellipse`, :mod:`.linear` (analytic, static and linearised-protocol stiffness),
 :mod:`.results` (frozen result types and their JSON), :mod:`.experiment`, :mod:`.report`
 (Markdown table), :mod:`.figures`. The command is :mod:`brachium.cli.stiffness`.

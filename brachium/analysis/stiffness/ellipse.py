@@ -1,4 +1,4 @@
-"""The stiffness ellipse of a 2 × 2 stiffness (seed 3, eqs. 3–6)."""
+"""The stiffness ellipse of a 2 × 2 stiffness (Sapounaki et al., eqs. 3–6)."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ from brachium.analysis.stiffness.results import (
     Protocol,
     StiffnessExperiment,
 )
-from brachium.errors import ParameterError, SolverError, check_positive, check_range
+from brachium.errors import ParameterError, SolverError, check_int, check_positive, check_range
 from brachium.models.model import Model
 
 DEFAULT_FORCES = (0.5, 1.0, 2.0, 5.0, 10.0)
@@ -97,9 +97,7 @@ def run_stiffness(
     forces = [check_positive("force level", f, "N") for f in forces]
     if not forces:
         raise ParameterError("at least one force level is needed")
-    if int(directions) != directions or not 3 <= directions <= 64:
-        raise ParameterError(f"directions must be an integer in [3, 64], got {directions}")
-    directions = int(directions)
+    directions = check_int("directions", directions, 3, 64)
     duration = check_range("duration", duration, 1e-3, 5.0, "s")
     _, dt = step_count(duration, dt)
     co_contraction = check_range("co_contraction", co_contraction, 0.0, 1.0)

@@ -1,4 +1,5 @@
-"""The postures of the protocol (seed 3, Table II) and the parser of posture specifications."""
+"""The postures of the protocol (Sapounaki et al., Table II) and the parser of posture
+specifications."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from brachium.errors import check_range
+from brachium.errors import check_int
 
 MX = ca.MX  # mapped SX functions inside an MX graph: the NLP and its Hessian build fast
 
@@ -55,7 +55,7 @@ class Transcription(ABC):
     order: int
 
     def __init__(self, intervals: int = 50) -> None:
-        self.intervals = int(check_range("intervals", intervals, 1, 100000))
+        self.intervals = check_int("intervals", intervals, 1, 100000)
 
     @abstractmethod
     def grid(self) -> Grid:

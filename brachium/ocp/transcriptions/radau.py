@@ -8,7 +8,7 @@ from typing import final
 import casadi as ca
 import numpy as np
 
-from brachium.errors import check_range
+from brachium.errors import check_int
 from brachium.ocp.transcriptions.base import MX, Grid, Transcription
 
 
@@ -45,7 +45,7 @@ class Radau(Transcription):
 
     def __init__(self, intervals: int = 50, degree: int = 3) -> None:
         super().__init__(intervals)
-        self.degree = int(check_range("degree", degree, 1, 9))
+        self.degree = check_int("degree", degree, 1, 9)
         self.order = 2 * self.degree - 1
         self._tau, self._C, self._B = radau_matrices(self.degree)
 

@@ -10,7 +10,7 @@ from typing import final
 import casadi as ca
 import numpy as np
 
-from brachium.errors import check_range
+from brachium.errors import check_int
 from brachium.models.integrators import rk4_interval
 from brachium.ocp.transcriptions.base import MX, Grid, Transcription
 
@@ -26,7 +26,7 @@ class MultipleShooting(Transcription):
 
     def __init__(self, intervals: int = 50, substeps: int = 4) -> None:
         super().__init__(intervals)
-        self.substeps = int(check_range("substeps", substeps, 1, 1000))
+        self.substeps = check_int("substeps", substeps, 1, 1000)
 
     def grid(self) -> Grid:
         n = self.intervals
