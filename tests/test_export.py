@@ -107,6 +107,27 @@ def test_step_matches_symbolic(which, n_substeps, request) -> None:
     assert_close(c.step(x, u), reference_step(model, x, u, model.p_default, DT, n_substeps))
 
 
+def test_rolled_substeps_equal_unrolled(compliant) -> None:
+    """The library loops its substeps (a CasADi fold over one RK4 substep); the SIMD kernel
+    and CasADi's virtual machine unroll them into one expression: the same numbers."""
+    c = compile_model(compliant, dt=DT, n_substeps=2, outputs=["hand_x", "hand_y"])
+    assert not c._step_fn.is_a("SXFunction")
+    unrolled = c._step_function(rolled=False)
+    assert unrolled.is_a("SXFunction")
+    rng = np.random.default_rng(8)
+    X = compliant.x0 + 1e-3 * rng.standard_normal((9, compliant.nx))
+    U = random_controls(compliant, rng, 9)
+    loop = [c.step_outputs(x, u) for x, u in zip(X, U, strict=True)]
+    for (x_next, y_next), x, u in zip(loop, X, U, strict=True):
+        ref = unrolled(x, u, compliant.p_default)
+        assert_close(x_next, np.asarray(ref[0]).reshape(-1))
+        assert_close(y_next, np.asarray(ref[1]).reshape(-1))
+    assert c.simd
+    x_batch, y_batch = c.step_batch_outputs(X, U)
+    assert_close(x_batch, np.array([a for a, _ in loop]))
+    assert_close(y_batch, np.array([b for _, b in loop]))
+
+
 def test_batch_equals_loop(rigid) -> None:
     rng = np.random.default_rng(2)
     n = 16

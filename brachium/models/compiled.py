@@ -42,7 +42,7 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_int, check_positive
 from brachium.models.input_checks import BOUND_TOLERANCE, fill, input_flag, refuse
-from brachium.models.integrators import rk4_symbols
+from brachium.models.integrators import rk4_step
 from brachium.models.kernels import (
     Kernel,
     SimdKernel,
@@ -57,6 +57,13 @@ from brachium.models.simd import supported as simd_supported
 from brachium.models.stepping import check_substeps, safe_rk4_substeps
 
 __all__ = ["BOUND_TOLERANCE", "MIN_ROWS_PER_THREAD", "CompiledModel", "compile_model"]
+
+
+def _symbols(model: Model) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """Fresh SX symbols ``(x, u, p)`` of the model's state, controls and parameters."""
+    return (ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu),
+            ca.SX.sym("p", model.n_params))
+
 
 #: Rows per thread below which :meth:`CompiledModel.step_batch` does not split a batch.
 MIN_ROWS_PER_THREAD = 32
@@ -108,7 +115,8 @@ class CompiledModel:
         idx = [model.output_index(n) for n in self.output_names]  # UnknownOptionError
 
         self._prefix = prefix = f"brachium_{c_name(model.name)}"
-        x, u, p, x_next = rk4_symbols(model, dt, n_substeps)
+        self._output_index = idx
+        x, u, p = _symbols(model)
         flag = input_flag(model, x, u, p)
         y_all = model.output_function(x, u, p)
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
@@ -117,12 +125,7 @@ class CompiledModel:
                                    ["x", "u", "p"], ["xdot", "bad"])
         self._out_fn = ca.Function(f"{prefix}_outputs", [x, u, p], [y, flag],
                                    ["x", "u", "p"], ["y", "bad"])
-        step_out = [x_next]
-        if self._step_outputs:
-            step_out.append(ca.densify(model.output_function(x_next, u, p)[idx]))
-        step_out.append(flag)
-        self._step_fn = ca.Function(f"{prefix}_step", [x, u, p], step_out, ["x", "u", "p"],
-                                    [*["x_next", "y_next"][: len(step_out) - 1], "bad"])
+        self._step_fn = self._step_function(rolled=True)
         functions = [self._dyn_fn, self._out_fn, self._step_fn]
         self.simd = bool(simd) and self._compiler is not None and simd_supported()
         if batch is not None and not self.simd:
@@ -163,11 +166,39 @@ class CompiledModel:
         kernel = self._simd_batch()
         return kernel.width if kernel is not None else 0
 
+    def _step_function(self, rolled: bool) -> ca.Function:
+        """``(x, u, p) -> (x_next[, y_next], bad)``: :attr:`n_substeps` RK4 substeps, the
+        outputs at the new state (if asked for) and the count of bad inputs.
+
+        ``rolled``: the substeps looped in C (:func:`~brachium.models.integrators.rk4_step`
+        with ``rolled=True``, an MX function); else one SX expression with the substeps
+        unrolled, which the SIMD translator of :mod:`brachium.models.simd` needs. The same
+        numbers either way.
+        """
+        model, idx = self.model, self._output_index
+        rolled = rolled and self.n_substeps > 1
+        sym = ca.MX.sym if rolled else ca.SX.sym
+        xs, us, ps = sym("x", model.nx), sym("u", model.nu), sym("p", model.n_params)
+        x_next = rk4_step(model, self.dt, self.n_substeps, rolled=rolled)(xs, us, ps)
+        x, u, p = _symbols(model)
+        x_end = ca.SX.sym("x_end", model.nx)
+        tail = [ca.densify(model.output_function(x_end, u, p)[idx])] if self._step_outputs \
+            else []
+        tail_fn = ca.Function(f"{self._prefix}_step_tail", [x, u, p, x_end],
+                              [*tail, input_flag(model, x, u, p)])
+        names = (["x_next", "y_next"] if self._step_outputs else ["x_next"]) + ["bad"]
+        return ca.Function(f"{self._prefix}_step", [xs, us, ps],
+                           [x_next, *tail_fn.call([xs, us, ps, x_next])], ["x", "u", "p"],
+                           names)
+
     def _simd_batch(self) -> SimdKernel | None:
         """The SIMD kernel, compiled (or loaded from the cache) on first use; if it cannot be
-        built, ``simd`` turns False and ``step_batch`` uses CasADi's serial map."""
+        built, ``simd`` turns False and ``step_batch`` uses CasADi's serial map. Its step has
+        the substeps unrolled (the translator reads straight-line scalar code)."""
         if self._simd is None and self.simd:
-            self._simd = compile_simd(self._step_fn, f"{self._prefix}_simd", self._compiler,
+            step = self._step_fn if self._step_fn.is_a("SXFunction") \
+                else self._step_function(rolled=False)
+            self._simd = compile_simd(step, f"{self._prefix}_simd", self._compiler,
                                       what="SIMD batch kernel",
                                       fallback="step_batch uses CasADi's serial map")
             if self._simd is None:

@@ -35,24 +35,31 @@ def rk4_expression(rhs: RightHandSide, z0: ca.SX, t0: ca.SX | float, h: ca.SX | 
     return z
 
 
-def rk4_step(model: Model, dt: float, n_substeps: int = 1) -> ca.Function:
+def rk4_step(model: Model, dt: float, n_substeps: int = 1, *, rolled: bool = False
+             ) -> ca.Function:
     """CasADi function ``(x, u, p) -> x_next``: ``n_substeps`` RK4 steps spanning ``dt`` [s],
-    ``u`` and ``p`` held constant."""
+    ``u`` and ``p`` held constant.
+
+    ``rolled=False``: one SX expression with the substeps unrolled. ``rolled=True`` (and
+    ``n_substeps > 1``): an MX function, a CasADi ``fold`` over one substep of
+    ``dt / n_substeps``, whose generated C holds the substep once and loops over it (a
+    compliant arm's 32 substeps compile in seconds instead of minutes). Both evaluate the
+    same floating-point operations in the same order.
+    """
+    if rolled and n_substeps > 1:
+        substeps = rk4_step(model, dt / n_substeps).fold(n_substeps)
+        xm = ca.MX.sym("x", model.nx)
+        um = ca.MX.sym("u", model.nu)
+        pm = ca.MX.sym("p", model.n_params)
+        x_next = substeps(xm, ca.repmat(um, 1, n_substeps), ca.repmat(pm, 1, n_substeps))
+        return ca.Function(f"{model.name}_rk4", [xm, um, pm], [x_next], ["x", "u", "p"],
+                           ["x_next"])
     x = ca.SX.sym("x", model.nx)
     u = ca.SX.sym("u", model.nu)
     p = ca.SX.sym("p", model.n_params)
     x_next = rk4_expression(lambda t, z: model.dynamics(z, u, p), x, 0.0, dt, n_substeps)
     return ca.Function(f"{model.name}_rk4", [x, u, p], [ca.densify(x_next)], ["x", "u", "p"],
                        ["x_next"])
-
-
-def rk4_symbols(model: Model, dt: float, n_substeps: int = 1
-                ) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
-    """``(x, u, p, x_next)``: fresh SX symbols and :func:`rk4_step` applied to them."""
-    x = ca.SX.sym("x", model.nx)
-    u = ca.SX.sym("u", model.nu)
-    p = ca.SX.sym("p", model.n_params)
-    return x, u, p, rk4_step(model, dt, n_substeps)(x, u, p)
 
 
 def rk4_interval(dynamics: ca.Function, integrands: Sequence[ca.Function], n_substeps: int,

@@ -1,9 +1,9 @@
 """``n_steps`` RK4 steps of a model in one C call: :func:`compile_rollout`.
 
 The steps are one CasADi ``mapaccum`` over the RK4 step of
-:func:`brachium.models.integrators.rk4_step`, generated, compiled and called by
-:mod:`brachium.models.kernels` (CasADi's virtual machine without a compiler). For time-varying
-parameters, any number of steps and a run-time step size see
+:func:`brachium.models.integrators.rk4_step` (its substeps looped, not unrolled), generated,
+compiled and called by :mod:`brachium.models.kernels` (CasADi's virtual machine without a
+compiler). For time-varying parameters, any number of steps and a run-time step size see
 :mod:`brachium.models.schedule_rollout`.
 """
 
@@ -17,7 +17,7 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_int, check_positive
 from brachium.models.input_checks import fill, refuse
-from brachium.models.integrators import rk4_symbols
+from brachium.models.integrators import rk4_step
 from brachium.models.kernels import c_name, kernels, resolve_backend
 from brachium.models.model import Model
 from brachium.models.stepping import check_substeps, safe_rk4_substeps
@@ -42,9 +42,7 @@ class CompiledRollout:
         compiler = resolve_backend(backend)
         self.model, self.dt, self.n_steps, self.n_substeps = model, dt, n_steps, n_substeps
         prefix = f"brachium_{c_name(model.name)}"
-        x, u, p, x_next = rk4_symbols(model, dt, n_substeps)
-        step = ca.Function(f"{prefix}_rstep", [x, u, p], [x_next])
-        acc = step.mapaccum(f"{prefix}_acc", n_steps)
+        acc = rk4_step(model, dt, n_substeps, rolled=True).mapaccum(f"{prefix}_acc", n_steps)
         x0 = ca.MX.sym("x0", model.nx)
         U = ca.MX.sym("U", model.nu, n_steps)
         pm = ca.MX.sym("p", model.n_params)
