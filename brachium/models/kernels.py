@@ -99,11 +99,9 @@ def resolve_backend(backend: str) -> str | None:
                 "backend='c' needs a C compiler (set $CC or install cc/gcc/clang); "
                 "use backend='casadi' to run on CasADi's virtual machine"
             )
-        warnings.warn(
-            "brachium.compile: no C compiler found ($CC, cc, gcc, clang); falling back to "
-            "CasADi's virtual machine (backend='casadi'): same results, ~25 µs per call",
-            RuntimeWarning, stacklevel=3,
-        )
+        warnings.warn(f"brachium.compile: no C compiler found ($CC, cc, gcc, clang); "
+                      f"{VM_FALLBACK}: same results, ~25 µs per call", RuntimeWarning,
+                      stacklevel=3)
     return compiler
 
 
