@@ -1,1 +1,1 @@
-"""Experiments on a model: natural frequencies (and, later, endpoint stiffness)."""
+"""Experiments on a model: natural frequencies and endpoint stiffness ellipses."""
