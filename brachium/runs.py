@@ -439,16 +439,12 @@ class RunDirectory:
         return paths
 
     def save_figure(self, name: str, fig: Any, *, dpi: int = 110) -> Path:
-        """Save a matplotlib figure as ``figures/<name>.png`` (run id in the PNG metadata,
-        atomic) and close it."""
-        import io
+        """Save a matplotlib Figure (:mod:`brachium.plotting`) as ``figures/<name>.png`` (run
+        id in the PNG metadata, atomic)."""
+        from brachium import plotting
 
-        import matplotlib.pyplot as plt
-
-        buffer = io.BytesIO()
-        fig.savefig(buffer, format="png", dpi=dpi, metadata=self.png_metadata)
-        plt.close(fig)
-        return self.write_bytes(f"figures/{name}.png", buffer.getvalue())
+        return self.write_bytes(f"figures/{name}.png",
+                                plotting.png_bytes(fig, dpi=dpi, metadata=self.png_metadata))
 
     @property
     def png_metadata(self) -> dict[str, str]:

@@ -1,4 +1,5 @@
-"""Figures of the stiffness experiment (matplotlib, Agg): raw hand displacements and ellipses."""
+"""Figures of the stiffness experiment (:mod:`brachium.plotting`): raw hand displacements and
+ellipses."""
 
 from __future__ import annotations
 
@@ -19,16 +20,15 @@ def stiffness_figures(experiment: StiffnessExperiment,
     ellipses. ``save(name, figure)`` writes and closes each figure (e.g.
     :meth:`brachium.runs.RunDirectory.save_figure`); the names are
     ``stiffness_<posture>``."""
-    import matplotlib
+    from matplotlib import colormaps
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from brachium import plotting
 
     paths = []
     for label, res in experiment.postures.items():
         raw = res.perturbations
-        fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(11, 5))
-        colours = plt.cm.viridis(np.linspace(0, 0.9, len(res.levels)))
+        fig, (ax1, ax2) = plotting.subplots(1, 2, figsize=(11, 5))
+        colours = colormaps["viridis"](np.linspace(0, 0.9, len(res.levels)))
         for i, (lv, c) in enumerate(zip(res.levels, colours, strict=True)):
             tag = f"{lv.force:g} N" + (" (excluded)" if lv.excluded else "")
             for j in range(raw.path.shape[1]):
@@ -48,6 +48,5 @@ def stiffness_figures(experiment: StiffnessExperiment,
             ax.set_aspect("equal", adjustable="datalim")
             ax.grid(True, alpha=0.3)
             ax.legend(fontsize=7)
-        fig.tight_layout()
         paths.append(save(f"stiffness_{label}", fig))
     return paths
