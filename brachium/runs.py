@@ -77,7 +77,7 @@ from types import TracebackType
 from typing import Any
 
 from brachium import atomic, interrupts, locks, manifest
-from brachium.errors import OutputDirectoryError, ParameterError, check_choice
+from brachium.errors import Interrupted, OutputDirectoryError, ParameterError, check_choice
 from brachium.trajectory import Trajectory
 
 MODES = ("replace", "update")
@@ -212,9 +212,10 @@ class RunDirectory:
     """
 
     def __init__(self, path: str | Path, *, command: str, argv: Sequence[str] = (),
-                 mode: str = "replace", option: str = "--out") -> None:
+                 mode: str = "replace", option: str = "--out", reraise: bool = False) -> None:
         self.mode = check_choice("run directory mode", mode, MODES)
         self.option = option
+        self.reraise = reraise
         self.path = check_output_directory(path, option=option, mode=mode, command=command)
         self._lock: locks.Lock | None = None
         self.command = command
@@ -283,7 +284,12 @@ class RunDirectory:
             elif self.destination is not None and self.destination != self.path:
                 print(f"{self.command}: incomplete run kept in {self.destination}; the "
                       f"complete result in {self.path} is untouched", file=sys.stderr)
-        # interrupts are handled here (exit_code tells); any other exception propagates
+        # interrupts are handled here (exit_code tells) unless the caller asked for them back;
+        # any other exception propagates
+        if signum is not None and self.reraise:
+            if isinstance(exc, KeyboardInterrupt):
+                return False
+            raise Interrupted(signum) from exc
         return exc is not None and not failed
 
     def _finalise(self, failed: bool) -> None:
@@ -482,7 +488,8 @@ def _signal_name(signum: int | None) -> str | None:
 
 
 def run_directory(path: str | Path, *, command: str, argv: Sequence[str] = (),
-                  mode: str = "replace", option: str = "--out") -> RunDirectory:
+                  mode: str = "replace", option: str = "--out", reraise: bool = False
+                  ) -> RunDirectory:
     """A :class:`RunDirectory` for ``path`` (checked now, created on ``with``).
 
     Args:
@@ -492,9 +499,14 @@ def run_directory(path: str | Path, *, command: str, argv: Sequence[str] = (),
         mode: ``replace`` (write beside, rename over on success) or ``update`` (in place,
             atomic per file, resumable); see the module docstring.
         option: the option name used in error messages.
+        reraise: after the run is finalised, raise the interrupt again (the original
+            KeyboardInterrupt, or :class:`~brachium.errors.Interrupted` for a signal a solver
+            swallowed): library functions that write a run directory use it, so their caller
+            sees the Ctrl-C; commands leave it False and return :attr:`RunDirectory.exit_code`.
 
     Raises:
         OutputDirectoryError: ``path`` cannot be used (see :func:`check_output_directory`).
     """
-    return RunDirectory(path, command=command, argv=argv, mode=mode, option=option)
+    return RunDirectory(path, command=command, argv=argv, mode=mode, option=option,
+                        reraise=reraise)
 

@@ -298,3 +298,14 @@ def test_the_manifest_names_a_damaged_or_missing_file(tmp_path):
     (out / "manifest.json").write_text("{")
     with pytest.raises(RunFileError, match="damaged manifest"):
         manifest.check(out)
+
+
+def test_reraise_gives_the_interrupt_back_after_finalising(tmp_path):
+    out = tmp_path / "out"
+    with pytest.raises(KeyboardInterrupt):
+        with run_directory(out, command="toy", reraise=True) as run:
+            run.write_json("a.json", {"value": 1})
+            raise KeyboardInterrupt
+    kept = next(tmp_path.glob("out.interrupted-*"))
+    assert json.loads((kept / "summary.json").read_text())["interrupted"] is True
+    assert not out.exists() and not runs.locks.lock_path(out).exists()

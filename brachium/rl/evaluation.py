@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from brachium import plotting
-from brachium.errors import BrachiumError, Interrupted, ParameterError, check_int
+from brachium.errors import BrachiumError, ParameterError, check_int
 from brachium.statistics import describe_each
 from brachium.tasks import Task
 from brachium.tasks import metrics as scoring
@@ -207,7 +207,7 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
 
     episodes = check_int("episodes", episodes, 1)
     seed = check_int("seed", seed, 0, 2**32 - 1)
-    run = run_directory(out, command="evaluate", argv=argv)
+    run = run_directory(out, command="evaluate", argv=argv, reraise=True)
     policy = load_policy(run_dir)
     fam_name, defaults = ENVIRONMENTS[policy.env_id]
     fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
@@ -234,8 +234,6 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
                         metadata=run.png_metadata)
         run.summary(complete=True, success_rate=metrics["success_rate"],
                     reached_rate=metrics["reached_rate"])
-    if run.interrupted:
-        raise Interrupted(run.signal)
     return metrics
 
 
