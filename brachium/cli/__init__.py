@@ -34,6 +34,7 @@ def build_parser() -> ArgumentParser:
         stiffness,
         sweep,
         train,
+        tune,
     )
 
     parser = ArgumentParser(
@@ -53,6 +54,7 @@ def build_parser() -> ArgumentParser:
     evaluate.add_parser(sub)
     compare.add_parser(sub)
     sweep.add_parser(sub)
+    tune.add_parser(sub)
     return parser
 
 
