@@ -84,6 +84,37 @@ DEFINITIONS: dict[str, str] = {
 }
 
 
+#: Ipopt's constraint-violation tolerance (``constr_viol_tol``, left at Ipopt's default): a
+#: violation below it is a satisfied constraint to the optimiser [-]
+CONSTRAINT_TOLERANCE = 1e-4
+_VIOLATIONS = ("violation_initial_state", "violation_final_state", "violation_periodicity",
+               "violation_hold", "violation_bounds", "max_constraint_violation")
+
+#: the reference scale of each metric that has one: a reference value below it is zero for
+#: the task (an optimum's final error or constraint violation of 1e-15 measures round-off),
+#: so a ratio against it has no meaning and a comparison states the difference instead
+#: (:func:`reference_scales` gives the numbers of a task)
+SCALES: dict[str, str] = {
+    "final_angle_error_deg": "the target's tolerance, in degrees (reach: 5°)",
+    "final_hand_error_m": "the target's tolerance [m]",
+    **{key: f"Ipopt's constraint tolerance, {CONSTRAINT_TOLERANCE:g} [-]"
+       for key in _VIOLATIONS},
+}
+
+
+def reference_scales(task: Task) -> dict[str, float]:
+    """The numbers of :data:`SCALES` for ``task``, in each metric's unit: the target's
+    tolerance for the final error of a task with a target, :data:`CONSTRAINT_TOLERANCE` for
+    the constraint violations."""
+    out = dict.fromkeys(_VIOLATIONS, CONSTRAINT_TOLERANCE)
+    if task.target is not None:
+        if task.target.kind == "state":
+            out["final_angle_error_deg"] = math.degrees(task.target.tolerance)
+        else:
+            out["final_hand_error_m"] = float(task.target.tolerance)
+    return out
+
+
 def bound_scale(lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
     """The nominal magnitude of variables with bounds ``lower``, ``upper``: max(|lb|, |ub|)
     where finite, clipped to [1e-2, 1e3], 1 where both are infinite (the OCP's scaling)."""
@@ -363,8 +394,8 @@ def trajectory_metrics(task: Task, traj: Trajectory, c: np.ndarray | None = None
     return {k: float(v) for k, v in out.items()}
 
 
-__all__ = ["DEFINITIONS", "DWELL_S", "TRACKING_TOLERANCE_M", "bound_scale", "check_compatible",
-           "constraint_violations", "evaluation_parameters", "final_error", "in_target_band",
-           "instance_of", "instance_task", "longest_dwell", "muscle_figures", "objective", "ratio",
-           "target_distance", "target_figures", "task_metrics", "tracking_errors",
-           "trajectory_metrics"]
+__all__ = ["CONSTRAINT_TOLERANCE", "DEFINITIONS", "DWELL_S", "SCALES", "TRACKING_TOLERANCE_M",
+           "bound_scale", "check_compatible", "constraint_violations", "evaluation_parameters",
+           "final_error", "in_target_band", "instance_of", "instance_task", "longest_dwell",
+           "muscle_figures", "objective", "ratio", "reference_scales", "target_distance",
+           "target_figures", "task_metrics", "tracking_errors", "trajectory_metrics"]
