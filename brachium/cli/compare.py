@@ -1,6 +1,10 @@
-"""``brachium compare --task reach|circle [--policy RUN_DIR] --out DIR``: a learned policy
-against the optimum on the same instances, scored by the same functions
+"""``brachium compare --task reach|circle [--policy [LABEL=]RUN_DIR ...] --out DIR``: learned
+policies against the optimum on the same instances, scored by the same functions
 (:mod:`brachium.compare`): ``metrics.json``, ``instances.csv``, ``report.md``, ``report.html``.
+
+``--policy`` is repeatable: each run is labelled by its algorithm (``PPO``) or by ``LABEL=``;
+runs with the same label are the seeds of one controller, and every controller is set beside
+the optimum in one report.
 
 Without ``--policy`` the OCP is compared with itself (every ratio 1, gap 0: a self-check of the
 scoring). Rerunning into the same ``--out`` reuses the converged optima stored there.
@@ -10,6 +14,8 @@ Exit status: 0 done, 2 bad input, 130/143 interrupted (finished solves kept).
 from __future__ import annotations
 
 import argparse
+from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 from brachium import interrupts
@@ -31,7 +37,10 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``brachium compare`` (see :func:`brachium.compare.compare`)."""
     parser.add_argument("--task", default="reach", help="reach (default), circle or "
                         "point-to-point")
-    parser.add_argument("--policy", help="training run directory of the policy")
+    parser.add_argument("--policy", action="append", default=[], metavar="[LABEL=]RUN",
+                        help="training run directory of a policy (repeatable; runs with the "
+                        "same label, by default the algorithm, are the seeds of one "
+                        "controller)")
     parser.add_argument("--ocp", help="directory of stored OCP solutions to reuse")
     parser.add_argument("--instances", type=integer(1), default=10,
                         help="instances drawn (10)")
@@ -49,12 +58,31 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, help="output directory (resumable)")
 
 
+def labelled_policies(values: Sequence[str]) -> dict[str, list[str]] | list[str]:
+    """``--policy`` values as :func:`brachium.compare.compare`'s ``policies``: a list of run
+    directories, or, where any is given as ``LABEL=RUN`` (a value that is not itself an
+    existing directory and has a ``=``), labels mapped to their runs in order (the others
+    under ``""``: labelled by their algorithm)."""
+    pairs = []
+    for value in values:
+        label, sep, path = value.partition("=")
+        pairs.append((label, path) if sep and label and not Path(value).is_dir() else
+                     ("", value))
+    if all(label == "" for label, _ in pairs):
+        return [path for _, path in pairs]
+    out: dict[str, list[str]] = {}
+    for label, path in pairs:
+        out.setdefault(label, []).append(path)
+    return out
+
+
 def run_compare_from_args(args: argparse.Namespace) -> Comparison:
     """:func:`brachium.compare.compare` with the options of :func:`add_compare_arguments`
     (``--fixed`` parsed here: ParameterError naming it)."""
     from brachium.compare.run import compare
 
-    return compare(args.task, args.policy, args.ocp, instances=args.instances, seed=args.seed,
+    return compare(args.task, None, args.ocp, policies=labelled_policies(args.policy),
+                   instances=args.instances, seed=args.seed,
                    out=args.out, scheme=args.scheme, nodes=args.nodes, max_iter=args.max_iter,
                    fixed=key_values(args.fixed, "--fixed", real()),
                    figure_instances=args.figure_instances, progress=not args.no_progress,
@@ -75,4 +103,5 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["add_compare_arguments", "add_parser", "run", "run_compare_from_args"]
+__all__ = ["add_compare_arguments", "add_parser", "labelled_policies", "run",
+           "run_compare_from_args"]

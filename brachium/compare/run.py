@@ -1,6 +1,7 @@
 """``compare``: draw task instances, solve the OCP on each (warm-started from the nearest
-solved neighbour, reusing solutions already stored), roll a policy out on the same instances,
-score both with the same functions and write the report.
+solved neighbour, reusing solutions already stored), roll one or several policies (controllers,
+several training seeds each) out on the same instances, score every side with the same
+functions and write the report.
 
 Layout of the output directory (a resumable :mod:`brachium.runs` directory)::
 
@@ -23,7 +24,7 @@ import numpy as np
 from brachium import interrupts
 from brachium.atomic import jsonable
 from brachium.compare.progress import bar as progress_bar
-from brachium.compare.report import Comparison, score, write_comparison
+from brachium.compare.report import Comparison, Run, score, write_comparison
 from brachium.errors import Interrupted, ParameterError, check_choice, check_int, require_extra
 from brachium.runs import RunDirectory, check_output_directory, run_directory
 from brachium.tasks import FAMILIES, Task, from_start, replace_instance
@@ -138,13 +139,41 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     return [t for t in trajectories if t is not None], statuses, solved
 
 
+#: what ``compare(policies=...)`` takes: run directories, or controller labels mapped to one
+#: run directory or several (its seeds)
+Policies = Sequence[str | Path] | Mapping[str, str | Path | Sequence[str | Path]]
+
+
+def policy_runs(policy_run_dir: str | Path | None, policies: Policies | None
+                ) -> list[tuple[str | None, Path]]:
+    """(controller label or None for the policy's own algorithm, run directory) of every
+    policy given to :func:`compare`, in order."""
+    if policy_run_dir is not None and policies:
+        raise ParameterError("--policy: give policy_run_dir or policies, not both")
+    if policy_run_dir is not None:
+        return [(None, Path(policy_run_dir))]
+    if not policies:
+        return []
+    if isinstance(policies, str | Path):
+        return [(None, Path(policies))]
+    if isinstance(policies, Mapping):
+        out: list[tuple[str | None, Path]] = []
+        for label, dirs in policies.items():
+            dirs = [dirs] if isinstance(dirs, str | Path) else list(dirs)
+            out += [(str(label), Path(d)) for d in dirs]
+        return out
+    return [(None, Path(d)) for d in policies]
+
+
 def compare(task_family: str, policy_run_dir: str | Path | None = None,
-            ocp_dir: str | Path | None = None, *, instances: int = 10, seed: int = 0,
+            ocp_dir: str | Path | None = None, *, policies: Policies | None = None,
+            instances: int = 10, seed: int = 0,
             out: str | Path, scheme: str = "hermite-simpson", nodes: int = 100,
             max_iter: int = 1000, task_options: Mapping[str, Any] | None = None,
             fixed: Mapping[str, float] | None = None, figure_instances: int = 1,
             progress: bool = True, argv: Sequence[str] = ()) -> Comparison:
-    """Compare a policy with the optimum on ``instances`` instances of ``task_family``.
+    """Compare one or several policies with the optimum on ``instances`` instances of
+    ``task_family``.
 
     Each instance's OCP starts from the instance's start state (``Family.start``: the state an
     environment's reset gives) with no periodicity (:func:`brachium.tasks.from_start`), so
@@ -152,8 +181,13 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
 
     Args:
         task_family: ``reach``, ``circle`` or ``point-to-point``.
-        policy_run_dir: a training run directory (``brachium.rl.load_policy``); None scores
-            the OCP against itself (ratios 1, gap 0: a check of the scoring path).
+        policy_run_dir: a training run directory (``brachium.rl.load_policy``); without it
+            and without ``policies`` the OCP is scored against itself (ratios 1, gap 0: a
+            check of the scoring path).
+        policies: several run directories (each labelled by its algorithm, upper-case, e.g.
+            ``PPO``), or labels mapped to one run directory or several; runs with the same
+            label are the seeds of one controller. All must be of ``task_family`` and of the
+            same task (duration, cost); the instances are the first policy's task's.
         ocp_dir: a directory of stored OCP solutions (a previous compare's ``DIR`` or its
             ``ocp/``) to reuse where instance, task and scheme match.
         instances: N, the number of instances drawn (>= 1).
@@ -165,7 +199,7 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
         task_options: options of the family's builder (without a policy; a policy brings
             its own task).
         fixed: instance options held fixed (e.g. ``{"target_deg": 110}``, in the option's
-            unit); a policy's own fixed instance options are added.
+            unit); the policies' own fixed instance options are added (they must agree).
         figure_instances: how many instances get overlaid figures (>= 0).
         progress: progress bar over OCP solves.
         argv: the command line, recorded in ``summary.json``.
@@ -187,19 +221,34 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     if unknown:
         raise ParameterError(f"--fixed {unknown}: not instance options of {task_family!r} "
                              f"({', '.join(family.instance_options)})")
-    policy = None
-    if policy_run_dir is not None:
-        if not Path(policy_run_dir).is_dir():
-            raise ParameterError(f"--policy {policy_run_dir}: no such directory")
+    given = policy_runs(policy_run_dir, policies)
+    loaded: list[tuple[Run, Any]] = []
+    policy_fixed: dict[str, Any] = {}
+    for _, run_dir in given:
+        if not run_dir.is_dir():
+            raise ParameterError(f"--policy {run_dir}: no such directory")
+    if given:
         require_extra("stable_baselines3", "rl", feature="comparing with a policy")
         rl = require_extra("brachium.rl", "rl", feature="comparing with a policy")
-        policy = rl.load_policy(policy_run_dir)
+    for label, run_dir in given:
+        policy = rl.load_policy(run_dir)
         if policy.family != task_family:
-            raise ParameterError(f"--policy {policy_run_dir} was trained on task "
+            raise ParameterError(f"--policy {run_dir} was trained on task "
                                  f"{policy.family!r}, not {task_family!r}")
-        base = policy.task
-        fixed = {**{k: v for k, v in dict(policy.env_options).items()
-                    if k in family.instance_options and v is not None}, **fixed}
+        own = {k: v for k, v in dict(policy.env_options).items()
+               if k in family.instance_options and v is not None}
+        clash = [k for k in own if k in policy_fixed and not np.allclose(own[k],
+                                                                          policy_fixed[k])]
+        if clash:
+            raise ParameterError(f"--policy {run_dir} holds {clash} fixed at other values "
+                                 "than the policies before it")
+        policy_fixed.update(own)
+        seed_of = getattr(policy, "config", {}).get("seed")
+        loaded.append((Run(label or str(getattr(policy, "algo", "RL") or "RL").upper(),
+                           run_dir.name, None if seed_of is None else int(seed_of)), policy))
+    fixed = {**policy_fixed, **fixed}
+    if loaded:
+        base = loaded[0][1].task
     else:
         try:
             base = family.build(**dict(task_options or {}))
@@ -211,9 +260,18 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     rng = np.random.default_rng(seed)
     drawn = [family.sample(rng, base.model, fixed) for _ in range(instances)]
     tasks = [from_start(family, replace_instance(base, **opts), opts) for opts in drawn]
+    for (run_info, policy), (_, run_dir) in zip(loaded[1:], given[1:], strict=True):
+        own = from_start(family, replace_instance(policy.task, **drawn[0]), drawn[0])
+        if _key(own) != _key(tasks[0]):
+            raise ParameterError(f"--policy {run_dir} ({run_info.controller}) was trained on "
+                                 f"another task than --policy {given[0][1]}: "
+                                 f"{dict(policy.task.metadata)} against "
+                                 f"{dict(base.metadata)}")
     settings = {"task": task_family, "seed": seed, "instances": instances,
                 "scheme": scheme, "nodes": nodes, "fixed": fixed,
-                "policy": None if policy_run_dir is None else str(policy_run_dir),
+                "policies": [{"controller": r.controller, "run": r.name, "seed": r.seed,
+                              "run_dir": str(d)} for (r, _), (_, d) in zip(loaded, given,
+                                                                            strict=True)],
                 "ocp_dir": None if ocp_dir is None else str(ocp_dir)}
     interrupted: KeyboardInterrupt | None = None
     with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
@@ -223,14 +281,16 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
                 tasks, drawn, run, scheme=scheme, nodes=nodes, max_iter=max_iter,
                 ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
             settings["ocp_solved"] = solved
-            if policy is not None:
-                candidate = list(rl.rollout(policy, drawn, deterministic=True))
-                labels = ("OCP", f"{getattr(policy, 'algo', 'RL')}".upper())
+            if loaded:
+                candidates = [list(rl.rollout(policy, drawn, deterministic=True))
+                              for _, policy in loaded]
+                runs = [r for r, _ in loaded]
             else:
-                candidate = reference
-                labels = ("OCP", "OCP (self-check)")
-            comparison = score(tasks, reference, candidate, drawn, labels, statuses, settings)
-            write_comparison(run, comparison, tasks, reference, candidate, figure_instances)
+                candidates = [reference]
+                runs = [Run("OCP (self-check)", "OCP (self-check)")]
+            comparison = score(tasks, reference, candidates, drawn, ("OCP", runs[0].controller),
+                               statuses, settings, runs=runs)
+            write_comparison(run, comparison, tasks, reference, candidates, figure_instances)
             run.summary(instances=instances, ocp_solved=solved, complete=True)
         except KeyboardInterrupt as exc:  # the run directory records it; the caller sees it
             interrupted = exc
@@ -240,4 +300,5 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     return comparison
 
 
-__all__ = ["COMMAND", "COMPARE_TASKS", "compare", "solution_summary", "solve_instances"]
+__all__ = ["COMMAND", "COMPARE_TASKS", "Policies", "compare", "policy_runs", "solution_summary",
+           "solve_instances"]

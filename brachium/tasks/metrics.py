@@ -95,10 +95,9 @@ _VIOLATIONS = ("violation_initial_state", "violation_final_state", "violation_pe
 #: so a ratio against it has no meaning and a comparison states the difference instead
 #: (:func:`reference_scales` gives the numbers of a task)
 SCALES: dict[str, str] = {
-    "final_angle_error_deg": "the target's tolerance, in degrees (reach: 5°)",
+    "final_angle_error_deg": "the target's tolerance [deg]",
     "final_hand_error_m": "the target's tolerance [m]",
-    **{key: f"Ipopt's constraint tolerance, {CONSTRAINT_TOLERANCE:g} [-]"
-       for key in _VIOLATIONS},
+    **dict.fromkeys(_VIOLATIONS, "Ipopt's constraint tolerance constr_viol_tol [-]"),
 }
 
 
