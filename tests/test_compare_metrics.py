@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from brachium.compare import compare
+from brachium.compare.report import Comparison, InstanceScore, Run, write_comparison
 from brachium.errors import ParameterError
+from brachium.runs import run_directory
 from brachium.tasks import FAMILIES
-from brachium.tasks.metrics import ratio, trajectory_metrics
+from brachium.tasks.metrics import CONSTRAINT_TOLERANCE, ratio, reference_scales, trajectory_metrics
 from brachium.trajectory import Trajectory
 
 
@@ -135,13 +138,21 @@ def test_an_ocp_compared_with_itself_gives_ratios_one_and_gap_zero(tmp_path):
     finite = {k: v["ratio"] for k, v in summary.items() if not math.isnan(v["ratio"])}
     assert {"objective", "effort", "metabolic_cost_w_per_kg", "success"} <= set(finite)
     assert all(value == 1.0 for value in finite.values()), finite
+    # the optimum's final error and violations are zero for the task: no ratio, difference 0
+    for key in ("final_angle_error_deg", "max_constraint_violation"):
+        assert math.isnan(summary[key]["ratio"]) and summary[key]["difference"] == 0.0
+        assert "difference, not ratio" in summary[key]["note"]
     gap = comparison.gap()
-    assert gap["gap_mean"] == 0.0 and gap["gap_max"] == 0.0 and gap["gap_of_means"] == 0.0
+    assert gap["gap_median"] == 0.0 and gap["gap_max"] == 0.0 and gap["gap_of_means"] == 0.0
+    assert gap["absolute_max"] == 0.0
+    assert gap["floor"] == pytest.approx(np.mean([s.reference["objective"]
+                                                  for s in comparison.scores]))
     for name in ("metrics.json", "instances.csv", "report.md", "report.html"):
         assert (tmp_path / name).exists()
     html = (tmp_path / "report.html").read_text()
     assert "data:image/png;base64," in html and "figures/" not in html
     assert len((tmp_path / "instances.csv").read_text().splitlines()) == 4
+    assert (tmp_path / "figures" / "distributions.png").exists()
     # the rerun reuses the three stored optima
     again = compare("reach", instances=3, seed=4, out=tmp_path, scheme="trapezoidal",
                     nodes=20, progress=False)
@@ -232,3 +243,191 @@ def test_a_policy_is_scored_against_the_optimum_on_its_instances(tmp_path, monke
     assert summary["max_constraint_violation"]["candidate_max"] > 1e-3
     report = (tmp_path / "out" / "report.md").read_text()
     assert "CONSTANT against OCP" in report and "violates the OCP's constraints" in report
+
+
+def synthetic(reference: dict[str, list[float]], candidates: list[dict[str, list[float]]],
+              runs: list[Run] | None = None, scales: dict[str, float] | None = None
+              ) -> Comparison:
+    """A Comparison of given metric values: ``reference`` and each run's, per instance."""
+    n = len(reference["objective"])
+    runs = runs or [Run("PPO", f"run{i}", i) for i in range(len(candidates))]
+    scores = [InstanceScore(i, {"target_deg": float(i)},
+                            {k: v[i] for k, v in reference.items()},
+                            [{k: v[i] for k, v in c.items()} for c in candidates])
+              for i in range(n)]
+    return Comparison("reach", "OCP", runs, scores, dict(scales or {}), {"seed": 0})
+
+
+def _ratio_cells(markdown: str) -> list[str]:
+    """The ratio column of the report's metrics table."""
+    section = markdown.split("## Metrics")[1].split("## Runs")[0]
+    rows = [line for line in section.splitlines() if line.startswith("| ")][1:]
+    return [row.split(" | ")[6] for row in rows]
+
+
+def test_a_ratio_is_printed_only_above_its_metrics_scale(reach, tmp_path):
+    """The issue's numbers: an optimum's final angle error of 1e-15° and violation of 5e-9
+    gave ratios 4.5e15 and 1e7; below the metric's scale only the difference is printed."""
+    scales = reference_scales(reach)
+    assert scales["final_angle_error_deg"] == pytest.approx(5.0)  # the reach's tolerance
+    assert scales["max_constraint_violation"] == CONSTRAINT_TOLERANCE == 1e-4
+    comparison = synthetic(
+        {"objective": [0.02, 0.03], "effort": [0.02, 0.03],
+         "final_angle_error_deg": [1e-15, 2e-15], "max_constraint_violation": [5e-9, 4e-9]},
+        [{"objective": [0.3, 0.4], "effort": [0.3, 0.4], "final_angle_error_deg": [7.0, 8.8],
+          "max_constraint_violation": [0.05, 0.06]}], scales=scales)
+    summary = comparison.summary()
+    assert summary["effort"]["ratio"] == pytest.approx(14.0)
+    for key, difference in (("final_angle_error_deg", 7.9),
+                            ("max_constraint_violation", 0.055 - 4.5e-9)):
+        assert math.isnan(summary[key]["ratio"]), key
+        assert summary[key]["difference"] == pytest.approx(difference, rel=1e-9)
+        assert "< scale" in summary[key]["note"] and "difference, not ratio" in \
+            summary[key]["note"]
+    # above the scale a final error has a ratio again
+    above = synthetic({"objective": [1.0, 1.0], "final_angle_error_deg": [6.0, 6.0]},
+                      [{"objective": [1.0, 1.0], "final_angle_error_deg": [12.0, 12.0]}],
+                      scales=scales)
+    assert above.summary()["final_angle_error_deg"]["ratio"] == pytest.approx(2.0)
+    with run_directory(tmp_path / "r", command="compare", mode="update") as run:
+        write_comparison(run, comparison, [], [], [[]], figure_instances=0)
+    markdown = (tmp_path / "r" / "report.md").read_text()
+    cells = _ratio_cells(markdown)
+    assert len(cells) == 4 and cells.count("–") == 2
+    assert all(c == "–" or float(c) < 1e6 for c in cells), cells
+    assert "the target's tolerance [deg]" in markdown and "constr_viol_tol" in markdown
+
+
+def test_the_headline_gap_is_stable_when_the_smallest_optimum_is_removed():
+    """Ten instances, five of them with a tiny optimum (short movements: J* ~ 1e-5) and a
+    candidate 0.01 + 2 J*: the unfloored median gap (J − J*)/J* jumps from about 100 to 3.5
+    when the smallest optimum is dropped; the conditioned headline moves by less than 20 %."""
+    j_ref = [1e-5, 2e-5, 3e-5, 4e-5, 5e-5, 0.004, 0.010, 0.016, 0.022, 0.028]
+
+    def headline(optima: list[float]) -> tuple[float, float]:
+        comparison = synthetic({"objective": optima}, [{"objective": [0.01 + 2 * j
+                                                                      for j in optima]}])
+        raw = float(np.median([(0.01 + j) / j for j in optima]))
+        return comparison.gap()["gap_median"], raw
+
+    full, raw_full = headline(j_ref)
+    smaller, raw_smaller = headline(j_ref[1:])
+    assert raw_full > 90 and raw_smaller < 4  # the ill-conditioned figure
+    assert abs(smaller - full) / full < 0.2, (full, smaller)
+    floor = float(np.mean(j_ref))  # the mean optimum, 0.008015
+    # the median of 10: the largest tiny instance's ΔJ / floor and 0.028's plain gap
+    assert full == pytest.approx(((0.01 + 5e-5) / floor + 0.038 / 0.028) / 2, rel=1e-12)
+    comparison = synthetic({"objective": j_ref}, [{"objective": [0.01 + 2 * j for j in j_ref]}])
+    gap = comparison.gap()
+    assert gap["floor"] == pytest.approx(floor, rel=1e-12)
+    assert gap["gap_q25"] <= gap["gap_median"] <= gap["gap_q75"]
+    assert gap["gap_median_ci_low"] <= gap["gap_median"] <= gap["gap_median_ci_high"]
+    assert gap["gap_of_means"] == pytest.approx(sum(0.01 + j for j in j_ref) / sum(j_ref))
+    assert comparison.scores[0].gap(gap["floor"]) == pytest.approx((0.01 + 1e-5) / floor)
+    from brachium.compare.report import sentence
+
+    assert f"has median {gap['gap_median']:.3g} (IQR" in sentence(comparison)
+
+
+def test_seeds_pool_into_one_controller_with_an_interval():
+    """Two seeds of one controller and a second controller: per-run values, the pooled IQM
+    and its bootstrap interval, per controller."""
+    ref = {"objective": [1.0, 2.0, 3.0, 4.0], "success": [1.0] * 4}
+    seed0 = {"objective": [2.0, 4.0, 6.0, 8.0], "success": [1.0, 0.0, 1.0, 1.0]}
+    seed1 = {"objective": [3.0, 6.0, 9.0, 12.0], "success": [0.0, 0.0, 1.0, 1.0]}
+    other = {"objective": [1.0, 2.0, 3.0, 4.0], "success": [1.0] * 4}
+    comparison = synthetic(ref, [seed0, seed1, other],
+                           runs=[Run("PPO", "ppo-0", 0), Run("PPO", "ppo-1", 1),
+                                 Run("APG", "apg-0", 0)])
+    assert comparison.controllers == ["PPO", "APG"]
+    assert comparison.labels == ("OCP", "PPO", "APG")
+    ppo = comparison.summary("PPO")["objective"]
+    assert ppo["run_means"] == [5.0, 7.5]
+    assert ppo["candidate_mean"] == pytest.approx(6.25) and ppo["ratio"] == pytest.approx(2.5)
+    assert ppo["candidate_iqm"] == pytest.approx(np.mean([4.0, 6.0, 6.0, 8.0]))
+    assert ppo["candidate_ci_low"] < ppo["candidate_iqm"] < ppo["candidate_ci_high"]
+    assert comparison.summary("PPO")["success"]["candidate_mean"] == pytest.approx(5 / 8)
+    # floor 2.5: gaps of seed 0 are 1/2.5, 2/2.5, 1, 1; of seed 1 2/2.5, 4/2.5, 2, 2
+    assert comparison.gap("PPO")["gap_median"] == pytest.approx(1.0)
+    assert comparison.gap("APG")["gap_max"] == 0.0
+    rows = comparison.per_run()
+    assert [(r["controller"], r["seed"]) for r in rows] == [("PPO", 0), ("PPO", 1), ("APG", 0)]
+    assert [r["gap_median"] for r in rows] == pytest.approx([0.9, 1.8, 0.0])
+    with pytest.raises(KeyError, match="no controller 'SAC'"):
+        comparison.summary("SAC")
+
+
+class _Excitation:
+    """A stand-in policy of constant excitations ``u``, of algorithm ``algo``."""
+
+    family = "reach"
+
+    def __init__(self, algo: str, u: tuple[float, float], seed: int) -> None:
+        self.algo, self.u, self.config = algo, np.array(u), {"seed": seed}
+        self.env_options = {"target_deg": 100.0}
+        self.task = FAMILIES["reach"].build(target_deg=100.0)
+
+
+def _excitation_rollout(policy, instances, deterministic=True):
+    from brachium.models.simulate import simulate
+
+    out = []
+    for options in instances:
+        task = FAMILIES["reach"].build(**options)
+        x0, _ = FAMILIES["reach"].start(task, options)
+        traj = simulate(task.model, x0, policy.u, task.duration, dt=0.01)
+        out.append(Trajectory(traj.t, traj.x, traj.u, traj.y, traj.state_names,
+                              traj.control_names, traj.output_names,
+                              {**dict(traj.metadata), "instance": dict(options)}))
+    return out
+
+
+def test_several_controllers_and_seeds_in_one_report(tmp_path, monkeypatch):
+    """``--policy`` repeated: two seeds of one algorithm and a labelled second controller
+    on the same instances, every one scored, tabled and drawn."""
+    import argparse
+
+    import brachium.rl as rl
+    from brachium.cli.compare import add_compare_arguments, labelled_policies, run_compare_from_args
+
+    stand_ins = {"ppo-0": _Excitation("ppo", (0.3, 0.05), 0),
+                 "ppo-1": _Excitation("ppo", (0.35, 0.05), 1),
+                 "weak": _Excitation("ppo", (0.1, 0.1), 7)}
+    for name in stand_ins:
+        (tmp_path / name).mkdir()
+    monkeypatch.setattr(rl, "load_policy", lambda run_dir: stand_ins[Path(run_dir).name],
+                        raising=False)
+    monkeypatch.setattr(rl, "rollout", _excitation_rollout, raising=False)
+    values = [str(tmp_path / "ppo-0"), str(tmp_path / "ppo-1"), f"WEAK={tmp_path / 'weak'}"]
+    assert labelled_policies(values[:2]) == values[:2]
+    assert labelled_policies(values) == {"": values[:2], "WEAK": [str(tmp_path / "weak")]}
+    parser = argparse.ArgumentParser()
+    add_compare_arguments(parser)
+    args = parser.parse_args([*[a for v in values for a in ("--policy", v)], "--instances",
+                              "3", "--seed", "2", "--scheme", "trapezoidal", "--nodes", "25",
+                              "--no-progress", "--out", str(tmp_path / "out")])
+    comparison = run_compare_from_args(args)
+    assert comparison.controllers == ["PPO", "WEAK"]
+    assert [(r.name, r.seed) for r in comparison.runs] == [("ppo-0", 0), ("ppo-1", 1),
+                                                           ("weak", 7)]
+    efforts = comparison.summary("PPO")["effort"]["run_means"]
+    assert efforts == pytest.approx([0.5 * (0.3**2 + 0.05**2), 0.5 * (0.35**2 + 0.05**2)],
+                                    rel=1e-9)
+    assert comparison.summary("WEAK")["effort"]["candidate_mean"] == pytest.approx(0.01,
+                                                                                   rel=1e-9)
+    assert all(s.options["target_deg"] == 100.0 for s in comparison.scores)
+    out = tmp_path / "out"
+    report = (out / "report.md").read_text()
+    assert report.count("| effort | PPO |") == 1 and report.count("| effort | WEAK |") == 1
+    assert "PPO (2 seeds) reaches" in report and "WEAK reaches" in report
+    assert "OCP solid, PPO, ppo-0 dashed, WEAK dotted" in report  # the overlaid figures
+    rows = (out / "instances.csv").read_text().splitlines()
+    assert len(rows) == 1 + 3 * 3  # instance × run
+    metrics = __import__("json").loads((out / "metrics.json").read_text())
+    assert set(metrics["controllers"]) == {"PPO", "WEAK"}
+    assert len(metrics["instances"][0]["runs"]) == 3
+    html = (out / "report.html").read_text()
+    assert html.count("<img ") == 5  # the distributions and four overlays of instance 0
+    # the library keeps the one-directory form, and refuses both forms at once
+    with pytest.raises(ParameterError, match="not both"):
+        compare("reach", tmp_path / "ppo-0", policies=[tmp_path / "weak"], out=tmp_path / "x")

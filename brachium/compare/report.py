@@ -12,13 +12,15 @@ Every figure is conditioned so that it means what it says:
   (an optimum's final error of 1e-15 measures round-off), and the report gives the difference
   mean(candidate) − mean(reference) instead, saying why.
 - **Optimality gaps**: per instance the absolute gap ΔJ = J − J* [objective units] and the
-  relative gap ΔJ / max(J*, J_floor), whose denominator is floored at J_floor, the median of
+  relative gap ΔJ / max(J*, J_floor), whose denominator is floored at J_floor, the mean of
   J* over the instances (:func:`gap_floor`). The plain ΔJ / J* measures an instance's
   smallness rather than the controller where J* is tiny (a short movement that the passive
   dynamics nearly makes alone: J* = 1.5e-5 gives gaps of several hundred for a policy that is
-  2× the optimum elsewhere); with the floor it is the plain relative gap on the half of the
-  instances with the larger optima and ΔJ in units of a typical optimum on the other half, so
-  one tiny optimum cannot dominate. One floor for all controllers, taken from the reference.
+  2× the optimum elsewhere). With the floor it is the plain relative gap where J* is at least
+  the mean optimum and ΔJ in units of the mean optimum below it, the per-instance share of
+  the ratio of the means Σ ΔJ / Σ J* = mean ΔJ / J_floor; removing an instance with a tiny
+  optimum moves the floor by a factor N / (N − 1) at most. One floor for all controllers,
+  taken from the reference.
 - **Controllers and seeds**: each candidate run belongs to a controller (its label); a
   controller's figures pool its runs (seeds) over the instances: median and IQR, the
   interquartile mean (IQM) with a 95 % percentile-bootstrap interval (:mod:`brachium.statistics`),
@@ -100,9 +102,9 @@ class InstanceScore:
 
 
 def gap_floor(scores: Sequence[InstanceScore]) -> float:
-    """J_floor, the floor of the relative gap's denominator: the median of the reference's
-    objective J* over ``scores``' instances (a typical optimum of the task's distribution)."""
-    return float(np.median([s.reference["objective"] for s in scores]))
+    """J_floor, the floor of the relative gap's denominator: the mean of the reference's
+    objective J* over ``scores``' instances (the objective's units)."""
+    return float(np.mean([s.reference["objective"] for s in scores]))
 
 
 @dataclass
@@ -365,7 +367,7 @@ def controller_sentence(comparison: Comparison, controller: str) -> str:
              f"{_number(gap['gap_median'])} (IQR {_number(gap['gap_q25'])} to "
              f"{_number(gap['gap_q75'])}, 95 % CI of the median "
              f"{_number(gap['gap_median_ci_low'])} to {_number(gap['gap_median_ci_high'])}; "
-             f"J_floor = {fmt(gap['floor'], 3)}, the median optimum), a median absolute gap "
+             f"J_floor = {fmt(gap['floor'], 3)}, the mean optimum), a median absolute gap "
              f"J − J* of {fmt(gap['absolute_median'], 3)}.")
     if "max_constraint_violation" in summary:
         v = summary["max_constraint_violation"]["candidate_max"]
@@ -584,15 +586,16 @@ def write_comparison(run: RunDirectory, comparison: Comparison, tasks: Sequence[
     doc.heading("Optimality gap")
     doc.paragraph(
         "Per instance, the absolute gap J − J* (objective units) and the relative gap "
-        f"(J − J*) / max(J*, J_floor) with J_floor = {fmt(floor, 4)}, the median of the "
+        f"(J − J*) / max(J*, J_floor) with J_floor = {fmt(floor, 4)}, the mean of the "
         f"optimum J* over the instances (J* ranges from "
         f"{fmt(float(np.min(comparison.reference_values('objective'))), 3)} to "
         f"{fmt(float(np.max(comparison.reference_values('objective'))), 3)}). Without the "
         "floor, an instance whose optimum is tiny (a short movement the passive dynamics "
         "nearly makes alone) would give a huge relative gap that measures its smallness, not "
-        "the controller; with it, the gap is the plain relative gap on the instances with "
-        "the larger half of the optima and the absolute gap in units of a typical optimum "
-        "on the others. Intervals: 95 % percentile bootstrap (brachium.statistics).")
+        "the controller; with it, the gap is the plain relative gap where J* is at least the "
+        "mean optimum and the absolute gap in units of the mean optimum below it (the "
+        "per-instance share of Σ(J − J*) / ΣJ*). Intervals: 95 % percentile bootstrap "
+        "(brachium.statistics).")
     rows = []
     for controller in controllers:
         g = comparison.gap(controller)
