@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: venv demo test test-all lint bench clean
+.PHONY: venv browser demo test test-all lint bench clean
 
 venv: $(STAMP)
 
@@ -19,13 +19,27 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -e '.[test,validate,rl,distributed]'
 	touch $(STAMP)
 
+# Chromium for the browser test of the comparison report (tests/test_report_browser.py):
+# Debian's chromium and chromium-driver, installed where missing when running as root with
+# apt-get; otherwise the test is skipped, and this says why.
+browser:
+	@if ! command -v chromium >/dev/null 2>&1 && [ ! -x /usr/bin/chromium ]; then \
+	  if [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then \
+	    apt-get update && DEBIAN_FRONTEND=noninteractive apt-get install -y chromium \
+	      chromium-driver; \
+	  else \
+	    echo "make browser: no chromium and not root with apt-get: install the packages" \
+	      "chromium and chromium-driver, or tests/test_report_browser.py is skipped"; \
+	  fi; \
+	fi
+
 demo: $(STAMP)
 	$(BIN)/optimise-trajectory --out runs/demo
 
-test: $(STAMP)
+test: $(STAMP) browser
 	$(BIN)/python -m pytest -m "not slow" -q
 
-test-all: $(STAMP)
+test-all: $(STAMP) browser
 	$(BIN)/python -m pytest -q
 
 lint: $(STAMP)
