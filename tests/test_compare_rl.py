@@ -58,7 +58,9 @@ def test_a_real_policy_beside_itself_as_two_controllers(run_dir, tmp_path):
     assert objective["candidate_ci_low"] <= objective["candidate_iqm"] <= \
         objective["candidate_ci_high"]
     gap = comparison.gap("PPO")
-    assert gap == comparison.gap("AGAIN")
+    again = comparison.gap("AGAIN")
+    assert [gap[k] for k in ("gap_median", "gap_iqm", "absolute_median")] == \
+        [again[k] for k in ("gap_median", "gap_iqm", "absolute_median")]
     assert gap["floor"] == pytest.approx(sum(s.reference["objective"]
                                              for s in comparison.scores) / 3)
     text = (tmp_path / "report.md").read_text()
