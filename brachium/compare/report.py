@@ -309,9 +309,8 @@ def score(tasks: Sequence[Task], reference: Sequence[Trajectory],
         settings: recorded in the comparison.
         runs: the runs of ``candidate`` (default: one run of controller ``labels[1]``).
     """
-    per_run: list[Sequence[Trajectory]] = (
-        [candidate] if not candidate or isinstance(candidate[0], Trajectory)  # type: ignore[list-item]
-        else list(candidate))  # type: ignore[arg-type]
+    one_run = not candidate or isinstance(candidate[0], Trajectory)
+    per_run: list[Sequence[Trajectory]] = [candidate] if one_run else list(candidate)
     runs = list(runs) if runs is not None else [Run(labels[1], labels[1])]
     if len(runs) != len(per_run):
         raise ValueError(f"{len(per_run)} candidate runs but {len(runs)} Run entries")
