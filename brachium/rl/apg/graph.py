@@ -1,0 +1,329 @@
+"""The closed loop of policy and arm as one CasADi graph, and its gradient by reverse mode.
+
+:class:`ClosedLoop` builds, for an environment configuration (:class:`brachium.rl.config.
+EnvConfig`), the episode of a deterministic MLP policy (:mod:`brachium.rl.apg.policy`) on the
+task: at every control step the observation of the environments (the same entries as
+:meth:`brachium.rl.batch.Batch.observe`, computed symbolically), the action, the excitation
+u = (a + 1) / 2 and one call of the environments' own control-interval function
+(:func:`brachium.rl.step.step_function`: ``control_dt / substep_dt`` RK4 substeps of the model
+with the running-cost integrands integrated by the same stages). The steps are chained with
+``mapaccum``, the episodes of a batch of task instances with ``map``, and the loss
+
+    ℓ(θ) = mean over instances of [ J_running + w_T · E_T + w_R · ∫ range excess² dt ]
+
+is differentiated with respect to θ by CasADi's reverse mode through every RK4 substep
+(back-propagation through time; analytic policy gradients, e.g. Wiedemann et al. 2023; the
+short-horizon variant with a learnt value is SHAC, Xu et al. 2022). J_running is the task's own
+objective along the rollout (each running term's weight × its integral; the smoothness term
+from consecutive excitations, as the environments' ``task`` reward); E_T stands for the OCP's
+final-state constraint: (|target value − target|² / tolerance² + |target speed|² /
+speed_tolerance²) at T, from the task's :class:`~brachium.tasks.Target` (the success band of
+the environments and of the scoring path); the range term stands for the state bounds (an
+environment episode ends when the joint range is left). The loss and gradient functions are
+compiled to C (:class:`brachium.models.rows.CompiledFunction`, with the package's fallback to
+CasADi's virtual machine).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import ParameterError
+from brachium.models.rows import CompiledFunction
+from brachium.rl.apg.policy import Architecture, forward_casadi
+from brachium.rl.config import EnvConfig, substeps_of
+from brachium.rl.step import references, step_function
+from brachium.tasks import Family, Task, family
+
+#: the scale [rad or m] of the observed target error, by target kind (as the environments')
+DISTANCE_SCALE = {"state": 1.0, "output": 0.1}
+#: action modes with a gradient
+DIFFERENTIABLE_MODES = ("continuous",)
+
+
+class NoGradientError(ParameterError):
+    """An environment option whose actions have no gradient (``increment``, ``levels``)."""
+
+
+def check_differentiable(config: EnvConfig) -> None:
+    """Raise :class:`NoGradientError` naming the option unless the action mode has a
+    gradient."""
+    if config.action_mode not in DIFFERENTIABLE_MODES:
+        raise NoGradientError(
+            f"algorithm 'apg' needs action_mode='continuous': the actions of "
+            f"action_mode={config.action_mode!r} are discrete (integer levels or ±"
+            f"increments), so the loss has no gradient with respect to the policy; use "
+            f"action_mode='continuous' with 'apg', or ppo/dqn for {config.action_mode!r}")
+
+
+@dataclass(frozen=True)
+class LossWeights:
+    """Weights of the terms that stand for the OCP's constraints.
+
+    Attributes:
+        terminal: w_T, on the final target error normalised by the success band (-).
+        joint_range: w_R, on ∫ (joint-range excess [rad])² dt [1/(rad² s)].
+    """
+
+    terminal: float = 1.0
+    joint_range: float = 1000.0
+
+
+class ClosedLoop:
+    """The policy's episodes on a task as CasADi functions (see the module docstring).
+
+    Args:
+        config: the environment options (``continuous`` actions only).
+        hidden: the widths of the policy's hidden layers (its inputs are the environment's
+            observation, its outputs one action per muscle).
+        weights: the constraint terms' weights.
+        expand: expand the closed-loop step into one scalar (SX) expression before
+            compiling (faster code, minutes of compilation; default False).
+
+    Attributes:
+        arch: the policy's layer sizes.
+
+        task, model, family: the environment's task, model and family.
+        n_steps: control steps per episode; ``dt`` the control interval [s].
+        n_state: length of the loop's carried state s = (x, u_prev, y, r, delay history).
+    """
+
+    def __init__(self, config: EnvConfig, hidden: Sequence[int] = (32, 32),
+                 weights: LossWeights = LossWeights(), expand: bool = False) -> None:
+        check_differentiable(config)
+        self.config, self.weights = config, weights
+        self.expand = expand
+        self.family: Family = family(config.family)
+        self.task: Task = self.family.build(**dict(config.task_options), **dict(config.fixed))
+        task, model = self.task, self.task.model
+        self.model = model
+        self.dt = config.control_dt
+        self.n_steps = int(round(task.duration / self.dt))
+        if self.n_steps < 1:
+            raise ParameterError(f"the episode ({task.duration} s) is shorter than one "
+                                 f"control interval ({self.dt} s)")
+        self.n_substeps = substeps_of(config, model)
+        self.muscles = tuple(model.muscle_controls)
+        if not self.muscles:
+            raise ParameterError(f"model {model.name!r} has no muscles to act on")
+        self.outputs = self._observed_outputs()
+        self.step = step_function(task, self.dt, self.n_substeps, self.outputs)
+        self.running = [t for t in task.terms if t.integrand is not None]
+        self.rate_weight = float(sum(t.weight for t in task.terms if t.control_rate))
+        self.delay_steps = 0
+        if task.exo_delay > 0:
+            m = task.exo_delay / self.dt
+            if abs(m - round(m)) > 1e-9:
+                raise ParameterError(f"exo_delay ({task.exo_delay} s) must be a multiple of "
+                                     f"control_dt ({self.dt} s)")
+            self.delay_steps = round(m)
+        p0 = task.parameter_values(np.array([0.0]))[0]
+        if self.delay_steps:
+            p0[model.delay_switch] = 1.0
+        self.p0 = p0
+        self.delay_states = [link.state for link in model.delays]
+        nx, nu, ny = model.nx, model.nu, len(self.outputs)
+        nr = self.step.size1_out(3)
+        nh = (self.delay_steps + 1) * len(self.delay_states)
+        self._layout = {"x": (0, nx), "u": (nx, nx + nu), "y": (nx + nu, nx + nu + ny),
+                        "r": (nx + nu + ny, nx + nu + ny + nr),
+                        "h": (nx + nu + ny + nr, nx + nu + ny + nr + nh)}
+        self.n_state = nx + nu + ny + nr + nh
+        self.n_instance = len(task.instance_names)
+        self.observation = self._observation_function()
+        self.n_obs = self.observation.size1_out(0)
+        self.arch = Architecture(self.n_obs, tuple(int(h) for h in hidden), len(self.muscles))
+        self._start_outputs = self._start_function()
+        self.episode = self._episode_function()
+        self._compiled: dict[tuple[str, int], CompiledFunction] = {}
+
+    # ----------------------------------------------------------------- pieces
+
+    def _observed_outputs(self) -> tuple[str, ...]:
+        task, names = self.task, []
+        if task.target is not None and task.target.kind == "output":
+            names += [*task.target.names, *task.target.speed_names]
+        if task.reference is not None:
+            names += ["hand_x", "hand_y"]
+        return tuple(dict.fromkeys(names))
+
+    def part(self, s: Any, name: str) -> Any:
+        """The block ``name`` (x, u, y, r, h) of a carried state ``s``."""
+        lo, hi = self._layout[name]
+        return s[lo:hi]
+
+    def _observation_function(self) -> ca.Function:
+        """``(s, c, t) -> obs``: the environments' observation (Batch.observe's entries)."""
+        task, model = self.task, self.model
+        s = ca.SX.sym("s", self.n_state)
+        c = ca.SX.sym("c", self.n_instance)
+        t = ca.SX.sym("t")
+        x, u, y, r = (self.part(s, n) for n in "xuyr")
+        take = lambda v, idx: ca.vertcat(*[v[i] for i in idx])  # noqa: E731
+        parts = [take(x, model.coordinates), take(x, model.speeds) / 10.0,
+                 take(x, model.activation_states), take(x, model.tendon_states)]
+        if self.config.action_mode == "increment" or not model.activation_states:
+            parts.append(take(u, self.muscles))
+        target = task.target
+        if target is not None:
+            lo, hi = target.instance_slice
+            goal = c[lo:hi]
+            scale = DISTANCE_SCALE[target.kind]
+            if target.kind == "state":
+                value = take(x, [model.state_index(n) for n in target.names])
+                parts += [goal, (value - goal) / scale]
+            else:
+                value = take(y, [self.outputs.index(n) for n in target.names])
+                parts += [value / 0.5, goal / 0.5, (value - goal) / scale]
+        if task.reference is not None:
+            meta = task.metadata
+            centre = ca.DM(list(meta.get("centre_m", (0.0, 0.0))))
+            radius, period = float(meta.get("radius_m", 1.0)), float(meta.get("period_s", 1.0))
+            phi = c[0] + 2 * math.pi * t / period
+            ref = r[:2]
+            hand = take(y, [self.outputs.index("hand_x"), self.outputs.index("hand_y")])
+            parts += [(ref - centre) / radius, ca.cos(phi), ca.sin(phi), (hand - ref) / 0.05]
+        parts.append(t / task.duration)
+        return ca.Function("apg_observation", [s, c, t], [ca.vertcat(*parts)],
+                           ["s", "c", "t"], ["obs"])
+
+    def _start_function(self) -> ca.Function:
+        """``(x0, c) -> s0``: the carried state at a reset (outputs with u = 0, references at
+        t = 0, the delay history filled with the initial state)."""
+        model = self.model
+        x0 = ca.SX.sym("x0", model.nx)
+        c = ca.SX.sym("c", self.n_instance)
+        u0 = ca.SX.zeros(model.nu)
+        y_all = model.output_function(x0, u0, ca.DM(self.p0))
+        y0 = ca.vertcat(*[y_all[model.output_index(n)] for n in self.outputs])
+        r0 = references(self.task, 0.0, c)
+        h0 = ca.vertcat(*[x0[j] for _ in range(self.delay_steps + 1) for j in self.delay_states])
+        return ca.Function("apg_start", [x0, c], [ca.vertcat(x0, u0, y0, r0, h0)],
+                           ["x0", "c"], ["s0"])
+
+    def _terminal(self, s: Any, c: Any) -> Any:
+        """E_T: the final target error and speed, each normalised by the success band."""
+        target, model = self.task.target, self.model
+        if target is None:
+            return ca.MX(0)
+        lo, hi = target.instance_slice
+        if target.kind == "state":
+            source, index = self.part(s, "x"), model.state_index
+        else:
+            source, index = self.part(s, "y"), self.outputs.index
+        value = ca.vertcat(*[source[index(n)] for n in target.names])
+        err = ca.sumsqr(value - c[lo:hi]) / target.tolerance**2
+        if target.speed_names:
+            speed = ca.vertcat(*[source[index(n)] for n in target.speed_names])
+            err = err + ca.sumsqr(speed) / target.speed_tolerance**2
+        return err
+
+    def _loop_step(self) -> ca.Function:
+        """``(s, theta, c, k) -> (s_next, cost, excess)``: one control interval of the closed
+        loop; ``cost`` the weighted running cost over it, ``excess`` ∫ range excess² dt."""
+        model, nd = self.model, len(self.delay_states)
+        s = ca.MX.sym("s", self.n_state)
+        theta = ca.MX.sym("theta", self.arch.n_params)
+        c = ca.MX.sym("c", self.n_instance)
+        k = ca.MX.sym("k")
+        t = k * self.dt
+        obs = self.observation(s, c, t)
+        a = forward_casadi(self.arch, theta, obs)
+        u = ca.MX.zeros(model.nu)
+        for j, col in enumerate(self.muscles):
+            u[col] = (a[j] + 1.0) / 2.0
+        h = self.part(s, "h")
+        d = h[:nd] if self.delay_steps else h[h.shape[0] - nd:]
+        x1, q, y1, r1 = self.step(self.part(s, "x"), u, ca.DM(self.p0), t, c, d)
+        w = ca.DM([term.weight for term in self.running])
+        cost = ca.dot(w, q) if self.running else ca.MX(0)
+        if self.rate_weight:
+            cost = cost + self.rate_weight * ca.if_else(
+                k > 0.5, ca.sumsqr(u - self.part(s, "u")) / self.dt, 0)
+        coords = [x1[i] for i in model.coordinates]
+        lo, hi = self.task.lower, self.task.upper
+        excess = sum(ca.fmax(q_ - hi[i], 0) ** 2 + ca.fmax(lo[i] - q_, 0) ** 2
+                     for q_, i in zip(coords, model.coordinates, strict=True)) * self.dt
+        newest = [x1[j] for j in self.delay_states]
+        h1 = ca.vertcat(*([h[nd:]] if self.delay_steps else []), *newest) if nd else h
+        s1 = ca.vertcat(x1, u, y1, r1, h1)
+        return ca.Function("apg_loop_step", [s, theta, c, k], [s1, cost, excess],
+                           ["s", "theta", "c", "k"], ["s_next", "cost", "excess"])
+
+    def _episode_function(self, horizon: int | None = None) -> ca.Function:
+        """``(theta, x0, c) -> (loss, objective, terminal, excess, s_T)`` of one episode of
+        ``horizon`` control steps (default: the task's duration)."""
+        n = self.n_steps if horizon is None else horizon
+        step = self._loop_step().expand() if self.expand else self._loop_step()
+        loop = step.mapaccum("apg_loop", n, [0], [0])
+        theta = ca.MX.sym("theta", self.arch.n_params)
+        x0 = ca.MX.sym("x0", self.model.nx)
+        c = ca.MX.sym("c", self.n_instance)
+        s0 = self._start_outputs(x0, c)
+        ks = ca.DM(np.arange(n, dtype=float)).T
+        ss, costs, excess = loop(s0, theta, c, ks)
+        s_end = ss[:, -1]
+        objective = ca.sum2(costs)
+        terminal = self._terminal(s_end, c)
+        rng = ca.sum2(excess)
+        loss = objective + self.weights.terminal * terminal + self.weights.joint_range * rng
+        return ca.Function("apg_episode", [theta, x0, c],
+                           [loss, objective, terminal, rng, s_end],
+                           ["theta", "x0", "c"],
+                           ["loss", "objective", "terminal", "excess", "s_end"])
+
+    # ----------------------------------------------------------------- batches
+
+    def batch_functions(self, n: int, horizon: int | None = None
+                        ) -> tuple[ca.Function, ca.Function]:
+        """``(forward, gradient)`` on a batch of ``n`` instances: ``forward(theta, X0, C) ->
+        (loss, per-episode [loss; objective; terminal; excess], S_T)`` and ``gradient(theta,
+        X0, C) -> (loss, dloss/dtheta)``; X0 (nx × n), C (n_instance × n)."""
+        episode = self.episode if horizon is None else self._episode_function(horizon)
+        mapped = episode.map(n, "serial")
+        theta = ca.MX.sym("theta", self.arch.n_params)
+        X0 = ca.MX.sym("X0", self.model.nx, n)
+        C = ca.MX.sym("C", self.n_instance, n)
+        loss_i, obj_i, term_i, exc_i, s_end = mapped(theta, X0, C)
+        loss = ca.sum2(loss_i) / n
+        parts = ca.vertcat(loss_i, obj_i, term_i, exc_i)
+        tag = f"_h{horizon}" if horizon is not None else ""
+        forward = ca.Function(f"apg_forward{n}{tag}", [theta, X0, C], [loss, parts, s_end],
+                              ["theta", "X0", "C"], ["loss", "episodes", "S_end"])
+        gradient = ca.Function(f"apg_gradient{n}{tag}", [theta, X0, C],
+                               [loss, ca.gradient(loss, theta)],
+                               ["theta", "X0", "C"], ["loss", "grad"])
+        return forward, gradient
+
+    def compiled(self, kind: str, n: int, backend: str = "auto",
+                 horizon: int | None = None) -> CompiledFunction:
+        """The compiled ``forward`` or ``gradient`` function on ``n`` instances (cached)."""
+        key = (kind, n, horizon)
+        if key not in self._compiled:
+            forward, gradient = self.batch_functions(n, horizon)
+            self._compiled[key] = CompiledFunction(forward if kind == "forward" else gradient,
+                                                   backend)
+        return self._compiled[key]
+
+    def instances(self, options: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
+        """``(X0, C)`` rows (n, nx), (n, n_instance) of instance-option dicts (an environment
+        reset's start state and instance vector)."""
+        starts = [self.family.start(self.task, o) for o in options]
+        return (np.array([x for x, _ in starts], dtype=float),
+                np.array([c for _, c in starts], dtype=float).reshape(len(starts), -1))
+
+    def sample(self, rng: np.random.Generator, n: int) -> list[dict[str, Any]]:
+        """``n`` instance-option dicts from the family's distribution (the config's fixed
+        options kept), as an environment's resets draw them."""
+        fixed = dict(self.config.fixed)
+        return [self.family.sample(rng, self.model, fixed) for _ in range(n)]
+
+
+__all__ = ["DIFFERENTIABLE_MODES", "DISTANCE_SCALE", "ClosedLoop", "LossWeights",
+           "NoGradientError", "check_differentiable"]

@@ -1,0 +1,126 @@
+"""The deterministic MLP policy of the analytic-policy-gradient learner, in numpy and CasADi.
+
+One flat parameter vector θ holds every layer: for layer ``l`` with ``n_in`` inputs and
+``n_out`` outputs, the weight matrix W (n_out × n_in, **column-major**, CasADi's order) then
+the bias b (n_out). Hidden layers apply ``tanh``; the output layer too, so that the action
+lies in (−1, 1), the ``continuous`` action space of the environments (excitation
+u = (a + 1) / 2). :func:`forward_numpy` and :func:`forward_casadi` evaluate the same formula,
+so the policy trained through the CasADi graph (:mod:`brachium.rl.apg.graph`) acts identically
+in the environments (:class:`MLPPolicy`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from brachium.errors import ParameterError
+
+
+@dataclass(frozen=True)
+class Architecture:
+    """The layer sizes of an MLP: ``n_obs`` inputs, ``hidden`` widths, ``n_act`` outputs."""
+
+    n_obs: int
+    hidden: tuple[int, ...]
+    n_act: int
+
+    @property
+    def sizes(self) -> tuple[int, ...]:
+        """Widths from the input to the output."""
+        return (self.n_obs, *self.hidden, self.n_act)
+
+    @property
+    def n_params(self) -> int:
+        """Length of θ."""
+        s = self.sizes
+        return sum(s[i] * s[i + 1] + s[i + 1] for i in range(len(s) - 1))
+
+    def slices(self) -> list[tuple[slice, slice, int, int]]:
+        """Per layer: the slices of W and b in θ, and (n_out, n_in)."""
+        out, k, s = [], 0, self.sizes
+        for i in range(len(s) - 1):
+            n_in, n_out = s[i], s[i + 1]
+            w = slice(k, k + n_in * n_out)
+            k += n_in * n_out
+            b = slice(k, k + n_out)
+            k += n_out
+            out.append((w, b, n_out, n_in))
+        return out
+
+
+def initial_parameters(arch: Architecture, rng: np.random.Generator,
+                       initial_excitation: float = 0.05) -> np.ndarray:
+    """θ at the start: hidden weights orthogonal with gain √2 / … (SB3's MLP initialisation:
+    gain √2 for hidden layers), biases 0; the output layer's weights orthogonal with gain 0.01
+    and its bias such that the initial action gives the excitation ``initial_excitation``
+    (a = 2u − 1, bias = artanh(a)) in every muscle."""
+    if not 0 < initial_excitation < 1:
+        raise ParameterError(f"initial_excitation must lie in (0, 1), got {initial_excitation}")
+    theta = np.zeros(arch.n_params)
+    layers = arch.slices()
+    for i, (w, b, n_out, n_in) in enumerate(layers):
+        gain = 0.01 if i == len(layers) - 1 else math.sqrt(2.0)
+        a = rng.standard_normal((max(n_out, n_in), min(n_out, n_in)))
+        q, r = np.linalg.qr(a)
+        q = q * np.sign(np.diag(r))
+        mat = q if n_out >= n_in else q.T
+        theta[w] = (gain * mat[:n_out, :n_in]).reshape(-1, order="F")
+        if i == len(layers) - 1:
+            theta[b] = math.atanh(2 * initial_excitation - 1)
+    return theta
+
+
+def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.ndarray:
+    """Actions (n, n_act) in (−1, 1) for observations (n, n_obs) (float64)."""
+    h = np.asarray(obs, dtype=float)
+    layers = arch.slices()
+    for w, b, n_out, n_in in layers:
+        W = theta[w].reshape((n_out, n_in), order="F")
+        h = np.tanh(h @ W.T + theta[b])
+    return h
+
+
+def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
+                   ) -> ca.MX | ca.SX:
+    """The action (n_act × 1) of observation ``obs`` (n_obs × 1), symbolic."""
+    h = obs
+    for w, b, n_out, n_in in arch.slices():
+        W = ca.reshape(theta[w.start:w.stop], n_out, n_in)
+        h = ca.tanh(ca.mtimes(W, h) + theta[b.start:b.stop])
+    return h
+
+
+class MLPPolicy:
+    """A trained MLP with SB3's ``predict`` interface (what
+    :class:`brachium.rl.evaluation.TrainedPolicy` calls).
+
+    Args:
+        arch: the layer sizes.
+        theta: the parameters.
+    """
+
+    def __init__(self, arch: Architecture, theta: Sequence[float] | np.ndarray) -> None:
+        theta = np.asarray(theta, dtype=float)
+        if theta.shape != (arch.n_params,):
+            raise ParameterError(f"the policy has {arch.n_params} parameters, got "
+                                 f"{theta.shape}")
+        self.arch, self.theta = arch, theta
+
+    def predict(self, obs: np.ndarray, deterministic: bool = True
+                ) -> tuple[np.ndarray, None]:
+        """``(actions, None)`` for observations (n, n_obs) or (n_obs,): the policy is
+        deterministic, ``deterministic`` is accepted for SB3's signature."""
+        obs = np.asarray(obs, dtype=float)
+        single = obs.ndim == 1
+        a = forward_numpy(self.arch, self.theta, obs.reshape(1, -1) if single else obs)
+        a = a.astype(np.float32)
+        return (a[0] if single else a), None
+
+
+__all__ = ["Architecture", "MLPPolicy", "forward_casadi", "forward_numpy",
+           "initial_parameters"]

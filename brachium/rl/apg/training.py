@@ -1,0 +1,389 @@
+"""Training runs of the analytic-policy-gradient learner (``brachium train ENV --algo apg``).
+
+Adam (Kingma & Ba 2015) on θ with the gradient of the closed-loop loss
+(:mod:`brachium.rl.apg.graph`) over a batch of task instances **resampled every iteration**
+(iteration i draws its batch with ``numpy.random.default_rng([seed, i])``, so a resumed run
+sees the same batches), full-horizon back-propagation through time (Wiedemann et al. 2023's
+APG; docs/rl.md measures why the short windows with a learnt value of SHAC, Xu et al. 2022,
+are not needed here), the gradient clipped to ``max_grad_norm``, the learning rate decayed on
+a cosine from ``learning_rate`` to ``final_learning_rate``.
+
+The run directory is laid out like the SB3 agents' (:mod:`brachium.rl.training`)::
+
+    config.json            versions, seed, iterations, hyperparameters, env id and options, status
+    summary.json           iterations, wall time, last evaluation, interrupted / complete
+    progress.csv           time/*, train/* (loss, objective, terminal, grad_norm), rollout/*
+                           (−loss as the episode return) and eval/* (success_rate: held at
+                           the end on held-out instances, mean_reward = −loss)
+    policy.npz             the final parameters and layer sizes
+    checkpoints/           apg_<iteration>.npz: parameters, Adam's moments (the newest two)
+    figures/learning_curve.png
+
+Ctrl-C saves a checkpoint of the last completed iteration, marks the run ``interrupted`` and
+re-raises; rerunning the same command resumes from it to the same parameters as an
+uninterrupted run (tested); a finished run is returned as is; a directory holding another run
+is refused. :func:`load_apg_policy` gives :func:`brachium.rl.evaluation.load_policy`'s
+:class:`~brachium.rl.evaluation.TrainedPolicy`, so ``brachium evaluate`` and ``brachium
+compare`` take the run unchanged.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import time
+from collections.abc import Callable, Mapping
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import yaml
+
+from brachium.atomic import jsonable, package_version, write_file, write_json
+from brachium.errors import OutputDirectoryError, check_int, unknown_option
+from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
+from brachium.rl.apg.policy import Architecture, MLPPolicy, initial_parameters
+
+ALGO = "apg"
+#: the hyperparameters and their meaning (defaults in hyperparams.yml)
+KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learning_rate",
+        "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
+        "n_eval_episodes", "checkpoint_freq", "backend")
+POLICY_FILE = "policy.npz"
+#: Adam's moment decay rates and ε (Kingma & Ba 2015)
+ADAM = (0.9, 0.999, 1e-8)
+
+
+def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
+                    ) -> dict[str, Any]:
+    """The file's ``default`` entry, updated by ``env_id``'s entry and ``overrides`` (keys
+    checked against :data:`KEYS`)."""
+    text = resources.files("brachium.rl.apg").joinpath("hyperparams.yml").read_text()
+    table = yaml.safe_load(text) or {}
+    hp = {**table.get("default", {}), **(table.get(env_id) or {}), **dict(overrides or {})}
+    for key in hp:
+        if key not in KEYS:
+            raise unknown_option("hyperparameter of apg", key, KEYS)
+    for key in ("n_iterations", "batch_size", "eval_freq", "n_eval_episodes",
+                "checkpoint_freq"):
+        hp[key] = check_int(f"hyperparameter {key}", hp[key], low=1)
+    hp["net_arch"] = [check_int("hyperparameter net_arch", w, low=1) for w in hp["net_arch"]]
+    for key in ("learning_rate", "final_learning_rate", "max_grad_norm", "terminal_weight",
+                "range_weight", "initial_excitation"):
+        hp[key] = float(hp[key])
+    return hp
+
+
+def plan(env_id: str, *, timesteps: int | None = None, seed: int = 0,
+         hp: Mapping[str, Any] | None = None, **env_options: Any) -> dict[str, Any]:
+    """The validated settings of a run (nothing written or compiled). ``timesteps``, if
+    given, sets the iterations: ⌈timesteps / (batch_size × steps per episode)⌉."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.config import make_config
+
+    if env_id not in ENVIRONMENTS:
+        raise unknown_option("environment", env_id, ENVIRONMENTS)
+    params = hyperparameters(env_id, hp)
+    seed = check_int("seed", seed, low=0)
+    fam, defaults = ENVIRONMENTS[env_id]
+    config = make_config(fam, **{**defaults, **env_options})
+    check_differentiable(config)
+    if timesteps is not None:
+        timesteps = check_int("timesteps", timesteps, low=1)
+        steps = round(dict(config.task_options).get("duration", 1.0) / config.control_dt)
+        params["n_iterations"] = max(1, math.ceil(timesteps / (params["batch_size"] * steps)))
+    return {"env_id": env_id, "algo": ALGO, "seed": int(seed),
+            "n_iterations": params["n_iterations"], "hyperparameters": jsonable(params),
+            "env_options": jsonable(dict(env_options))}
+
+
+def _identity(run: Mapping[str, Any]) -> dict[str, Any]:
+    keys = ("env_id", "algo", "seed", "n_iterations", "hyperparameters", "env_options")
+    return {k: run.get(k) for k in keys}
+
+
+def _previous(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
+    if not out.exists():
+        return None
+    if not out.is_dir():
+        raise OutputDirectoryError(f"--out {out} is a file, not a run directory")
+    path = out / "config.json"
+    if not path.exists():
+        if any(out.iterdir()):
+            raise OutputDirectoryError(f"--out {out} is not empty and holds no training run "
+                                       "(no config.json); choose another directory")
+        return None
+    previous = json.loads(path.read_text())
+    if _identity(previous) != _identity(run):
+        differ = [k for k, v in _identity(run).items() if previous.get(k) != v]
+        raise OutputDirectoryError(f"--out {out} holds another run (different "
+                                   f"{', '.join(differ)}); choose another directory to start "
+                                   "a new one, or repeat its arguments to resume it")
+    return previous
+
+
+def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
+    """The :class:`ClosedLoop` of a run's environment, policy size and loss weights."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.config import make_config
+
+    fam, defaults = ENVIRONMENTS[run["env_id"]]
+    config = make_config(fam, **{**defaults, **run["env_options"]})
+    hp = run["hyperparameters"]
+    return ClosedLoop(config, hp["net_arch"],
+                      LossWeights(hp["terminal_weight"], hp["range_weight"]))
+
+
+def learning_rate(hp: Mapping[str, Any], iteration: int) -> float:
+    """The cosine schedule at ``iteration`` (0-based) of ``n_iterations``."""
+    n = max(int(hp["n_iterations"]) - 1, 1)
+    lo, hi = hp["final_learning_rate"], hp["learning_rate"]
+    return lo + 0.5 * (hi - lo) * (1 + math.cos(math.pi * min(iteration, n) / n))
+
+
+def _checkpoints(out: Path) -> list[tuple[int, Path]]:
+    found = []
+    for path in (out / "checkpoints").glob("apg_*.npz"):
+        try:
+            found.append((int(path.stem.split("_")[1]), path))
+        except ValueError:
+            continue
+    return sorted(found)
+
+
+def _save_checkpoint(out: Path, state: Mapping[str, Any]) -> None:
+    directory = out / "checkpoints"
+    directory.mkdir(parents=True, exist_ok=True)
+    path = directory / f"apg_{int(state['iteration']):06d}.npz"
+    write_file(path, lambda f: np.savez(f, **{k: np.asarray(v) for k, v in state.items()}))
+    for _, old in _checkpoints(out)[:-2]:
+        old.unlink(missing_ok=True)
+
+
+def _write_progress(out: Path, rows: list[dict[str, float]]) -> None:
+    fields: list[str] = []
+    for row in rows:
+        fields += [k for k in row if k not in fields]
+    text = io.StringIO(newline="")
+    writer = csv.DictWriter(text, fieldnames=fields)
+    writer.writeheader()
+    writer.writerows(rows)
+    write_file(out / "progress.csv", text.getvalue().encode())
+
+
+def _read_progress_rows(out: Path, upto: int) -> list[dict[str, float]]:
+    path = out / "progress.csv"
+    if not path.exists() or not path.stat().st_size:
+        return []
+    with path.open(newline="") as f:
+        rows = [{k: float(v) for k, v in r.items() if v not in ("", None)}
+                for r in csv.DictReader(f)]
+    return [r for r in rows if r.get("time/iterations", math.inf) <= upto]
+
+
+def held(loop: ClosedLoop, s_end: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Per episode (rows of ``s_end``, ``c``): in the target band at the final time (the
+    scoring path's ``success`` for a task without a hold window)."""
+    target, model = loop.task.target, loop.model
+    if target is None:
+        return np.ones(len(s_end), dtype=bool)
+    lo, hi = target.instance_slice
+    if target.kind == "state":
+        src, idx = s_end[:, slice(*loop._layout["x"])], model.state_index
+    else:
+        src, idx = s_end[:, slice(*loop._layout["y"])], loop.outputs.index
+    value = src[:, [idx(n) for n in target.names]]
+    dist = np.linalg.norm(value - c[:, lo:hi], axis=1)
+    speed = np.linalg.norm(src[:, [idx(n) for n in target.speed_names]], axis=1) \
+        if target.speed_names else np.zeros(len(dist))
+    return (dist <= target.tolerance) & (speed <= target.speed_tolerance)
+
+
+def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None, seed: int = 0,
+              hp: Mapping[str, Any] | None = None, progress: bool = True,
+              callback: Callable[[int, np.ndarray], None] | None = None,
+              **env_options: Any) -> Path:
+    """Train the MLP policy by analytic policy gradients into the run directory ``out``.
+
+    Args:
+        env_id: a registered environment.
+        out: the run directory (see the module docstring); an interrupted run resumes.
+        timesteps: sets the iterations from a transition budget (see :func:`plan`).
+        seed: seeds θ's initialisation, the batches (``[seed, i]``) and the held-out
+            evaluation instances (``seed + 10_000``).
+        hp: hyperparameter overrides (:data:`KEYS`).
+        progress: print one line per evaluation.
+        callback: called as ``callback(iteration, theta)`` after each completed iteration
+            (a test raises KeyboardInterrupt from it).
+        **env_options: environment options (``continuous`` actions only).
+
+    Returns:
+        ``out``.
+    """
+    run = plan(env_id, timesteps=timesteps, seed=seed, hp=hp, **env_options)
+    out = Path(out)
+    previous = _previous(out, run)
+    status = (previous or {}).get("status", {})
+    if status.get("complete") and (out / POLICY_FILE).exists():
+        return out
+    hp_ = run["hyperparameters"]
+    loop = closed_loop(run)
+    backend = str(hp_.get("backend", "auto"))
+    out.mkdir(parents=True, exist_ok=True)
+    started = time.time()
+    t_compile = time.perf_counter()
+    gradient = loop.compiled("gradient", hp_["batch_size"], backend)
+    n_eval = hp_["n_eval_episodes"]
+    forward = loop.compiled("forward", n_eval, backend)
+    compile_s = time.perf_counter() - t_compile
+    eval_opts = loop.sample(np.random.default_rng(seed + 10_000), n_eval)
+    eval_x0, eval_c = loop.instances(eval_opts)
+
+    found = _checkpoints(out)
+    if found:
+        with np.load(found[-1][1]) as data:
+            state = {k: data[k].copy() for k in data.files}
+        iteration = int(state["iteration"])
+    else:
+        theta = initial_parameters(loop.arch, np.random.default_rng(seed),
+                                   hp_["initial_excitation"])
+        state = {"theta": theta, "m": np.zeros_like(theta), "v": np.zeros_like(theta),
+                 "iteration": 0}
+        iteration = 0
+    rows = _read_progress_rows(out, iteration) if found else []
+    config = {**run, "versions": {"brachium": package_version("brachium"),
+                                  "numpy": np.__version__,
+                                  "casadi": __import__("casadi").__version__},
+              "architecture": {"n_obs": loop.arch.n_obs, "hidden": list(loop.arch.hidden),
+                               "n_act": loop.arch.n_act, "n_params": loop.arch.n_params},
+              "backend": gradient.backend,
+              "status": {"complete": False, "interrupted": False,
+                         "wall_time_s": float(status.get("wall_time_s", 0.0)),
+                         "compile_time_s": compile_s,
+                         "resumed_from": iteration if found else None}}
+    write_json(out / "config.json", config)
+    beta1, beta2, eps = ADAM
+    n_steps = loop.n_steps
+    batch = hp_["batch_size"]
+    wall0 = config["status"]["wall_time_s"]
+
+    def evaluate_now() -> dict[str, float]:
+        _, episodes, s_end = forward.rows(state["theta"], eval_x0, eval_c)
+        ok = held(loop, s_end, eval_c)
+        return {"eval/mean_reward": -float(np.mean(episodes[:, 0])),
+                "eval/objective": float(np.mean(episodes[:, 1])),
+                "eval/terminal": float(np.mean(episodes[:, 2])),
+                "eval/success_rate": float(np.mean(ok))}
+
+    try:
+        while iteration < run["n_iterations"]:
+            rng = np.random.default_rng([seed, iteration])
+            x0, c = loop.instances(loop.sample(rng, batch))
+            loss, grad = gradient.rows(state["theta"], x0, c)
+            grad = grad.ravel()
+            norm = float(np.linalg.norm(grad))
+            if not math.isfinite(norm):
+                raise FloatingPointError(f"apg: non-finite gradient at iteration {iteration}")
+            g = grad * min(1.0, hp_["max_grad_norm"] / max(norm, 1e-300))
+            lr = learning_rate(hp_, iteration)
+            t = iteration + 1
+            m = beta1 * state["m"] + (1 - beta1) * g
+            v = beta2 * state["v"] + (1 - beta2) * g * g
+            step = lr * (m / (1 - beta1**t)) / (np.sqrt(v / (1 - beta2**t)) + eps)
+            state = {"theta": state["theta"] - step, "m": m, "v": v, "iteration": t}
+            iteration = t
+            row = {"time/iterations": t, "time/episodes": t * batch,
+                   "time/total_timesteps": t * batch * n_steps,
+                   "time/time_elapsed": wall0 + time.time() - started,
+                   "train/loss": float(loss.ravel()[0]), "train/grad_norm": norm,
+                   "train/learning_rate": lr,
+                   "rollout/ep_rew_mean": -float(loss.ravel()[0])}
+            if t % hp_["eval_freq"] == 0 or t == run["n_iterations"]:
+                row.update(evaluate_now())
+                if progress:
+                    print(f"apg {t}/{run['n_iterations']}: loss {row['train/loss']:.4g}, "
+                          f"held {100 * row['eval/success_rate']:.0f} %, eval objective "
+                          f"{row['eval/objective']:.4g}", flush=True)
+            rows.append(row)
+            if t % hp_["checkpoint_freq"] == 0:
+                _save_checkpoint(out, state)
+                _write_progress(out, rows)
+            if callback is not None:
+                callback(t, state["theta"])
+    except KeyboardInterrupt:
+        _save_checkpoint(out, state)
+        _finish(out, config, rows, started, interrupted=True, iteration=iteration)
+        raise
+    write_file(out / POLICY_FILE, lambda f: np.savez(
+        f, theta=state["theta"], n_obs=loop.arch.n_obs, hidden=np.array(loop.arch.hidden),
+        n_act=loop.arch.n_act))
+    _finish(out, config, rows, started, interrupted=False, iteration=iteration)
+    return out
+
+
+def _finish(out: Path, config: dict[str, Any], rows: list[dict[str, float]], started: float,
+            *, interrupted: bool, iteration: int) -> None:
+    from brachium.rl.learning_curve import learning_curve_figure
+
+    wall = config["status"]["wall_time_s"] + time.time() - started
+    config["status"].update(complete=not interrupted, interrupted=interrupted,
+                            wall_time_s=wall, iterations=int(iteration))
+    _write_progress(out, rows)
+    try:
+        learning_curve_figure(out, f"apg on {config['env_id']}")
+    except Exception as error:  # a figure must not lose the run: recorded in config.json
+        config["status"]["figure_error"] = repr(error)
+    write_json(out / "config.json", config)
+    summary = {"env_id": config["env_id"], "algo": ALGO, "seed": config["seed"],
+               "iterations": int(iteration), "target_iterations": config["n_iterations"],
+               "episodes": int(iteration) * config["hyperparameters"]["batch_size"],
+               "wall_time_s": wall, "complete": not interrupted, "interrupted": interrupted}
+    evals = [r for r in rows if "eval/success_rate" in r]
+    if evals:
+        summary["last_eval_success_rate"] = evals[-1]["eval/success_rate"]
+        summary["last_eval_mean_reward"] = evals[-1]["eval/mean_reward"]
+    write_json(out / "summary.json", summary)
+
+
+def is_apg_run(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` holds a run of this learner (its config.json says ``apg``)."""
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        return False
+    try:
+        return json.loads(path.read_text()).get("algo") == ALGO
+    except (OSError, ValueError):
+        return False
+
+
+def load_apg_policy(run_dir: str | Path) -> Any:
+    """The :class:`brachium.rl.evaluation.TrainedPolicy` of a finished apg run (its
+    ``model`` an :class:`~brachium.rl.apg.policy.MLPPolicy`)."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.config import make_config
+    from brachium.rl.evaluation import RunNotFoundError, TrainedPolicy
+    from brachium.tasks import family
+
+    run_dir = Path(run_dir)
+    if not (run_dir / POLICY_FILE).exists():
+        raise RunNotFoundError(f"{run_dir} holds no finished training run ({POLICY_FILE}; "
+                               "interrupted: rerun the same brachium train command to "
+                               "resume it)")
+    config = json.loads((run_dir / "config.json").read_text())
+    with np.load(run_dir / POLICY_FILE) as data:
+        arch = Architecture(int(data["n_obs"]), tuple(int(h) for h in data["hidden"]),
+                            int(data["n_act"]))
+        theta = data["theta"].copy()
+    env_id, options = config["env_id"], dict(config.get("env_options", {}))
+    fam_name, defaults = ENVIRONMENTS[env_id]
+    env_config = make_config(fam_name, **{**defaults, **options})
+    task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
+    return TrainedPolicy(env_id, options, task, fam_name, MLPPolicy(arch, theta), None, ALGO,
+                         run_dir, config)
+
+
+__all__ = ["ALGO", "KEYS", "POLICY_FILE", "closed_loop", "held", "hyperparameters",
+           "is_apg_run", "learning_rate", "load_apg_policy", "plan", "train_apg"]
