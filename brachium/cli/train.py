@@ -17,7 +17,7 @@ from typing import Any
 from brachium.cli.args import key_values
 from brachium.errors import BrachiumError
 
-ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn")
+ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn", "apg")
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:

@@ -78,6 +78,10 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     from brachium.tasks import family
 
     run_dir = Path(run_dir)
+    from brachium.rl.apg.training import is_apg_run, load_apg_policy
+
+    if is_apg_run(run_dir):  # analytic policy gradients: policy.npz, no SB3 model
+        return load_apg_policy(run_dir)
     config_path, model_path = run_dir / "config.json", run_dir / "model.zip"
     if not config_path.exists() or not model_path.exists():
         hint = " (interrupted: rerun the same brachium train command to resume it)" \

@@ -131,6 +131,12 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
         ``out``. Raises KeyboardInterrupt after saving a checkpoint and marking the run
         ``interrupted`` when interrupted.
     """
+    if algo == "apg":  # analytic policy gradients: brachium.rl.apg, no SB3 agent
+        from brachium.rl.apg.training import train_apg
+
+        return train_apg(env_id, out=out, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
+                         demonstrations=demonstrations, progress=progress, callback=callback,
+                         **env_options)
     run = plan(env_id, algo=algo, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
                **env_options)
     if demonstrations is not None and algo not in ("ppo", "sac"):

@@ -43,7 +43,7 @@ import numpy as np
 import yaml
 
 from brachium.atomic import jsonable, package_version, write_file, write_json
-from brachium.errors import OutputDirectoryError, check_int, unknown_option
+from brachium.errors import BrachiumError, OutputDirectoryError, check_int, unknown_option
 from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
 from brachium.rl.apg.policy import Architecture, MLPPolicy, initial_parameters
 
@@ -202,8 +202,9 @@ def held(loop: ClosedLoop, s_end: np.ndarray, c: np.ndarray) -> np.ndarray:
     return (dist <= target.tolerance) & (speed <= target.speed_tolerance)
 
 
-def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None, seed: int = 0,
-              hp: Mapping[str, Any] | None = None, progress: bool = True,
+def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
+              n_envs: int | None = None, seed: int = 0, hp: Mapping[str, Any] | None = None,
+              demonstrations: Any = None, progress: bool = True,
               callback: Callable[[int, np.ndarray], None] | None = None,
               **env_options: Any) -> Path:
     """Train the MLP policy by analytic policy gradients into the run directory ``out``.
@@ -212,17 +213,32 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None, see
         env_id: a registered environment.
         out: the run directory (see the module docstring); an interrupted run resumes.
         timesteps: sets the iterations from a transition budget (see :func:`plan`).
+        n_envs: if given, the batch size (episodes per gradient; ``--n-envs``).
         seed: seeds θ's initialisation, the batches (``[seed, i]``) and the held-out
             evaluation instances (``seed + 10_000``).
         hp: hyperparameter overrides (:data:`KEYS`).
         progress: print one line per evaluation.
         callback: called as ``callback(iteration, theta)`` after each completed iteration
             (a test raises KeyboardInterrupt from it).
+        demonstrations: not supported (behaviour cloning is ppo's and sac's): refused.
         **env_options: environment options (``continuous`` actions only).
 
     Returns:
         ``out``.
+
+    Raises:
+        NoGradientError: ``action_mode`` ``increment`` or ``levels``.
+        BrachiumError: demonstrations or a callback that is not a callable.
     """
+    if demonstrations is not None:
+        raise BrachiumError("algorithm 'apg' does not take demonstrations (--teacher-ocp): "
+                            "behaviour cloning is implemented for ppo and sac")
+    if callback is not None and not callable(callback):
+        raise BrachiumError("algorithm 'apg' takes a callable callback(iteration, theta), "
+                            f"not {type(callback).__name__} (SB3 callbacks are ppo's, sac's, "
+                            "dqn's)")
+    if n_envs is not None:
+        hp = {**dict(hp or {}), "batch_size": check_int("n_envs", n_envs, low=1)}
     run = plan(env_id, timesteps=timesteps, seed=seed, hp=hp, **env_options)
     out = Path(out)
     previous = _previous(out, run)

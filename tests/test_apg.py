@@ -1,0 +1,155 @@
+"""The analytic-policy-gradient learner (brachium.rl.apg): the closed-loop graph against the
+environments, its gradient against finite differences, training, resume and refusals."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import brachium.errors
+import brachium.rl  # noqa: F401 - registers the environments
+from brachium.rl import load_policy, rollout, train
+from brachium.rl.apg.graph import ClosedLoop, NoGradientError
+from brachium.rl.apg.policy import MLPPolicy, forward_numpy, initial_parameters
+from brachium.rl.apg.training import held, plan
+from brachium.rl.config import make_config
+from brachium.rl.evaluation import TrainedPolicy
+
+ELBOW = "brachium/ElbowReach-v0"
+#: a short episode (0.2 s, 20 control steps) and a tiny policy: compiles and runs in seconds
+SHORT = {"duration": 0.2}
+TINY = {"net_arch": [6], "batch_size": 4, "n_eval_episodes": 4, "eval_freq": 2,
+        "checkpoint_freq": 2, "learning_rate": 0.05, "final_learning_rate": 0.01}
+
+
+@pytest.fixture(scope="module")
+def loop() -> ClosedLoop:
+    return ClosedLoop(make_config("reach", **SHORT), hidden=(6,))
+
+
+def _theta(loop: ClosedLoop, seed: int = 1) -> np.ndarray:
+    """Parameters whose actions vary with the observation (output gain 1, not 0.01)."""
+    rng = np.random.default_rng(seed)
+    theta = initial_parameters(loop.arch, rng, 0.2)
+    w, _, _, _ = loop.arch.slices()[-1]
+    theta[w] = rng.normal(0, 0.5, w.stop - w.start)
+    return theta
+
+
+def test_graph_equals_environment(loop):
+    """The CasADi closed loop and the environments' Batch (through rollout) give the same
+    final states for the same policy and instances."""
+    theta = _theta(loop)
+    rng = np.random.default_rng(5)
+    options = loop.sample(rng, 4)
+    x0, c = loop.instances(options)
+    _, episodes, s_end = loop.compiled("forward", 4).rows(theta, x0, c)
+    policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
+                           algo="apg")
+    trajs = rollout(policy, options)
+    x_env = np.array([t.x[-1] for t in trajs])
+    assert all(t.complete for t in trajs)
+    # float32 observations and actions in the environment, float64 in the graph
+    np.testing.assert_allclose(s_end[:, : loop.model.nx], x_env, rtol=0, atol=1e-5)
+    # the observation function equals Batch.observe at the start
+    from brachium.rl.batch import Batch
+
+    batch = Batch(loop.config, 4)
+    batch.reset_rows(np.arange(4), [np.random.default_rng(0)] * 4, options)
+    s0 = np.array([np.asarray(loop._start_outputs(x, cc)).ravel() for x, cc in zip(x0, c)])
+    obs = np.array([np.asarray(loop.observation(s, cc, 0.0)).ravel() for s, cc in zip(s0, c)])
+    np.testing.assert_allclose(obs, batch.observe(np.arange(4)), rtol=0, atol=1e-6)
+    assert forward_numpy(loop.arch, theta, obs).shape == (4, 1 + 1)
+
+
+def test_gradient_matches_finite_differences(loop):
+    """Reverse mode through every RK4 substep against central differences: along a random
+    direction and in single coordinates of each layer."""
+    theta = _theta(loop, 2)
+    x0, c = loop.instances(loop.sample(np.random.default_rng(7), 2))
+    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
+    loss, grad = gradient.rows(theta, x0, c)
+    grad = grad.ravel()
+    assert float(loss.ravel()[0]) == pytest.approx(float(forward.rows(theta, x0, c)[0][0, 0]),
+                                                   rel=1e-12)
+
+    def f(th: np.ndarray) -> float:
+        return float(forward.rows(th, x0, c)[0].ravel()[0])
+
+    rng = np.random.default_rng(3)
+    v = rng.standard_normal(theta.size)
+    v /= np.linalg.norm(v)
+    eps = 1e-6
+    fd = (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps)
+    assert fd == pytest.approx(float(grad @ v), rel=1e-5)
+    for i in (0, theta.size // 2, theta.size - 1):
+        e = np.zeros(theta.size)
+        e[i] = 1.0
+        fd_i = (f(theta + eps * e) - f(theta - eps * e)) / (2 * eps)
+        assert fd_i == pytest.approx(grad[i], rel=1e-4, abs=1e-8 * np.abs(grad).max())
+
+
+def test_refuses_actions_without_gradient(tmp_path):
+    for mode in ("increment", "levels"):
+        with pytest.raises(NoGradientError, match="action_mode='continuous'"):
+            train(ELBOW, algo="apg", out=tmp_path / mode, action_mode=mode, progress=False)
+        assert not (tmp_path / mode).exists()
+    with pytest.raises(brachium.errors.UnknownOptionError, match="hyperparameter of apg"):
+        plan(ELBOW, hp={"learning_rat": 1e-3})
+
+
+def test_training_beats_fixed_excitation_and_resumes(tmp_path):
+    """A few iterations on 0.2 s reaches beat the initial (fixed 5 %) excitation on held-out
+    instances; an interrupted run resumes to the same parameters as an uninterrupted one."""
+    hp = {**TINY, "n_iterations": 8}
+    full = train(ELBOW, algo="apg", out=tmp_path / "full", seed=4, hp=hp, progress=False,
+                 **SHORT)
+    policy = load_policy(full)
+    assert policy.algo == "apg" and isinstance(policy.model, MLPPolicy)
+    for name in ("config.json", "summary.json", "progress.csv", "policy.npz",
+                 "figures/learning_curve.png"):
+        assert (full / name).exists(), name
+    loop = ClosedLoop(make_config("reach", **SHORT), hidden=(6,))
+    rng = np.random.default_rng(99)
+    x0, c = loop.instances(loop.sample(rng, 4))
+    forward = loop.compiled("forward", 4)
+    fixed = initial_parameters(loop.arch, np.random.default_rng(4), 0.05)
+    loss_fixed = float(forward.rows(fixed, x0, c)[0].ravel()[0])
+    loss_trained = float(forward.rows(policy.model.theta, x0, c)[0].ravel()[0])
+    assert loss_trained < 0.7 * loss_fixed  # measured: 0.58
+
+    class Stop:
+        def __call__(self, iteration: int, theta: np.ndarray) -> None:
+            if iteration == 3:
+                raise KeyboardInterrupt
+
+    part = tmp_path / "part"
+    with pytest.raises(KeyboardInterrupt):
+        train(ELBOW, algo="apg", out=part, seed=4, hp=hp, progress=False, callback=Stop(),
+              **SHORT)
+    config = json.loads((part / "config.json").read_text())
+    assert config["status"]["interrupted"] and not (part / "policy.npz").exists()
+    train(ELBOW, algo="apg", out=part, seed=4, hp=hp, progress=False, **SHORT)
+    config = json.loads((part / "config.json").read_text())
+    assert config["status"]["complete"] and config["status"]["resumed_from"] == 3
+    np.testing.assert_array_equal(load_policy(part).model.theta, policy.model.theta)
+    rows = (part / "progress.csv").read_text().strip().splitlines()
+    assert len(rows) == 1 + 8  # header and one row per iteration, none repeated
+    with pytest.raises(brachium.errors.OutputDirectoryError, match="another run"):
+        train(ELBOW, algo="apg", out=part, seed=5, hp=hp, progress=False, **SHORT)
+
+
+def test_held_matches_scoring_path(loop):
+    """held() on final states agrees with the scoring path's success on the rollouts."""
+    from brachium.tasks.metrics import trajectory_metrics
+
+    theta = _theta(loop, 3)
+    options = loop.sample(np.random.default_rng(11), 4)
+    x0, c = loop.instances(options)
+    _, _, s_end = loop.compiled("forward", 4).rows(theta, x0, c)
+    policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
+                           algo="apg")
+    scored = [trajectory_metrics(loop.task, t)["success"] for t in rollout(policy, options)]
+    np.testing.assert_array_equal(held(loop, s_end, c), np.array(scored) == 1.0)
