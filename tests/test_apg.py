@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import brachium.errors
-import brachium.rl  # noqa: F401 - registers the environments
+import brachium.rl
 from brachium.rl import load_policy, rollout, train
 from brachium.rl.apg.graph import ClosedLoop, NoGradientError
 from brachium.rl.apg.policy import MLPPolicy, forward_numpy, initial_parameters
@@ -45,7 +45,7 @@ def test_graph_equals_environment(loop):
     rng = np.random.default_rng(5)
     options = loop.sample(rng, 4)
     x0, c = loop.instances(options)
-    _, episodes, s_end = loop.compiled("forward", 4).rows(theta, x0, c)
+    _, _episodes, s_end = loop.compiled("forward", 4).rows(theta, x0, c)
     policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
                            algo="apg")
     trajs = rollout(policy, options)
@@ -58,8 +58,9 @@ def test_graph_equals_environment(loop):
 
     batch = Batch(loop.config, 4)
     batch.reset_rows(np.arange(4), [np.random.default_rng(0)] * 4, options)
-    s0 = np.array([np.asarray(loop._start_outputs(x, cc)).ravel() for x, cc in zip(x0, c)])
-    obs = np.array([np.asarray(loop.observation(s, cc, 0.0)).ravel() for s, cc in zip(s0, c)])
+    s0 = [np.asarray(loop._start_outputs(x, cc)).ravel() for x, cc in zip(x0, c, strict=True)]
+    obs = np.array([np.asarray(loop.observation(s, cc, 0.0)).ravel()
+                    for s, cc in zip(s0, c, strict=True)])
     np.testing.assert_allclose(obs, batch.observe(np.arange(4)), rtol=0, atol=1e-6)
     assert forward_numpy(loop.arch, theta, obs).shape == (4, 1 + 1)
 

@@ -55,10 +55,11 @@ class Architecture:
 
 def initial_parameters(arch: Architecture, rng: np.random.Generator,
                        initial_excitation: float = 0.05) -> np.ndarray:
-    """θ at the start: hidden weights orthogonal with gain √2 / … (SB3's MLP initialisation:
-    gain √2 for hidden layers), biases 0; the output layer's weights orthogonal with gain 0.01
-    and its bias such that the initial action gives the excitation ``initial_excitation``
-    (a = 2u − 1, bias = artanh(a)) in every muscle."""
+    """θ at the start: hidden weights orthogonal with gain √2 and biases 0 (SB3's MLP
+    initialisation, after Saxe et al. 2014); the output layer's weights orthogonal with gain
+    0.01 and its bias such that the initial action gives the excitation
+    ``initial_excitation`` (a = 2u − 1, bias = artanh(a)) in every muscle, whatever the
+    observation (the "fixed excitation" the tests beat)."""
     if not 0 < initial_excitation < 1:
         raise ParameterError(f"initial_excitation must lie in (0, 1), got {initial_excitation}")
     theta = np.zeros(arch.n_params)

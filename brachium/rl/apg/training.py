@@ -48,7 +48,7 @@ from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
 from brachium.rl.apg.policy import Architecture, MLPPolicy, initial_parameters
 
 ALGO = "apg"
-#: the hyperparameters and their meaning (defaults in hyperparams.yml)
+#: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
 KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learning_rate",
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
         "n_eval_episodes", "checkpoint_freq", "backend")
@@ -61,7 +61,7 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                     ) -> dict[str, Any]:
     """The file's ``default`` entry, updated by ``env_id``'s entry and ``overrides`` (keys
     checked against :data:`KEYS`)."""
-    text = resources.files("brachium.rl.apg").joinpath("hyperparams.yml").read_text()
+    text = resources.files("brachium.rl").joinpath("hyperparams/apg.yml").read_text()
     table = yaml.safe_load(text) or {}
     hp = {**table.get("default", {}), **(table.get(env_id) or {}), **dict(overrides or {})}
     for key in hp:
