@@ -154,3 +154,32 @@ def test_held_matches_scoring_path(loop):
                            algo="apg")
     scored = [trajectory_metrics(loop.task, t)["success"] for t in rollout(policy, options)]
     np.testing.assert_array_equal(held(loop, s_end, c), np.array(scored) == 1.0)
+
+
+def test_cli_train_and_evaluate(tmp_path, capsys):
+    """``brachium train --algo apg`` writes a run that ``brachium evaluate`` takes unchanged;
+    ``--action-mode levels`` exits 2 with the option named."""
+    import argparse
+
+    from brachium.cli.evaluate import add_evaluate_arguments, run_evaluate
+    from brachium.cli.train import add_train_arguments, run_train
+
+    parser = argparse.ArgumentParser()
+    add_train_arguments(parser)
+    hp = [f"{k}={v}" for k, v in {**TINY, "n_iterations": 2}.items()]
+    args = parser.parse_args([ELBOW, "--algo", "apg", "--option", "duration=0.2", "--hp",
+                              "net_arch=[6]", *[h for h in hp if "net_arch" not in h],
+                              "--no-progress", "--out", str(tmp_path / "run")])
+    assert run_train(args) == 0
+    bad = parser.parse_args([ELBOW, "--algo", "apg", "--action-mode", "levels",
+                             "--out", str(tmp_path / "bad")])
+    assert run_train(bad) == 2
+    assert "action_mode='continuous'" in capsys.readouterr().err
+    parser = argparse.ArgumentParser()
+    add_evaluate_arguments(parser)
+    args = parser.parse_args([str(tmp_path / "run"), "--episodes", "3", "--out",
+                              str(tmp_path / "eval")])
+    assert run_evaluate(args) == 0
+    metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
+    assert metrics["algo"] == "apg" and metrics["episodes"] == 3
+    assert "objective" in metrics["metrics"]

@@ -45,6 +45,8 @@ from brachium.tasks import Family, Task, family
 DISTANCE_SCALE = {"state": 1.0, "output": 0.1}
 #: action modes with a gradient
 DIFFERENTIABLE_MODES = ("continuous",)
+#: the shapes of the terminal term (:class:`LossWeights`)
+TERMINAL_SHAPES = ("quadratic", "log")
 
 
 class NoGradientError(ParameterError):
@@ -69,10 +71,19 @@ class LossWeights:
     Attributes:
         terminal: w_T, on the final target error normalised by the success band (-).
         joint_range: w_R, on ∫ (joint-range excess [rad])² dt [1/(rad² s)].
+        terminal_shape: ``quadratic`` (w_T · E_T) or ``log`` (w_T · ln(1 + E_T): the same
+            near the target, a gradient falling as 1 / E_T far from it, so that a few
+            instances far off do not dominate the batch's gradient).
     """
 
     terminal: float = 1.0
     joint_range: float = 1000.0
+    terminal_shape: str = "quadratic"
+
+    def __post_init__(self) -> None:
+        from brachium.errors import check_choice
+
+        check_choice("terminal_shape", self.terminal_shape, TERMINAL_SHAPES)
 
 
 class ClosedLoop:
@@ -272,7 +283,9 @@ class ClosedLoop:
         objective = ca.sum2(costs)
         terminal = self._terminal(s_end, c)
         rng = ca.sum2(excess)
-        loss = objective + self.weights.terminal * terminal + self.weights.joint_range * rng
+        shaped = terminal if self.weights.terminal_shape == "quadratic" else \
+            ca.log1p(terminal)
+        loss = objective + self.weights.terminal * shaped + self.weights.joint_range * rng
         return ca.Function("apg_episode", [theta, x0, c],
                            [loss, objective, terminal, rng, s_end],
                            ["theta", "x0", "c"],

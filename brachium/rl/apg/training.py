@@ -51,7 +51,7 @@ ALGO = "apg"
 #: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
 KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learning_rate",
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
-        "n_eval_episodes", "checkpoint_freq", "backend")
+        "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape")
 POLICY_FILE = "policy.npz"
 #: Adam's moment decay rates and ε (Kingma & Ba 2015)
 ADAM = (0.9, 0.999, 1e-8)
@@ -134,7 +134,8 @@ def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
     config = make_config(fam, **{**defaults, **run["env_options"]})
     hp = run["hyperparameters"]
     return ClosedLoop(config, hp["net_arch"],
-                      LossWeights(hp["terminal_weight"], hp["range_weight"]))
+                      LossWeights(hp["terminal_weight"], hp["range_weight"],
+                                  str(hp.get("terminal_shape", "quadratic"))))
 
 
 def learning_rate(hp: Mapping[str, Any], iteration: int) -> float:
