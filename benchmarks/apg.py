@@ -10,7 +10,7 @@ initial parameters and at a trained run's (``--run DIR``), averaged over 4 batch
 full-horizon gradients explode (the reason for SHAC's short windows, Xu et al. 2022).
 
 ``python benchmarks/apg.py learn [--env elbow] [--seed 0] [--hp key=value ...] [--out DIR]
-[--ocp-instances N]``: one training run (``brachium.rl.train(algo="apg")``), then
+[--ocp-instances N [--ocp-dir DIR]]``: one training run (``brachium.rl.train(algo="apg")``), then
 ``brachium.rl.evaluation.evaluate`` on 100 unseen instances (seed 12345, the scoring path:
 held at the end), and with ``--ocp-instances N`` the objective ratio to the per-instance OCP on
 the first N of them (``brachium.compare.compare``, Hermite–Simpson, 100 intervals).
@@ -30,6 +30,11 @@ from benchmark_common import emit, machine_info
 
 ENVS = {"elbow": "brachium/ElbowReach-v0", "arm": "brachium/ArmReach-v0",
         "circle": "brachium/ArmCircle-v0"}
+
+
+def _w(loop) -> np.ndarray:
+    """The loss functions' w_T input: the loop's terminal weight."""
+    return np.atleast_1d(loop.weights.terminal)
 
 
 def _loop(env: str, hidden: tuple[int, ...] = (32, 32)):
@@ -55,10 +60,10 @@ def throughput(args: argparse.Namespace) -> None:
     x0, c = loop.instances(loop.sample(rng, n))
     timings = {}
     for name, f in (("forward", fwd), ("gradient", grad)):
-        f.rows(theta, x0, c)
+        f.rows(theta, x0, c, _w(loop))
         calls, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < args.seconds or calls < 3:
-            f.rows(theta, x0, c)
+            f.rows(theta, x0, c, _w(loop))
             calls += 1
         timings[name] = (time.perf_counter() - t0) / calls
     emit(benchmark="apg_throughput", env=ENVS[args.env], batch=n, hidden=list(loop.arch.hidden),
@@ -88,10 +93,10 @@ def horizon(args: argparse.Namespace) -> None:
         for label, theta in thetas.items():
             norms, losses = [], []
             for x0, c in batches:
-                loss, g = grad.rows(theta, x0, c)
+                loss, g = grad.rows(theta, x0, c, _w(loop))
                 norms.append(float(np.linalg.norm(g)))
                 losses.append(float(loss.ravel()[0]))
-            gs = [grad.rows(theta, x0, c)[1].ravel() for x0, c in batches]
+            gs = [grad.rows(theta, x0, c, _w(loop))[1].ravel() for x0, c in batches]
             mean_g = np.mean(gs, axis=0)
             spread = float(np.mean([np.linalg.norm(g - mean_g) for g in gs]))
             emit(benchmark="apg_gradient_horizon", env=ENVS[args.env], policy=label,
@@ -129,7 +134,7 @@ def learn(args: argparse.Namespace) -> None:
         t1 = time.perf_counter()
         comparison = compare("reach" if args.env == "elbow" else
                              {"arm": "point-to-point", "circle": "circle"}[args.env],
-                             out, instances=args.ocp_instances, seed=12345,
+                             out, args.ocp_dir, instances=args.ocp_instances, seed=12345,
                              out=out / "compare", progress=False)
         from brachium.tasks.metrics import ratio
 
@@ -162,6 +167,8 @@ def main(argv: list[str] | None = None) -> None:
             p.add_argument("--hp", nargs="*", default=[])
             p.add_argument("--out", default=None)
             p.add_argument("--ocp-instances", type=int, default=0)
+            p.add_argument("--ocp-dir", default=None,
+                           help="stored OCP solutions to reuse (a previous run's compare/)")
     args = parser.parse_args(argv)
     emit(**machine_info())
     {"throughput": throughput, "horizon": horizon, "learn": learn}[args.what](args)

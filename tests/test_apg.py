@@ -24,6 +24,11 @@ TINY = {"net_arch": [6], "batch_size": 4, "n_eval_episodes": 4, "eval_freq": 2,
         "checkpoint_freq": 2, "learning_rate": 0.05, "final_learning_rate": 0.01}
 
 
+def _w(loop) -> np.ndarray:
+    """The loss functions' w_T input: the loop's terminal weight."""
+    return np.atleast_1d(loop.weights.terminal)
+
+
 @pytest.fixture(scope="module")
 def loop() -> ClosedLoop:
     return ClosedLoop(make_config("reach", **SHORT), hidden=(6,))
@@ -45,7 +50,7 @@ def test_graph_equals_environment(loop):
     rng = np.random.default_rng(5)
     options = loop.sample(rng, 4)
     x0, c = loop.instances(options)
-    _, _episodes, s_end = loop.compiled("forward", 4).rows(theta, x0, c)
+    _, _episodes, s_end = loop.compiled("forward", 4).rows(theta, x0, c, _w(loop))
     policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
                            algo="apg")
     trajs = rollout(policy, options)
@@ -71,13 +76,14 @@ def test_gradient_matches_finite_differences(loop):
     theta = _theta(loop, 2)
     x0, c = loop.instances(loop.sample(np.random.default_rng(7), 2))
     forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
-    loss, grad = gradient.rows(theta, x0, c)
+    loss, grad = gradient.rows(theta, x0, c, _w(loop))
     grad = grad.ravel()
-    assert float(loss.ravel()[0]) == pytest.approx(float(forward.rows(theta, x0, c)[0][0, 0]),
-                                                   rel=1e-12)
+    w = _w(loop)
+    assert float(loss.ravel()[0]) == pytest.approx(
+        float(forward.rows(theta, x0, c, w)[0][0, 0]), rel=1e-12)
 
     def f(th: np.ndarray) -> float:
-        return float(forward.rows(th, x0, c)[0].ravel()[0])
+        return float(forward.rows(th, x0, c, _w(loop))[0].ravel()[0])
 
     rng = np.random.default_rng(3)
     v = rng.standard_normal(theta.size)
@@ -117,8 +123,9 @@ def test_training_beats_fixed_excitation_and_resumes(tmp_path):
     x0, c = loop.instances(loop.sample(rng, 4))
     forward = loop.compiled("forward", 4)
     fixed = initial_parameters(loop.arch, np.random.default_rng(4), 0.05)
-    loss_fixed = float(forward.rows(fixed, x0, c)[0].ravel()[0])
-    loss_trained = float(forward.rows(policy.model.theta, x0, c)[0].ravel()[0])
+    w = _w(loop)
+    loss_fixed = float(forward.rows(fixed, x0, c, w)[0].ravel()[0])
+    loss_trained = float(forward.rows(policy.model.theta, x0, c, w)[0].ravel()[0])
     assert loss_trained < 0.7 * loss_fixed  # measured: 0.58
 
     class Stop:
@@ -149,7 +156,7 @@ def test_held_matches_scoring_path(loop):
     theta = _theta(loop, 3)
     options = loop.sample(np.random.default_rng(11), 4)
     x0, c = loop.instances(options)
-    _, _, s_end = loop.compiled("forward", 4).rows(theta, x0, c)
+    _, _, s_end = loop.compiled("forward", 4).rows(theta, x0, c, _w(loop))
     policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
                            algo="apg")
     scored = [trajectory_metrics(loop.task, t)["success"] for t in rollout(policy, options)]

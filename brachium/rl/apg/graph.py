@@ -152,7 +152,7 @@ class ClosedLoop:
         self.arch = Architecture(self.n_obs, tuple(int(h) for h in hidden), len(self.muscles))
         self._start_outputs = self._start_function()
         self.episode = self._episode_function()
-        self._compiled: dict[tuple[str, int], CompiledFunction] = {}
+        self._compiled: dict[tuple[str, int, int | None], CompiledFunction] = {}
 
     # ----------------------------------------------------------------- pieces
 
@@ -268,14 +268,16 @@ class ClosedLoop:
                            ["s", "theta", "c", "k"], ["s_next", "cost", "excess"])
 
     def _episode_function(self, horizon: int | None = None) -> ca.Function:
-        """``(theta, x0, c) -> (loss, objective, terminal, excess, s_T)`` of one episode of
-        ``horizon`` control steps (default: the task's duration)."""
+        """``(theta, x0, c, w_T) -> (loss, objective, terminal, excess, s_T)`` of one episode
+        of ``horizon`` control steps (default: the task's duration); ``w_T`` the terminal
+        weight (an input, so that a schedule needs no recompilation)."""
         n = self.n_steps if horizon is None else horizon
         step = self._loop_step().expand() if self.expand else self._loop_step()
         loop = step.mapaccum("apg_loop", n, [0], [0])
         theta = ca.MX.sym("theta", self.arch.n_params)
         x0 = ca.MX.sym("x0", self.model.nx)
         c = ca.MX.sym("c", self.n_instance)
+        w_t = ca.MX.sym("w_T")
         s0 = self._start_outputs(x0, c)
         ks = ca.DM(np.arange(n, dtype=float)).T
         ss, costs, excess = loop(s0, theta, c, ks)
@@ -285,33 +287,36 @@ class ClosedLoop:
         rng = ca.sum2(excess)
         shaped = terminal if self.weights.terminal_shape == "quadratic" else \
             ca.log1p(terminal)
-        loss = objective + self.weights.terminal * shaped + self.weights.joint_range * rng
-        return ca.Function("apg_episode", [theta, x0, c],
+        loss = objective + w_t * shaped + self.weights.joint_range * rng
+        return ca.Function("apg_episode", [theta, x0, c, w_t],
                            [loss, objective, terminal, rng, s_end],
-                           ["theta", "x0", "c"],
+                           ["theta", "x0", "c", "w_T"],
                            ["loss", "objective", "terminal", "excess", "s_end"])
 
     # ----------------------------------------------------------------- batches
 
     def batch_functions(self, n: int, horizon: int | None = None
                         ) -> tuple[ca.Function, ca.Function]:
-        """``(forward, gradient)`` on a batch of ``n`` instances: ``forward(theta, X0, C) ->
-        (loss, per-episode [loss; objective; terminal; excess], S_T)`` and ``gradient(theta,
-        X0, C) -> (loss, dloss/dtheta)``; X0 (nx × n), C (n_instance × n)."""
+        """``(forward, gradient)`` on a batch of ``n`` instances: ``forward(theta, X0, C, w_T)
+        -> (loss, per-episode [loss; objective; terminal; excess], S_T)`` and
+        ``gradient(theta, X0, C, w_T) -> (loss, dloss/dtheta)``; X0 (nx × n), C
+        (n_instance × n), w_T the terminal weight."""
         episode = self.episode if horizon is None else self._episode_function(horizon)
         mapped = episode.map(n, "serial")
         theta = ca.MX.sym("theta", self.arch.n_params)
         X0 = ca.MX.sym("X0", self.model.nx, n)
         C = ca.MX.sym("C", self.n_instance, n)
-        loss_i, obj_i, term_i, exc_i, s_end = mapped(theta, X0, C)
+        w_t = ca.MX.sym("w_T")
+        loss_i, obj_i, term_i, exc_i, s_end = mapped(theta, X0, C, w_t)
         loss = ca.sum2(loss_i) / n
         parts = ca.vertcat(loss_i, obj_i, term_i, exc_i)
         tag = f"_h{horizon}" if horizon is not None else ""
-        forward = ca.Function(f"apg_forward{n}{tag}", [theta, X0, C], [loss, parts, s_end],
-                              ["theta", "X0", "C"], ["loss", "episodes", "S_end"])
-        gradient = ca.Function(f"apg_gradient{n}{tag}", [theta, X0, C],
+        forward = ca.Function(f"apg_forward{n}{tag}", [theta, X0, C, w_t],
+                              [loss, parts, s_end], ["theta", "X0", "C", "w_T"],
+                              ["loss", "episodes", "S_end"])
+        gradient = ca.Function(f"apg_gradient{n}{tag}", [theta, X0, C, w_t],
                                [loss, ca.gradient(loss, theta)],
-                               ["theta", "X0", "C"], ["loss", "grad"])
+                               ["theta", "X0", "C", "w_T"], ["loss", "grad"])
         return forward, gradient
 
     def compiled(self, kind: str, n: int, backend: str = "auto",

@@ -43,7 +43,13 @@ import numpy as np
 import yaml
 
 from brachium.atomic import jsonable, package_version, write_file, write_json
-from brachium.errors import BrachiumError, OutputDirectoryError, check_int, unknown_option
+from brachium.errors import (
+    BrachiumError,
+    OutputDirectoryError,
+    ParameterError,
+    check_int,
+    unknown_option,
+)
 from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
 from brachium.rl.apg.policy import Architecture, MLPPolicy, initial_parameters
 
@@ -51,7 +57,8 @@ ALGO = "apg"
 #: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
 KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learning_rate",
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
-        "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape")
+        "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape",
+        "terminal_weight_start", "anneal_fraction")
 POLICY_FILE = "policy.npz"
 #: Adam's moment decay rates and ε (Kingma & Ba 2015)
 ADAM = (0.9, 0.999, 1e-8)
@@ -74,6 +81,11 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
     for key in ("learning_rate", "final_learning_rate", "max_grad_norm", "terminal_weight",
                 "range_weight", "initial_excitation"):
         hp[key] = float(hp[key])
+    for key in ("terminal_weight_start", "anneal_fraction"):
+        if hp.get(key) is not None:
+            hp[key] = float(hp[key])
+            if hp[key] <= 0:
+                raise ParameterError(f"hyperparameter {key} must be > 0, got {hp[key]}")
     return hp
 
 
@@ -93,7 +105,10 @@ def plan(env_id: str, *, timesteps: int | None = None, seed: int = 0,
     check_differentiable(config)
     if timesteps is not None:
         timesteps = check_int("timesteps", timesteps, low=1)
-        steps = round(dict(config.task_options).get("duration", 1.0) / config.control_dt)
+        from brachium.tasks import family
+
+        task = family(config.family).build(**dict(config.task_options), **dict(config.fixed))
+        steps = max(1, round(task.duration / config.control_dt))
         params["n_iterations"] = max(1, math.ceil(timesteps / (params["batch_size"] * steps)))
     return {"env_id": env_id, "algo": ALGO, "seed": int(seed),
             "n_iterations": params["n_iterations"], "hyperparameters": jsonable(params),
@@ -136,6 +151,21 @@ def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
     return ClosedLoop(config, hp["net_arch"],
                       LossWeights(hp["terminal_weight"], hp["range_weight"],
                                   str(hp.get("terminal_shape", "quadratic"))))
+
+
+def terminal_weight(hp: Mapping[str, Any], iteration: int) -> float:
+    """w_T at ``iteration``: a continuation (homotopy) from ``terminal_weight_start`` to
+    ``terminal_weight``, geometric over the first ``anneal_fraction`` of the iterations,
+    then constant (without ``terminal_weight_start``: ``terminal_weight`` throughout). A small
+    start lets the effort shape the early policy (the arm's passive swing, as in the OCP)
+    before the final-state term takes over."""
+    w1 = float(hp["terminal_weight"])
+    w0 = hp.get("terminal_weight_start")
+    if w0 is None or float(w0) == w1:
+        return w1
+    span = max(float(hp.get("anneal_fraction", 0.5)) * int(hp["n_iterations"]), 1.0)
+    f = min(iteration / span, 1.0)
+    return float(w0) * (w1 / float(w0)) ** f
 
 
 def learning_rate(hp: Mapping[str, Any], iteration: int) -> float:
@@ -258,6 +288,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
     compile_s = time.perf_counter() - t_compile
     eval_opts = loop.sample(np.random.default_rng(seed + 10_000), n_eval)
     eval_x0, eval_c = loop.instances(eval_opts)
+    w_final = hp_["terminal_weight"]
 
     found = _checkpoints(out)
     if found:
@@ -288,7 +319,8 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
     wall0 = config["status"]["wall_time_s"]
 
     def evaluate_now() -> dict[str, float]:
-        _, episodes, s_end = forward.rows(state["theta"], eval_x0, eval_c)
+        _, episodes, s_end = forward.rows(state["theta"], eval_x0, eval_c,
+                                          np.atleast_1d(w_final))
         ok = held(loop, s_end, eval_c)
         return {"eval/mean_reward": -float(np.mean(episodes[:, 0])),
                 "eval/objective": float(np.mean(episodes[:, 1])),
@@ -299,7 +331,8 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         while iteration < run["n_iterations"]:
             rng = np.random.default_rng([seed, iteration])
             x0, c = loop.instances(loop.sample(rng, batch))
-            loss, grad = gradient.rows(state["theta"], x0, c)
+            loss, grad = gradient.rows(state["theta"], x0, c,
+                                       np.atleast_1d(terminal_weight(hp_, iteration)))
             grad = grad.ravel()
             norm = float(np.linalg.norm(grad))
             if not math.isfinite(norm):
@@ -316,6 +349,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
                    "time/total_timesteps": t * batch * n_steps,
                    "time/time_elapsed": wall0 + time.time() - started,
                    "train/loss": float(loss.ravel()[0]), "train/grad_norm": norm,
+                   "train/terminal_weight": terminal_weight(hp_, iteration - 1),
                    "train/learning_rate": lr,
                    "rollout/ep_rew_mean": -float(loss.ravel()[0])}
             if t % hp_["eval_freq"] == 0 or t == run["n_iterations"]:
