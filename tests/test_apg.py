@@ -126,7 +126,7 @@ def test_training_beats_fixed_excitation_and_resumes(tmp_path):
     w = _w(loop)
     loss_fixed = float(forward.rows(fixed, x0, c, w)[0].ravel()[0])
     loss_trained = float(forward.rows(policy.model.theta, x0, c, w)[0].ravel()[0])
-    assert loss_trained < 0.7 * loss_fixed  # measured: 0.58
+    assert loss_trained < 0.7 * loss_fixed  # measured: 0.55
 
     class Stop:
         def __call__(self, iteration: int, theta: np.ndarray) -> None:
