@@ -131,11 +131,71 @@ def fibre_ranges() -> dict:
     return numbers
 
 
+def passive_elbow() -> dict:
+    """Passive elbow torque (muscles silent, no gravity) against angle for the passive presets,
+    beside Wiegner & Watts' (1986) anchors: stiffness 0.40–1.8 N m/rad about a neutral angle
+    of 107° ± 10° (the shaded band is every line ``-k (θ - θ_r)`` with k and θ_r in those
+    ranges)."""
+    import brachium
+    from brachium.models.passive import passive_torque, relaxed_angle
+
+    deg = np.linspace(0.0, 135.0, 136)
+    fig, ax = plt.subplots(figsize=(8, 4.8))
+    ks = np.linspace(0.40, 1.8, 15)
+    rests = np.radians(np.linspace(97.0, 117.0, 21))
+    lines = np.array([-k * (np.radians(deg) - r) for k in ks for r in rests])
+    ax.fill_between(deg, lines.min(axis=0), lines.max(axis=0), color="0.88",
+                    label="Wiegner & Watts 1986 (linear, 0.40–1.8 N m/rad, 107° ± 10°)")
+    numbers: dict = {}
+    cases = (
+        ("elbow, De Groote, seed geometry, passive=seed (reach model before)",
+         models.elbow(curves="degroote2016", activation_dynamics=True), "C3", "--"),
+        ("elbow, De Groote, calibrated geometry, passive=seed",
+         models.elbow(curves="degroote2016", geometry="calibrated"), "C1", "--"),
+        ("arm elbow, ko2018, seed geometry, passive=seed (point-to-point before)",
+         models.arm(activation_dynamics=True), "C4", ":"),
+        ("passive=physiological (reach and point-to-point now)",
+         models.elbow(curves="degroote2016", activation_dynamics=True,
+                      passive="physiological"), "C0", "-"),
+    )
+    for label, model, colour, style in cases:
+        tau = passive_torque(model, "elbow", np.radians(deg))
+        ax.plot(deg, tau, style, color=colour, label=label)
+        entry = {"torque_N_m_at_10_40_70_100_130_deg":
+                 [round(float(tau[int(d)]), 3) for d in (10, 40, 70, 100, 130)]}
+        try:
+            angle, k = relaxed_angle(model)
+            entry.update(relaxed_angle_deg=round(float(np.degrees(angle)), 2),
+                         stiffness_N_m_per_rad=round(k, 3))
+        except ValueError:
+            entry["relaxed_angle_deg"] = None
+        numbers[label] = entry
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.axvspan(97.0, 117.0, color="C2", alpha=0.08)
+    ax.set(xlabel="elbow flexion [°]", ylabel="passive elbow torque [N m] (+ flexing)",
+           title=f"Passive elbow torque, muscles silent (brachium {brachium.__version__}, "
+                 "models.md §8.1)")
+    ax.legend(fontsize=7, loc="lower left")
+    fig.tight_layout()
+    fig.savefig(OUT / "passive_elbow_torque.png", dpi=100)
+    plt.close(fig)
+    return numbers
+
+
+FIGURES = {"passive": passive_elbow}
+
+
 def main() -> None:
+    """All figures, or only those named on the command line (``passive``)."""
+    import sys
+
     OUT.mkdir(exist_ok=True)
+    if len(sys.argv) > 1:
+        print(json.dumps({name: FIGURES[name]() for name in sys.argv[1:]}, indent=1))
+        return
     numbers = {"hopper": hopper(), "loops_signed_area_m2": loops(),
                "rk4_convergence": convergence(), "natural_frequencies": natural_frequencies(),
-               "fibre_ranges": fibre_ranges()}
+               "fibre_ranges": fibre_ranges(), "passive_elbow": passive_elbow()}
     print(json.dumps(numbers, indent=1))
 
 

@@ -22,6 +22,7 @@ from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles, moment_arms
+from brachium.models.passive import PassivePreset, joint_torque, passive_preset
 from brachium.models.skeleton import (
     LAN2008,
     TABLE_II,
@@ -89,6 +90,7 @@ def arm(
     body_mass: float = DEFAULT_BODY_MASS,
     shoulder_moment_arms: tuple[float, float] = SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0,
     geometry: str = "seed",
+    passive: str | PassivePreset = "seed",
 ) -> Model:
     """The planar two-link arm of seed 1 (Tables I–II, eqs. 1–8).
 
@@ -112,6 +114,11 @@ def arm(
         geometry: ``seed`` (Table I's optimal fibre and tendon slack lengths) or
             ``calibrated`` (both calibrated so the fibres work in a physiological range over
             the range of motion, :func:`calibrated_muscles`).
+        passive: ``seed`` (the muscles' passive fibre force and the segment preset's joint
+            damping only: seed 1's model) or ``physiological`` (the passive fibre force lumped
+            into joint torques ``-k (θ - θ_r) - b ω``: Wiegner & Watts' elbow stiffness and
+            neutral angle, a viscous shoulder, :mod:`brachium.models.passive`); outputs
+            ``tau_passive_shoulder``, ``tau_passive_elbow`` [N m].
 
     States ``theta_shoulder``, ``theta_elbow`` [rad], ``omega_shoulder``, ``omega_elbow``
     [rad/s], then the muscle states. Parameters: ``gravity``, ``hand_force_x/y`` [N], the
@@ -123,6 +130,7 @@ def arm(
     r_ad = check_positive("shoulder_moment_arms[0] (AD)", shoulder_moment_arms[0], "m")
     r_pd = check_positive("shoulder_moment_arms[1] (PD)", shoulder_moment_arms[1], "m")
     check_geometry(geometry)
+    pre = passive_preset(passive)
     if joint_limits is None:
         joint_limits = muscles
     family = curve_family(curves)
@@ -146,7 +154,7 @@ def arm(
     if muscles:
         lengths = arm_lengths(th1, th2, (r_ad, r_pd))
         params = ARM_MUSCLES if geometry == "seed" else calibrated_muscles((r_ad, r_pd))
-        mtus = [MuscleTendonUnit(m, family, tendon) for m in params]
+        mtus = [MuscleTendonUnit(m, family, tendon, passive=pre.fibre_passive) for m in params]
         arms = [moment_arms(length, q) for length in lengths]  # 1 × 2 each
         velocities = [-(r @ qd) for r in arms]
         q0 = ca.DM([0.0, math.pi / 2])
@@ -166,7 +174,8 @@ def arm(
     else:
         tau_limit = ca.SX.zeros(2)
 
-    tau = tau_muscle + tau_exo + tau_hand + tau_limit
+    tau_passive = ca.vertcat(joint_torque(pre.shoulder, th1, w1), joint_torque(pre.elbow, th2, w2))
+    tau = tau_muscle + tau_exo + tau_hand + tau_limit + tau_passive
     qdd = forward_dynamics(seg, q, qd, tau, g)
     b.set_rhs("theta_shoulder", w1)
     b.set_rhs("theta_elbow", w2)
@@ -182,6 +191,7 @@ def arm(
         "tau_exo_shoulder": tau_exo[0], "tau_exo_elbow": tau_exo[1],
         "tau_hand_shoulder": tau_hand[0], "tau_hand_elbow": tau_hand[1],
         "tau_limit_shoulder": tau_limit[0], "tau_limit_elbow": tau_limit[1],
+        "tau_passive_shoulder": tau_passive[0], "tau_passive_elbow": tau_passive[1],
         "energy": kinetic + potential_energy(seg, q, g),
     })
     return b.build({
@@ -189,6 +199,7 @@ def arm(
         "activation_dynamics": activation_dynamics, "preset": preset,
         "joint_limits": joint_limits, "gravity": gravity, "body_mass": body_mass,
         "segments": seg.__dict__, "shoulder_moment_arms": [r_ad, r_pd], "geometry": geometry,
+        "passive": passive if isinstance(passive, str) else repr(passive),
         "rk4_max_step": compliant_max_step("arm", family.name, geometry)
         if muscles and tendon == "compliant" else RK4_MAX_STEP_RIGID,
     })

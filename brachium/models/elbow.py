@@ -16,6 +16,7 @@ from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
 from brachium.models.muscle import MuscleParameters
 from brachium.models.musculature import add_muscles, moment_arms
+from brachium.models.passive import PassivePreset, joint_torque, passive_preset
 from brachium.models.skeleton import TABLE_II
 from brachium.models.stepping import RK4_MAX_STEP_RIGID, compliant_max_step
 
@@ -60,6 +61,7 @@ def elbow(
     forearm_inertia: float = TABLE_II.i2,
     body_mass: float = 70.0,
     geometry: str = "seed",
+    passive: str | PassivePreset = "seed",
 ) -> Model:
     """The elbow of seed 2: law-of-cosines muscle paths, moment arm ``-dL/dθ``.
 
@@ -80,6 +82,10 @@ def elbow(
         geometry: ``seed`` (Table I's optimal fibre and tendon slack lengths) or
             ``calibrated`` (both calibrated so the fibres work in a physiological range over
             0°–135°, :func:`calibrated_muscles`).
+        passive: ``seed`` (the muscles' passive fibre force, no joint element: seed 2's model
+            as written) or ``physiological`` (the passive fibre force lumped into a joint
+            torque ``-k (θ - θ_r) - b ω`` with Wiegner & Watts' stiffness and neutral angle,
+            :mod:`brachium.models.passive`); output ``tau_passive_elbow`` [N m].
 
     States ``theta_elbow`` [rad] (flexion, 0 = extended), ``omega_elbow`` [rad/s], then the
     muscle states.
@@ -90,6 +96,7 @@ def elbow(
                         ("body_mass", body_mass)):
         check_positive(name, value)
     check_geometry(geometry)
+    preset = passive_preset(passive)
     family = curve_family(curves)
     inertia = forearm_inertia + forearm_mass * forearm_com**2
     b = ModelBuilder("elbow")
@@ -108,20 +115,23 @@ def elbow(
     initial = [float(ca.substitute(length, th, th0)) for length in lengths]
     params = ELBOW_MUSCLES if geometry == "seed" else \
         calibrated_muscles(upper_arm_length, d_biceps, d_triceps)
-    mtus = [MuscleTendonUnit(m, family, tendon) for m in params]
+    mtus = [MuscleTendonUnit(m, family, tendon, passive=preset.fibre_passive) for m in params]
     muscle_states = add_muscles(b, mtus, lengths, velocities, initial, activation_dynamics,
                                 body_mass)
     forces = [st.force for st in muscle_states]
     tau_muscle = sum(r * f for r, f in zip(arms, forces, strict=True))
     tau_gravity = -forearm_mass * g * forearm_com * ca.sin(th)
     tau_limit = joint_limit_torque(th, *JOINT_LIMITS) if joint_limits else 0.0 * th
+    tau_passive = joint_torque(preset.elbow, th, w)
     b.set_rhs("theta_elbow", w)
-    b.set_rhs("omega_elbow", (tau_muscle + tau_exo + tau_gravity + tau_limit) / inertia)
+    b.set_rhs("omega_elbow",
+              (tau_muscle + tau_exo + tau_gravity + tau_limit + tau_passive) / inertia)
     for mtu, r in zip(mtus, arms, strict=True):
         b.output(f"moment_arm_{mtu.muscle.name}", r)
     b.outputs({
         "tau_muscle_elbow": tau_muscle, "tau_exo_elbow": tau_exo,
         "tau_gravity_elbow": tau_gravity, "tau_limit_elbow": tau_limit,
+        "tau_passive_elbow": tau_passive,
         "energy": 0.5 * inertia * w**2 - forearm_mass * g * forearm_com * ca.cos(th),
     })
     return b.build({
@@ -129,7 +139,7 @@ def elbow(
         "activation_dynamics": activation_dynamics, "gravity": gravity,
         "joint_limits": joint_limits, "d_biceps": d_biceps, "d_triceps": d_triceps,
         "upper_arm_length": upper_arm_length, "forearm_inertia_about_elbow": inertia,
-        "geometry": geometry,
+        "geometry": geometry, "passive": passive if isinstance(passive, str) else repr(passive),
         "rk4_max_step": compliant_max_step("elbow", family.name, geometry)
         if tendon == "compliant" else RK4_MAX_STEP_RIGID,
     })

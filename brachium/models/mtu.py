@@ -71,6 +71,9 @@ class MuscleTendonUnit:
     muscle: MuscleParameters
     family: CurveFamily
     tendon: str = "rigid"
+    #: False drops the passive fibre force ``fp`` (a model whose passive elasticity is lumped
+    #: into a joint torque instead, :mod:`brachium.models.passive`)
+    passive: bool = True
 
     def __post_init__(self) -> None:
         check_choice("tendon model", self.tendon, TENDON_MODELS)
@@ -93,8 +96,13 @@ class MuscleTendonUnit:
         l_norm = lm * (1.0 / m.l_opt)
         fl = self.family.active_force_length(l_norm)
         fv = self.family.force_velocity(vm * (1.0 / m.v_max))
-        fp = self.family.passive_force_length(l_norm)
+        fp = self._passive(l_norm)
         return m.f_max * (a * fl * fv + fp), fl, fv, fp
+
+    def _passive(self, l_norm: Sym) -> Sym:
+        """Normalised passive fibre force [-] (zero when ``passive`` is False)."""
+        fp = self.family.passive_force_length(l_norm)
+        return fp if self.passive else 0.0 * fp
 
     def rigid(self, a: Sym, l_mtu: Sym, v_mtu: Sym) -> MuscleState:
         """Rigid tendon: the fibre takes all of the MTU's length change."""
@@ -110,7 +118,7 @@ class MuscleTendonUnit:
         lm = l_mtu - lt
         l_norm = lm / m.l_opt
         fl = self.family.active_force_length(l_norm)
-        fp = self.family.passive_force_length(l_norm)
+        fp = self._passive(l_norm)
         fv_needed = (f_t - fp + FIBRE_DAMPING) / (a * fl + FIBRE_DAMPING)
         high = min(self.family.fv_range[1] - 1e-3, FV_CLAMP_HIGH)
         fv = clamp(fv_needed, self.family.fv_range[0], high)

@@ -125,6 +125,65 @@ def hand_tracking(model: Model, reference: Callable[[ca.SX, ca.SX], ca.SX], weig
     return integrand_term(model, "tracking", weight, build, n_instance)
 
 
+def jerk(model: Model, weight: float, n_instance: int = 0,
+         outputs: tuple[str, ...] | None = None) -> CostTerm:
+    """Squared jerk ``∫ Σ (d³y/dt³)² dt`` of the joint angles (default) or of the named
+    outputs ``y(x)`` (e.g. ``("hand_x", "hand_y")``), the cost of Flash & Hogan's
+    minimum-jerk model [rad²/s⁵ or m²/s⁵].
+
+    The jerk is a function of state and control when ``y`` and its first two time
+    derivatives depend on the state only (joint angles, velocities and, with activation
+    dynamics and rigid tendons, accelerations): ``d/dt g(x) = (∂g/∂x) f(x, u, p)``, applied
+    three times. A model whose accelerations depend on the controls directly (activations as
+    controls) is refused.
+    """
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", model.n_params)
+    f = model.dynamics(x, u, p)
+    if outputs is None:
+        y = ca.vertcat(*[x[i] for i in model.coordinates])
+        what = "joint angles"
+    else:
+        all_y = model.output_function(x, u, p)
+        y = ca.vertcat(*[all_y[model.output_index(name)] for name in outputs])
+        what = ", ".join(outputs)
+    derivative = y
+    for order in range(3):
+        if ca.depends_on(derivative, u):
+            raise ParameterError(
+                f"the jerk of {what} needs its derivative of order {order} to depend on the "
+                f"state only, but model {model.name!r} feeds its controls into it directly "
+                "(use activation dynamics)")
+        derivative = ca.jtimes(derivative, x, f)
+    t, c = ca.SX.sym("t"), ca.SX.sym("c", n_instance)
+    fn = ca.Function("jerk", [t, x, u, p, c], [ca.sumsqr(derivative)],
+                     ["t", "x", "u", "p", "c"], ["jerk"])
+    return CostTerm("jerk", weight, integrand=fn)
+
+
+def final_acceleration(model: Model, weight: float, n_instance: int = 0) -> CostTerm:
+    """``Σ q''(T)²`` [rad²/s⁴]: the joint accelerations at the final time, so that a movement
+    that ends with zero velocity also ends at rest (zero acceleration: it stays there).
+
+    A terminal cost of the state: the accelerations must not depend on the controls directly
+    (activation dynamics, rigid tendons); other models are refused.
+    """
+    x = ca.SX.sym("x", model.nx)
+    u = ca.SX.sym("u", model.nu)
+    p = ca.SX.sym("p", model.n_params)
+    f = model.dynamics(x, u, p)
+    qdd = ca.vertcat(*[f[i] for i in model.speeds])
+    if ca.depends_on(qdd, u):
+        raise ParameterError(f"the final-acceleration term needs accelerations that depend on "
+                             f"the state only, but model {model.name!r} feeds its controls "
+                             "into them directly (use activation dynamics)")
+    c = ca.SX.sym("c", n_instance)
+    fn = ca.Function("final_acceleration", [x, p, c], [ca.sumsqr(qdd)], ["x", "p", "c"],
+                     ["final_acceleration"])
+    return CostTerm("final_acceleration", weight, terminal=fn)
+
+
 def smoothness(weight: float) -> CostTerm:
     """``∫ |du/dt|² dt`` of the controls (penalises chattering excitations)."""
     return CostTerm("smoothness", weight, control_rate=True)

@@ -16,10 +16,12 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import ParameterError, check_positive
+from brachium.models.arm import arm as arm_model
+from brachium.models.equilibrium import PostureNotHeldError, hold_posture
 from brachium.models.model import Model
-from brachium.models.musculature import equilibrate_tendons
 from brachium.models.skeleton import hand_position, inverse_kinematics, reach_error
-from brachium.tasks.circle import check_joint_range, default_model, segments
+from brachium.tasks.circle import check_joint_range, segments
+from brachium.tasks.reach import rest_parameters
 from brachium.tasks.task import (
     Exoskeleton,
     Target,
@@ -46,19 +48,39 @@ def _ik(model: Model, points: np.ndarray) -> np.ndarray:
     return np.array([np.asarray(inverse_kinematics(seg, ca.DM(p))).ravel() for p in points])
 
 
-def start_state(model: Model, start: tuple[float, float]) -> np.ndarray:
-    """At rest with the hand at ``start`` [m], muscles relaxed, tendons in equilibrium."""
+def default_model(preset: str = "table2", passive: str = "physiological") -> Model:
+    """The arm of :func:`brachium.tasks.circle.default_model` (seed 1's curves, rigid tendons,
+    activation dynamics) with physiological passive dynamics (:mod:`brachium.models.passive`);
+    ``passive="seed"`` gives the model of the earlier releases."""
+    return arm_model(curves="ko2018", activation_dynamics=True, preset=preset, passive=passive)
+
+
+def start_state(model: Model, start: tuple[float, float],
+                parameters: Mapping[str, float] | None = None) -> np.ndarray:
+    """The state at rest with the hand at ``start`` [m]: zero velocity, the activations (and
+    tendon forces) of the static optimisation that hold the posture against gravity and the
+    passive torques (:func:`brachium.models.equilibrium.hold_posture`, parameters as
+    :func:`brachium.tasks.reach.rest_parameters`).
+
+    Raises:
+        PostureNotHeldError: the muscles cannot hold the start (the message names it).
+    """
     q = _ik(model, np.array([start]))[0]
-    x = model.x0.copy()
+    x = np.zeros(model.nx)
     x[list(model.coordinates)] = q
-    x[list(model.speeds)] = 0.0
-    x[list(model.activation_states)] = 0.0
-    return equilibrate_tendons(model, x)
+    try:
+        return hold_posture(model, x, rest_parameters(model, parameters))[0]
+    except PostureNotHeldError as err:
+        raise PostureNotHeldError(f"point-to-point from rest at start = ({start[0]:g}, "
+                             f"{start[1]:g}) m is refused: {err}") from None
 
 
-def instance(model: Model, options: Mapping[str, Any]) -> tuple[np.ndarray, np.ndarray]:
-    """``(x0, c)`` for the instance with ``start`` and ``end`` hand points [m]."""
-    return start_state(model, tuple(options["start"])), np.asarray(options["end"], dtype=float)
+def instance(model: Model, options: Mapping[str, Any],
+             parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0, c)`` for the instance with ``start`` and ``end`` hand points [m]; x0 at rest
+    (:func:`start_state`; ``parameters`` as the task's ``parameters`` option)."""
+    return (start_state(model, tuple(options["start"]), parameters),
+            np.asarray(options["end"], dtype=float))
 
 
 def sample(rng: np.random.Generator, model: Model, fixed: Mapping[str, Any]
@@ -85,6 +107,9 @@ def build(
     effort_kind: str = "excitation2",
     smoothness_weight: float = 0.0,
     metabolic_weight: float = 0.0,
+    metabolic_output: str = "metabolic_power",
+    jerk_weight: float = 0.0,
+    final_rest_weight: float = 0.0,
     parameters: Mapping[str, float] | None = None,
     exo_joint: str | None = None,
     exo_gain: float = 0.0,
@@ -94,7 +119,8 @@ def build(
     options: dict[str, Any] = dict(
         start=tuple(start), end=tuple(end), duration=duration, effort_weight=effort_weight,
         effort_kind=effort_kind, smoothness_weight=smoothness_weight,
-        metabolic_weight=metabolic_weight,
+        metabolic_weight=metabolic_weight, metabolic_output=metabolic_output,
+        jerk_weight=jerk_weight, final_rest_weight=final_rest_weight,
         parameters=None if parameters is None else tuple(sorted(parameters.items())),
         exo_joint=exo_joint, exo_gain=exo_gain, exo_delay=exo_delay)
     spec = make_spec(NAME, model, options)
@@ -102,8 +128,8 @@ def build(
     check_positive("duration", duration, "s")
     q = _ik(model, np.array([start, end]))
     check_joint_range(model, q, "the point-to-point movement")
-    initial = {"theta_shoulder": q[0, 0], "theta_elbow": q[0, 1], "omega_shoulder": 0.0,
-               "omega_elbow": 0.0}
+    initial = dict(zip(model.states, start_state(model, tuple(start), parameters).tolist(),
+                       strict=True))
     final = {"theta_shoulder": q[1, 0], "theta_elbow": q[1, 1], "omega_shoulder": 0.0,
              "omega_elbow": 0.0}
     n = len(INSTANCE)
@@ -116,7 +142,8 @@ def build(
                        [ca.DM(q[0]) + (q_end - ca.DM(q[0])) * (10 * s**3 - 15 * s**4 + 6 * s**5)],
                        ["t", "c"], ["q"])
     terms = effort_terms(model, n, effort_weight, effort_kind, smoothness_weight,
-                         metabolic_weight)
+                         metabolic_weight, jerk_weight, ("hand_x", "hand_y"), metabolic_output,
+                         final_rest_weight)
     exo = None if exo_joint is None else Exoskeleton(exo_joint, exo_gain, exo_delay)
     return Task(
         name=NAME, model=model, duration=duration, terms=tuple(terms),

@@ -16,8 +16,8 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_positive, check_range
 from brachium.models.elbow import elbow as elbow_model
+from brachium.models.equilibrium import PostureNotHeldError, hold_posture
 from brachium.models.model import Model
-from brachium.models.musculature import equilibrate_tendons
 from brachium.tasks.task import (
     Exoskeleton,
     Target,
@@ -37,9 +37,12 @@ TOLERANCE_DEG = 5.0
 SPEED_TOLERANCE = 1.57
 
 
-def default_model() -> Model:
-    """Seed 2's elbow with De Groote's curves and activation dynamics (excitations)."""
-    return elbow_model(curves="degroote2016", activation_dynamics=True)
+def default_model(passive: str = "physiological") -> Model:
+    """Seed 2's elbow with De Groote's curves, activation dynamics (excitations) and
+    physiological passive dynamics (Wiegner & Watts' passive stiffness and neutral angle, joint
+    viscosity: :mod:`brachium.models.passive`); ``passive="seed"`` gives the model of the
+    earlier releases (the muscles' passive fibre force, no joint viscosity)."""
+    return elbow_model(curves="degroote2016", activation_dynamics=True, passive=passive)
 
 
 def joint_range_deg(model: Model) -> tuple[float, float]:
@@ -48,17 +51,42 @@ def joint_range_deg(model: Model) -> tuple[float, float]:
     return math.degrees(model.x_lb[i]), math.degrees(model.x_ub[i])
 
 
-def start_state(model: Model, initial_deg: float) -> np.ndarray:
-    """At rest at ``initial_deg``, muscles relaxed, tendons in equilibrium."""
-    x = model.x0.copy()
-    x[:] = 0.0
+def rest_parameters(model: Model, parameters: Mapping[str, float] | None = None
+                    ) -> np.ndarray:
+    """The parameters a start at rest is held with: the model's defaults with ``parameters``
+    replaced (a task's ``parameters`` option) and every exoskeleton gain zero (the
+    exoskeleton engages at t = 0; the muscles hold the start alone)."""
+    p = model.parameter_vector(parameters)
+    for i, name in enumerate(model.parameters):
+        if name.startswith("exo_gain_"):
+            p[i] = 0.0
+    return p
+
+
+def start_state(model: Model, initial_deg: float,
+                parameters: Mapping[str, float] | None = None) -> np.ndarray:
+    """The state at rest at ``initial_deg`` [deg]: zero velocity, the activations (and
+    tendon forces) of the static optimisation that hold the angle
+    (:func:`brachium.models.equilibrium.hold_posture`), with the parameters of
+    :func:`rest_parameters`.
+
+    Raises:
+        PostureNotHeldError: the muscles cannot hold ``initial_deg`` (the message names it).
+    """
+    x = np.zeros(model.nx)
     x[model.state_index("theta_elbow")] = math.radians(initial_deg)
-    return equilibrate_tendons(model, x)
+    try:
+        return hold_posture(model, x, rest_parameters(model, parameters))[0]
+    except PostureNotHeldError as err:
+        raise PostureNotHeldError(f"reach from rest at initial_deg = {initial_deg:g}° is refused: "
+                             f"{err}") from None
 
 
-def instance(model: Model, options: Mapping[str, float]) -> tuple[np.ndarray, np.ndarray]:
-    """``(x0, c)`` of the instance with ``initial_deg`` and ``target_deg``."""
-    return (start_state(model, options["initial_deg"]),
+def instance(model: Model, options: Mapping[str, float],
+             parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(x0, c)`` of the instance with ``initial_deg`` and ``target_deg``: x0 at rest
+    (:func:`start_state`; ``parameters`` as the task's ``parameters`` option)."""
+    return (start_state(model, options["initial_deg"], parameters),
             np.array([math.radians(options["target_deg"])]))
 
 
@@ -85,6 +113,9 @@ def build(
     effort_kind: str = "excitation2",
     smoothness_weight: float = 1e-4,
     metabolic_weight: float = 0.0,
+    metabolic_output: str = "metabolic_power",
+    jerk_weight: float = 0.0,
+    final_rest_weight: float = 0.0,
     parameters: Mapping[str, float] | None = None,
     exo_joint: str | None = None,
     exo_gain: float = 0.0,
@@ -92,8 +123,10 @@ def build(
 ) -> Task:
     """The elbow moves from ``initial_deg`` to ``target_deg`` and stops there.
 
-    From rest with the muscles relaxed; at T the angle equals the target with zero velocity, and
-    with ``hold`` > 0 it stays there for the last ``hold`` seconds. ``minimum_time`` makes T free
+    From rest: zero velocity and the muscle activations that hold ``initial_deg``
+    (:func:`start_state`; an angle the muscles cannot hold is refused); at T the angle equals
+    the target with zero velocity, and with ``hold`` > 0 it stays there for the last ``hold``
+    seconds. ``minimum_time`` makes T free
     and minimises T + effort_weight × effort. The small default smoothness term (∫|du/dt|²,
     weight 1e-4) suppresses the excitation chattering between collocation points that a pure
     effort cost allows; it changes the effort by < 10 % and makes schemes agree. An exoskeleton
@@ -103,6 +136,8 @@ def build(
         initial_deg=initial_deg, target_deg=target_deg, duration=duration, hold=hold,
         minimum_time=minimum_time, effort_weight=effort_weight, effort_kind=effort_kind,
         smoothness_weight=smoothness_weight, metabolic_weight=metabolic_weight,
+        metabolic_output=metabolic_output, jerk_weight=jerk_weight,
+        final_rest_weight=final_rest_weight,
         parameters=None if parameters is None else tuple(sorted(parameters.items())),
         exo_joint=exo_joint, exo_gain=exo_gain, exo_delay=exo_delay)
     spec = make_spec(NAME, model, options)
@@ -114,12 +149,13 @@ def build(
     if not 0 <= hold < duration:
         raise ParameterError(f"hold must lie in [0, duration={duration}) s, got {hold} s")
     th0, th1 = math.radians(initial_deg), math.radians(target_deg)
-    start = start_state(model, initial_deg)
+    start = start_state(model, initial_deg, parameters)
     initial = dict(zip(model.states, start.tolist(), strict=True))
     final = {"theta_elbow": th1, "omega_elbow": 0.0}
     n = len(INSTANCE)
     terms = effort_terms(model, n, effort_weight, effort_kind, smoothness_weight,
-                         metabolic_weight)
+                         metabolic_weight, jerk_weight, None, metabolic_output,
+                         final_rest_weight)
     t, c = ca.SX.sym("t"), ca.SX.sym("c", n)
     joint_reference = ca.Function("joint_reference", [t, c], [c[0] + 0 * t], ["t", "c"], ["q"])
     s = ca.fmin(ca.fmax(t / max(duration - hold, 1e-9), 0), 1)
