@@ -126,10 +126,11 @@ def hand_tracking(model: Model, reference: Callable[[ca.SX, ca.SX], ca.SX], weig
 
 
 def jerk(model: Model, weight: float, n_instance: int = 0,
-         outputs: tuple[str, ...] | None = None) -> CostTerm:
+         outputs: tuple[str, ...] | None = None, order: int = 3) -> CostTerm:
     """Squared jerk ``∫ Σ (d³y/dt³)² dt`` of the joint angles (default) or of the named
     outputs ``y(x)`` (e.g. ``("hand_x", "hand_y")``), the cost of Flash & Hogan's
-    minimum-jerk model [rad²/s⁵ or m²/s⁵].
+    minimum-jerk model [rad²/s⁵ or m²/s⁵]; ``order=2`` gives the squared acceleration
+    ``∫ Σ (d²y/dt²)² dt`` instead (term ``acceleration`` [rad²/s³ or m²/s³]).
 
     The jerk is a function of state and control when ``y`` and its first two time
     derivatives depend on the state only (joint angles, velocities and, with activation
@@ -148,18 +149,21 @@ def jerk(model: Model, weight: float, n_instance: int = 0,
         all_y = model.output_function(x, u, p)
         y = ca.vertcat(*[all_y[model.output_index(name)] for name in outputs])
         what = ", ".join(outputs)
+    if order not in (2, 3):
+        raise ParameterError(f"the derivative order must be 2 or 3, got {order}")
+    name = "jerk" if order == 3 else "acceleration"
     derivative = y
-    for order in range(3):
+    for k in range(order):
         if ca.depends_on(derivative, u):
             raise ParameterError(
-                f"the jerk of {what} needs its derivative of order {order} to depend on the "
+                f"the {name} of {what} needs its derivative of order {k} to depend on the "
                 f"state only, but model {model.name!r} feeds its controls into it directly "
                 "(use activation dynamics)")
         derivative = ca.jtimes(derivative, x, f)
     t, c = ca.SX.sym("t"), ca.SX.sym("c", n_instance)
-    fn = ca.Function("jerk", [t, x, u, p, c], [ca.sumsqr(derivative)],
-                     ["t", "x", "u", "p", "c"], ["jerk"])
-    return CostTerm("jerk", weight, integrand=fn)
+    fn = ca.Function(name, [t, x, u, p, c], [ca.sumsqr(derivative)],
+                     ["t", "x", "u", "p", "c"], [name])
+    return CostTerm(name, weight, integrand=fn)
 
 
 def final_acceleration(model: Model, weight: float, n_instance: int = 0) -> CostTerm:

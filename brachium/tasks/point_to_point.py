@@ -38,6 +38,12 @@ SHOULDER_RANGE_DEG = (10.0, 80.0)
 ELBOW_RANGE_DEG = (30.0, 120.0)
 TOLERANCE_M = 0.01
 SPEED_TOLERANCE = 0.1
+#: default weight of the squared hand acceleration ∫ |d²hand/dt²|² dt [m²/s³]
+#: (docs/validation.md, "Movement shape": hand jerk makes Ipopt stall on seed 1's curves,
+#: whose force–velocity slope jumps at v = 0; the acceleration does not differentiate it)
+ACCELERATION_WEIGHT = 1e-2
+#: default weight of the final joint accelerations q''(T)² [rad²/s⁴]: the hand ends at rest
+FINAL_REST_WEIGHT = 1.0
 
 
 def _ik(model: Model, points: np.ndarray) -> np.ndarray:
@@ -109,18 +115,28 @@ def build(
     metabolic_weight: float = 0.0,
     metabolic_output: str = "metabolic_power",
     jerk_weight: float = 0.0,
-    final_rest_weight: float = 0.0,
+    acceleration_weight: float = ACCELERATION_WEIGHT,
+    final_rest_weight: float = FINAL_REST_WEIGHT,
     parameters: Mapping[str, float] | None = None,
     exo_joint: str | None = None,
     exo_gain: float = 0.0,
     exo_delay: float = 0.0,
 ) -> Task:
-    """The hand moves from ``start`` to ``end`` [m], at rest at both ends (two-link arm)."""
+    """The hand moves from ``start`` to ``end`` [m], at rest at both ends (two-link arm).
+
+    Starts in static equilibrium (:func:`start_state`; a start the muscles cannot hold is
+    refused). Cost: ``effort_weight`` × effort, plus ``acceleration_weight`` × ∫ |hand''|² dt
+    and ``final_rest_weight`` × |q''(T)|² (straight, single-peaked hand paths, docs/validation.md
+    "Movement shape"), and optionally smoothness, metabolic energy (``metabolic_output``) and
+    hand jerk (``jerk_weight``); set ``acceleration_weight`` and ``final_rest_weight`` to 0
+    for the earlier cost.
+    """
     options: dict[str, Any] = dict(
         start=tuple(start), end=tuple(end), duration=duration, effort_weight=effort_weight,
         effort_kind=effort_kind, smoothness_weight=smoothness_weight,
         metabolic_weight=metabolic_weight, metabolic_output=metabolic_output,
-        jerk_weight=jerk_weight, final_rest_weight=final_rest_weight,
+        jerk_weight=jerk_weight, acceleration_weight=acceleration_weight,
+        final_rest_weight=final_rest_weight,
         parameters=None if parameters is None else tuple(sorted(parameters.items())),
         exo_joint=exo_joint, exo_gain=exo_gain, exo_delay=exo_delay)
     spec = make_spec(NAME, model, options)
@@ -143,7 +159,7 @@ def build(
                        ["t", "c"], ["q"])
     terms = effort_terms(model, n, effort_weight, effort_kind, smoothness_weight,
                          metabolic_weight, jerk_weight, ("hand_x", "hand_y"), metabolic_output,
-                         final_rest_weight)
+                         final_rest_weight, acceleration_weight)
     exo = None if exo_joint is None else Exoskeleton(exo_joint, exo_gain, exo_delay)
     return Task(
         name=NAME, model=model, duration=duration, terms=tuple(terms),
@@ -155,7 +171,8 @@ def build(
                       ("hand_vx", "hand_vy"), SPEED_TOLERANCE),
         exoskeleton=exo, guess_activation=None, spec=spec,
         metadata={"task": NAME, "start_m": list(start), "end_m": list(end),
-                  "duration_s": duration,
+                  "duration_s": duration, "acceleration_weight": acceleration_weight,
+                  "final_rest_weight": final_rest_weight, "jerk_weight": jerk_weight,
                   **exoskeleton_metadata(exo)},
     )
 

@@ -35,6 +35,11 @@ MARGIN_DEG = 5.0
 #: success band (seed 2): ±5° and |ω| < 1.57 rad/s
 TOLERANCE_DEG = 5.0
 SPEED_TOLERANCE = 1.57
+#: default weight of the squared joint jerk ∫ (d³θ/dt³)² [rad²/s⁵] (docs/validation.md,
+#: "Movement shape": the smallest decade with which the optimal reaches stop swinging)
+JERK_WEIGHT = 1e-6
+#: default weight of the final acceleration θ''(T)² [rad²/s⁴]: the reach ends at rest
+FINAL_REST_WEIGHT = 1.0
 
 
 def default_model(passive: str = "physiological") -> Model:
@@ -114,8 +119,8 @@ def build(
     smoothness_weight: float = 1e-4,
     metabolic_weight: float = 0.0,
     metabolic_output: str = "metabolic_power",
-    jerk_weight: float = 0.0,
-    final_rest_weight: float = 0.0,
+    jerk_weight: float = JERK_WEIGHT,
+    final_rest_weight: float = FINAL_REST_WEIGHT,
     parameters: Mapping[str, float] | None = None,
     exo_joint: str | None = None,
     exo_gain: float = 0.0,
@@ -129,7 +134,11 @@ def build(
     seconds. ``minimum_time`` makes T free
     and minimises T + effort_weight × effort. The small default smoothness term (∫|du/dt|²,
     weight 1e-4) suppresses the excitation chattering between collocation points that a pure
-    effort cost allows; it changes the effort by < 10 % and makes schemes agree. An exoskeleton
+    effort cost allows; it changes the effort by < 10 % and makes schemes agree. The jerk
+    term (``jerk_weight`` × ∫ (d³θ/dt³)² dt, Flash & Hogan 1985) and the final-rest term
+    (``final_rest_weight`` × θ''(T)²) make the optimum a reach rather than a swing on the
+    passive spring (docs/validation.md, "Movement shape"); set both to 0 for the earlier
+    cost. An exoskeleton
     (``exo_joint="elbow"``) pulls towards the target.
     """
     options: dict[str, Any] = dict(
@@ -175,6 +184,7 @@ def build(
         metadata={"task": NAME, "initial_deg": initial_deg, "target_deg": target_deg,
                   "target_rad": th1, "duration_s": duration, "hold_s": hold,
                   "minimum_time": minimum_time, "effort_weight": effort_weight,
-                  "effort_kind": effort_kind,
+                  "effort_kind": effort_kind, "jerk_weight": jerk_weight,
+                  "final_rest_weight": final_rest_weight,
                   **exoskeleton_metadata(exo)},
     )

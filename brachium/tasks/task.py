@@ -266,10 +266,12 @@ def effort_terms(model: Model, n_instance: int, effort_weight: float, effort_kin
                  smoothness_weight: float, metabolic_weight: float, jerk_weight: float = 0.0,
                  jerk_outputs: tuple[str, ...] | None = None,
                  metabolic_output: str = "metabolic_power",
-                 final_rest_weight: float = 0.0) -> list[CostTerm]:
+                 final_rest_weight: float = 0.0,
+                 acceleration_weight: float = 0.0) -> list[CostTerm]:
     """The terms every family shares: effort, then smoothness, metabolic energy (the model
-    output ``metabolic_output``), jerk (of the joint angles or of ``jerk_outputs``) and the
-    final joint accelerations (:func:`costs.final_acceleration`) where their weights are > 0."""
+    output ``metabolic_output``), jerk and squared acceleration (of the joint angles or of
+    ``jerk_outputs``) and the final joint accelerations (:func:`costs.final_acceleration`)
+    where their weights are > 0."""
     terms = [costs.effort(model, effort_weight, effort_kind, n_instance)]
     if smoothness_weight > 0:
         terms.append(costs.smoothness(smoothness_weight))
@@ -278,6 +280,8 @@ def effort_terms(model: Model, n_instance: int, effort_weight: float, effort_kin
                                      n_instance=n_instance))
     if jerk_weight > 0:
         terms.append(costs.jerk(model, jerk_weight, n_instance, jerk_outputs))
+    if acceleration_weight > 0:
+        terms.append(costs.jerk(model, acceleration_weight, n_instance, jerk_outputs, order=2))
     if final_rest_weight > 0:
         terms.append(costs.final_acceleration(model, final_rest_weight, n_instance))
     return terms
