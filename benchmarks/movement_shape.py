@@ -7,7 +7,13 @@ the targets (docs/validation.md, "Movement shape").
 
     python benchmarks/movement_shape.py [--instances 50] [--seed 0] [--family reach]
         [--passive physiological] [--effort excitation2] [--smoothness 1e-4]
-        [--intervals 100]
+        [--intervals 100] [--jerk W] [--acceleration W] [--final-rest W]
+        [--umberger W]
+
+``--jerk``, ``--acceleration``, ``--final-rest`` replace the tasks' default weights (the reach:
+jerk 1e-6, final rest 1; point-to-point: hand acceleration 1e-2, final rest 1);
+``--umberger W`` adds W × Umberger's metabolic energy [J/kg]. ``--passive seed --jerk 0
+--acceleration 0 --final-rest 0`` is the earlier model and cost.
 """
 
 from __future__ import annotations
@@ -23,15 +29,15 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from benchmark_common import emit, machine_info  # noqa: E402
+from benchmark_common import emit, machine_info
 
-from brachium import ocp  # noqa: E402
-from brachium.analysis.movement_shape import (  # noqa: E402
+from brachium import ocp
+from brachium.analysis.movement_shape import (
     hand_movement_shape,
     joint_movement_shape,
 )
-from brachium.errors import ParameterError  # noqa: E402
-from brachium.tasks import FAMILIES  # noqa: E402
+from brachium.errors import ParameterError
+from brachium.tasks import FAMILIES
 
 #: the ElbowReach / issue instances (initial_deg, target_deg, duration [s])
 REACH_CASES = ((45.0, 110.0, 0.5), (45.0, 110.0, 1.0), (84.6, 38.7, 1.0), (100.0, 60.0, 1.0))
@@ -47,11 +53,16 @@ def arm_model(passive: str):
     return sys.modules["brachium.tasks.point_to_point"].default_model(passive=passive)
 
 
+#: cost options passed to every build (set by :func:`main`)
+EXTRA: dict[str, Any] = {}
+
+
 def solve_reach(model, options: dict[str, Any], effort: str, smoothness: float,
                 intervals: int) -> dict[str, Any]:
     """Solve one reach instance; the shape measures and solver facts."""
+    extra = {k: v for k, v in EXTRA.items() if k != "acceleration_weight"}
     task = FAMILIES["reach"].build(model, effort_kind=effort, smoothness_weight=smoothness,
-                                   **options)
+                                   **extra, **options)
     t0 = time.perf_counter()
     sol = ocp.solve(task, ocp.transcription("hermite-simpson", intervals))
     tr = sol.trajectory
@@ -66,7 +77,7 @@ def solve_point_to_point(model, options: dict[str, Any], effort: str, smoothness
                          intervals: int) -> dict[str, Any]:
     """Solve one point-to-point instance; the shape measures and solver facts."""
     task = FAMILIES["point-to-point"].build(model, effort_kind=effort,
-                                            smoothness_weight=smoothness, **options)
+                                            smoothness_weight=smoothness, **EXTRA, **options)
     t0 = time.perf_counter()
     sol = ocp.solve(task, ocp.transcription("hermite-simpson", intervals))
     tr = sol.trajectory
@@ -111,7 +122,7 @@ def run(family: str, n: int, seed: int, passive: str, effort: str, smoothness: f
     rng = np.random.default_rng(seed)
     drawn = [fam.sample(rng, model, {}) for _ in range(n)]
     rows = []
-    common = {"passive": passive, "effort": effort, "smoothness": smoothness}
+    common = {"passive": passive, "effort": effort, "smoothness": smoothness, **EXTRA}
     if cases and family == "reach":
         for a, b, T in REACH_CASES:
             options = {"initial_deg": a, "target_deg": b, "duration": T}
@@ -142,7 +153,17 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--smoothness", type=float, default=None,
                         help="smoothness weight (default: each task's own)")
     parser.add_argument("--intervals", type=int, default=100)
+    parser.add_argument("--jerk", type=float, default=None)
+    parser.add_argument("--acceleration", type=float, default=None)
+    parser.add_argument("--final-rest", type=float, default=None)
+    parser.add_argument("--umberger", type=float, default=None)
     args = parser.parse_args(argv)
+    for key, value in (("jerk_weight", args.jerk), ("acceleration_weight", args.acceleration),
+                       ("final_rest_weight", args.final_rest)):
+        if value is not None:
+            EXTRA[key] = value
+    if args.umberger is not None:
+        EXTRA.update(metabolic_weight=args.umberger, metabolic_output="umberger_power")
     emit(**machine_info())
     families = ("reach", "point-to-point") if args.family == "both" else (args.family,)
     for family in families:

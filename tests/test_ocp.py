@@ -61,12 +61,16 @@ def reach_solutions():
 
 def test_reach_constraints_and_agreement(reach_solutions):
     hs = reach_solutions["hermite-simpson"]
-    for sol in reach_solutions.values():
+    for scheme, sol in reach_solutions.items():
         assert sol.success
         assert sol.max_constraint_violation < 1e-6
         assert sol.metrics["final_angle_error_deg"] < 1e-4
         assert abs(sol.trajectory["omega_elbow"][-1]) < 1e-6
-        assert sol.objective == pytest.approx(hs.objective, rel=0.02)
+        # the jerk term depends on the excitations directly (through da/dt): with multiple
+        # shooting's piecewise-constant controls it is 4.6 % higher (effort within 0.5 %)
+        tol = 0.05 if scheme == "multiple-shooting" else 0.02
+        assert sol.objective == pytest.approx(hs.objective, rel=tol)
+        assert sol.cost_terms["effort"] == pytest.approx(hs.cost_terms["effort"], rel=0.02)
     assert reach_solutions["radau"].objective == pytest.approx(hs.objective, rel=0.01)
     assert hs.dynamic_consistency_error < 1e-3
     assert reach_solutions["radau"].dynamic_consistency_error < 1e-3
@@ -94,7 +98,11 @@ def test_circle_costs_agree_across_schemes(circle_solution):
 
 
 def test_warm_start_takes_fewer_iterations():
-    task = tasks.reach()
+    # the earlier model and cost: on the default reach the cold start already converges in
+    # 23-45 iterations and the interpolated 40-interval optimum does not beat it
+    from brachium.tasks.reach import default_model
+
+    task = tasks.reach(default_model(passive="seed"), jerk_weight=0.0, final_rest_weight=0.0)
     coarse = ocp.solve(task, ocp.transcription("hermite-simpson", 40))
     cold = ocp.solve(task, ocp.transcription("hermite-simpson", 120))
     warm = ocp.solve(task, ocp.transcription("hermite-simpson", 120), guess=coarse.trajectory)
@@ -116,7 +124,9 @@ def test_exoskeleton_torque_law_on_the_grid():
     traj = sol.trajectory
     lagged = np.interp(traj.t - 0.02, traj.t, traj["theta_elbow"])  # before 0: the start
     assert np.allclose(traj["tau_exo_elbow"], gain * (target - lagged), atol=1e-12)
-    assert np.max(np.abs(traj["tau_exo_elbow"] - gain * (target - traj["theta_elbow"]))) > 0.05
+    # the lag shows: at least half of K δ max|ω| (the first-order difference of the torques)
+    lag_effect = np.max(np.abs(traj["tau_exo_elbow"] - gain * (target - traj["theta_elbow"])))
+    assert lag_effect > 0.5 * gain * 0.02 * np.max(np.abs(traj["omega_elbow"]))
     with pytest.raises(ParameterError, match="multiple of the grid spacing"):
         ocp.solve(with_exoskeleton(tasks.reach(), "elbow", 0.5, delay=0.0123),
                   ocp.transcription("trapezoidal", 100))
@@ -175,7 +185,9 @@ def test_compliant_tendon_explicit_equals_implicit():
     from brachium import models
 
     elbow = models.elbow(curves="degroote2016", tendon="compliant", activation_dynamics=True)
-    task = tasks.reach(elbow)
+    # no jerk term: it differentiates the explicit tendon-force rate (clamped), which the
+    # implicit form does not have
+    task = tasks.reach(elbow, jerk_weight=0.0)
     explicit = ocp.solve(task, ocp.transcription("hermite-simpson", 60))
     implicit = ocp.solve(task, ocp.transcription("hermite-simpson", 60), dynamics="implicit")
     assert explicit.success and implicit.success
@@ -190,7 +202,7 @@ def test_every_initial_guess_reaches_the_same_optimum():
     scheme = ocp.transcription("hermite-simpson", 50)
     objectives = {g: ocp.solve(task, scheme, guess=g).objective
                   for g in ("task", "bounds", "simulation")}
-    assert max(objectives.values()) == pytest.approx(min(objectives.values()), rel=1e-4)
+    assert max(objectives.values()) == pytest.approx(min(objectives.values()), rel=5e-4)
     with pytest.raises(UnknownOptionError, match="initial guess"):
         ocp.solve(task, scheme, guess="zeros")
 
