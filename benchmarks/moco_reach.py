@@ -39,19 +39,30 @@ def build_model(cfg: dict[str, Any]):
     model.setName("elbow_reach")
     model.setGravity(osim.Vec3(0, -cfg["gravity"], 0))
     forearm = add_forearm(osim, model, cfg, tuple(cfg["theta_bounds"]))
+    passive = cfg.get("passive", {"fibre_passive": True, "stiffness": 0.0, "damping": 0.0})
     for mc in cfg["muscles"]:
         mus = add_elbow_muscle(osim, model, forearm, mc, cfg["upper_arm_length"])
+        mus.set_ignore_passive_fiber_force(not passive["fibre_passive"])
         mus.set_ignore_activation_dynamics(False)
         mus.set_activation_time_constant(cfg["tau_act"])
         mus.set_deactivation_time_constant(cfg["tau_deact"])
         mus.set_activation_dynamics_smoothing(cfg["activation_smoothing"])
         mus.set_default_activation(0.01)  # must be > 0; the initial bound sets a(0) = 0
+    if passive["stiffness"] > 0 or passive["damping"] > 0:
+        # brachium.models.passive: tau = -k (theta - theta_r) - b omega on the elbow
+        spring = osim.SpringGeneralizedForce("theta_elbow")
+        spring.setName("passive_elbow")
+        spring.setStiffness(passive["stiffness"])
+        spring.setRestLength(passive.get("rest_angle", 0.0))
+        spring.setViscosity(passive["damping"])
+        model.addForce(spring)
     model.finalizeConnections()
     return model
 
 
 def build_study(cfg: dict[str, Any], variant: dict[str, Any]):
-    """The MocoStudy: 45° at rest, muscles relaxed -> 110° at rest in ``duration``,
+    """The MocoStudy: 45° at rest (activations ``initial_activations``, the static
+    equilibrium brachium starts from) -> 110° at rest in ``duration``,
     minimise ∫ Σ e² dt (MocoControlGoal, not divided by duration, displacement or mass)."""
     import opensim as osim
 
@@ -66,7 +77,8 @@ def build_study(cfg: dict[str, Any], variant: dict[str, Any]):
                          cfg["theta1"])
     problem.setStateInfo("/jointset/elbow/theta_elbow/speed", [-w_max, w_max], 0.0, 0.0)
     for mc in cfg["muscles"]:
-        problem.setStateInfo(f"/forceset/{mc['name']}/activation", [0.0, 1.0], 0.0)
+        a0 = cfg.get("initial_activations", {}).get(mc["name"], 0.0)  # the start held at rest
+        problem.setStateInfo(f"/forceset/{mc['name']}/activation", [0.0, 1.0], a0)
         problem.setControlInfo(f"/forceset/{mc['name']}", [0.0, 1.0])
     goal = osim.MocoControlGoal("effort", 1.0)
     goal.setExponent(2)

@@ -178,10 +178,24 @@ def end_to_end_benchmark() -> dict[str, float]:
     return warm_walls
 
 
+#: the reach both engines solve: effort only (Moco's MocoControlGoal), the default model
+MOCO_TASK = {"smoothness_weight": 0.0, "jerk_weight": 0.0, "final_rest_weight": 0.0}
+
+
 def moco_parameters(variants: list[dict[str, Any]]) -> dict[str, Any]:
-    """The brachium elbow and reach task, in numbers for moco_reach.py."""
-    task = tasks.reach(smoothness_weight=0.0)
+    """The brachium elbow and reach task, in numbers for moco_reach.py: the muscles, the
+    passive joint element (``passive``: fibre passive force on/off, stiffness [N m/rad], rest
+    angle [rad], damping [N m s/rad]) and the activations the start is held with."""
+    from brachium.models.passive import passive_preset
+
+    task = tasks.reach(**MOCO_TASK)
     model = task.model
+    preset = passive_preset(model.options.get("passive", "seed"))
+    joint = preset.elbow
+    passive = {"fibre_passive": preset.fibre_passive,
+               "stiffness": joint.stiffness if joint else 0.0,
+               "rest_angle": joint.rest_angle if joint else 0.0,
+               "damping": joint.damping if joint else 0.0}
     i = model.state_index("theta_elbow")
     j = model.state_index("omega_elbow")
     muscles = []
@@ -193,7 +207,9 @@ def moco_parameters(variants: list[dict[str, Any]]) -> dict[str, Any]:
         "forearm_mass": TABLE_II.m2, "forearm_com": TABLE_II.r2,
         "forearm_inertia": TABLE_II.i2, "upper_arm_length": L_ARM,
         "tau_act": degroote2016.TAU_ACT, "tau_deact": degroote2016.TAU_DEACT,
-        "activation_smoothing": degroote2016.ACT_B, "muscles": muscles,
+        "activation_smoothing": degroote2016.ACT_B, "muscles": muscles, "passive": passive,
+        "initial_activations": {m["name"]: task.initial_state[f"a_{m['name']}"]
+                                for m in muscles},
         "theta0": task.initial_state["theta_elbow"], "theta1": task.final_state["theta_elbow"],
         "duration": task.duration,
         "theta_bounds": [float(model.x_lb[i]), float(model.x_ub[i])],
@@ -230,13 +246,13 @@ def run_moco(params: dict[str, Any]) -> list[dict[str, Any]]:
 
 def moco_benchmark(all_variants: bool) -> None:
     """brachium and Moco on the same reach: Hermite–Simpson, 100 intervals, effort only."""
-    sol, runs = solve_repeated(lambda: tasks.reach(smoothness_weight=0.0), "hermite-simpson", 100)
+    sol, runs = solve_repeated(lambda: tasks.reach(**MOCO_TASK), "hermite-simpson", 100)
     ours = record_of(sol, runs, benchmark="brachium_reach_effort_only",
                      scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
     compiled_options = ocp.SolverOptions(compiled=True)
-    solve_repeated(lambda: tasks.reach(smoothness_weight=0.0), "hermite-simpson", 100,
+    solve_repeated(lambda: tasks.reach(**MOCO_TASK), "hermite-simpson", 100,
                    compiled_options, repeats=1)  # builds the library if not cached
-    csol, cruns = solve_repeated(lambda: tasks.reach(smoothness_weight=0.0), "hermite-simpson",
+    csol, cruns = solve_repeated(lambda: tasks.reach(**MOCO_TASK), "hermite-simpson",
                                  100, compiled_options, repeats=5)
     compiled = record_of(csol, cruns, benchmark="brachium_reach_effort_only_compiled",
                          scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")

@@ -31,7 +31,10 @@ def hand_made(task, t: np.ndarray, **columns: np.ndarray) -> Trajectory:
 
 @pytest.fixture(scope="module")
 def reach():
-    return FAMILIES["reach"].build(initial_deg=10.0, target_deg=110.0, duration=1.0)
+    # effort and smoothness only (no jerk, no final-rest term): the objectives below are
+    # those of the hand-made excitations
+    return FAMILIES["reach"].build(initial_deg=10.0, target_deg=110.0, duration=1.0,
+                                   jerk_weight=0.0, final_rest_weight=0.0)
 
 
 def test_reach_metrics_of_a_hand_made_trajectory(reach):
@@ -42,7 +45,9 @@ def test_reach_metrics_of_a_hand_made_trajectory(reach):
     power = 2.0 * t  # time average 1 W/kg
     torque = np.ones_like(t)
     torque[7] = -3.0
-    traj = hand_made(reach, t, theta_elbow=theta, omega_elbow=omega, u_BIC=0.5 + 0 * t,
+    a_trc = reach.initial_state["a_TRC"]  # the triceps activation that holds 10° at rest
+    traj = hand_made(reach, t, theta_elbow=theta, omega_elbow=omega, a_TRC=a_trc + 0 * t,
+                     u_BIC=0.5 + 0 * t,
                      u_TRC=0.5 + 0 * t, activation_BIC=0.2 + 0 * t,
                      activation_TRC=0.4 + 0 * t, metabolic_power=power,
                      umberger_power=3.0 + 0 * t, fibre_strain_BIC=0.1 + 0 * t,
