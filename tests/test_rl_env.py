@@ -99,7 +99,10 @@ def test_ocp_solution_replayed_through_the_environment():
     assert truncated and not terminated
     error = np.max(np.abs(np.array(states) - traj.x[1:]))
     assert error < max(sol.dynamic_consistency_error, 1e-6)
-    ocp_running = sol.cost_terms["effort"] + 1e-4 * sol.cost_terms["smoothness"]
+    # every running term with its weight: effort, smoothness and (default since the movement
+    # shape validation) jerk; the final-rest term is terminal and not in the running cost
+    ocp_running = sum(term.weight * sol.cost_terms[term.name] for term in task.terms
+                      if term.integrand is not None or term.control_rate)
     assert running == pytest.approx(ocp_running, rel=1e-2)
 
 
@@ -133,7 +136,7 @@ def test_many_substeps_run_as_a_loop_with_the_same_numbers(monkeypatch):
             task.instance, [0.0])
     for a, b in zip(flat(*args), loop(*args), strict=True):
         assert np.allclose(np.asarray(a), np.asarray(b), rtol=1e-13, atol=1e-15)
-    assert np.asarray(flat(*args)[1]).size == 2  # effort and metabolic integrals
+    assert np.asarray(flat(*args)[1]).size == 3  # effort, metabolic and jerk integrals
 
 
 @pytest.mark.parametrize("env_id", ["brachium/ElbowReach-v0", "brachium/ArmCircle-v0"])

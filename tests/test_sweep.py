@@ -44,8 +44,9 @@ def test_the_process_pool_solves_every_point(pool_sweep):
     rows = table(out)
     assert len(rows) == 8 and all(r["status"] == "ok" for r in rows.values())
     # gain 0: the delay changes nothing; a gain changes the optimum
+    # (to Ipopt's tolerance: the jerk term of the default reach leaves 8e-10 between them)
     assert rows["elbow_g0_d0_gravity0"]["objective"] == pytest.approx(
-        rows["elbow_g0_d0.025_gravity0"]["objective"], rel=1e-9)
+        rows["elbow_g0_d0.025_gravity0"]["objective"], rel=1e-7)
     assert rows["elbow_g5_d0.025_gravity0"]["objective"] > \
         1.5 * rows["elbow_g0_d0_gravity0"]["objective"]
     for name in ("results.csv", "report.md", "report.html",
@@ -89,14 +90,15 @@ def test_bad_options_are_named(tmp_path):
 
 
 def test_a_failing_point_is_recorded_and_the_sweep_goes_on(tmp_path):
-    # gravity 100 m/s² is more than the elbow's muscles can hold at the target: infeasible
+    # gravity 100 m/s² is more than the elbow's muscles can hold: the start at rest is
+    # refused by name before any solve
     result = run_sweep(out=tmp_path, executor="local:2", max_iter=100,
                        **{**GRID, "exo_gains": "0", "exo_delays": "0",
                           "params": ["gravity=0,100"]})
     rows = table(tmp_path)
     assert result.failed == 1 and len(rows) == 2
     bad, good = rows["elbow_g0_d0_gravity100"], rows["elbow_g0_d0_gravity0"]
-    assert bad["status"] == "solver-failed" and "Ipopt" in bad["error"]
+    assert bad["status"] == "error" and "initial_deg" in bad["error"]
     assert good["status"] == "ok"
     assert "Failed points" in (tmp_path / "report.md").read_text()
     # a rerun keeps the failure unless asked to retry it
