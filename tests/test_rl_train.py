@@ -273,9 +273,11 @@ def test_cli_train_exit_status_and_another_run_refused(tmp_path, runs, capsys):
     assert not (tmp_path / "x").exists()
     args = parser.parse_args([ELBOW, "--algo", "ppo", "--teacher-ocp", "2", "--timesteps",
                               "256", "--n-envs", "2", "--hp", "n_steps=64", "batch_size=64",
-                              "--option", "target_deg=100", "duration=0.3", "--no-progress",
+                              "--option", "target_deg=100", "duration=0.5", "--no-progress",
                               "--out", str(tmp_path / "y")])
-    assert run_train(args) == 0  # two OCP teachers solved, cloned, then PPO
+    # two OCP teachers solved, cloned, then PPO (0.5 s: with the physiological joint viscosity
+    # a 60° reach plus the 0.1 s hold in 0.3 s is infeasible)
+    assert run_train(args) == 0
     config = json.loads((tmp_path / "y" / "config.json").read_text())
     cloning = config["status"]["behaviour_cloning"]
     assert cloning["n_demonstrations"] == 2 and cloning["wall_time_s"] > 0

@@ -66,6 +66,8 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
         # the environment's start state, exactly (a periodic circle would start elsewhere)
         task = from_start(family, family.build(**task_options, **options), options)
         sol = ocp.solve(task, scheme, guess=previous)
+        if not sol.success and not isinstance(previous, str):  # the neighbour misled it
+            sol = ocp.solve(task, scheme, guess="task")
         if verbose or not sol.success:
             print(f"teacher {i + 1}/{m} {options}: {sol.status}, {sol.iterations} iterations, "
                   f"objective {sol.objective:.4g}", file=sys.stderr)
