@@ -71,6 +71,7 @@ import secrets
 import shutil
 import socket
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 from types import TracebackType
@@ -126,9 +127,13 @@ def check_output_directory(path: str | Path, *, option: str = "--out", mode: str
 
     Raises:
         OutputDirectoryError: ``path`` (or one of its parents) is an existing file; the nearest
-            existing parent is not a writable directory; ``path`` is a non-empty directory
-            that is not a brachium run (``mode="replace"``), or holds a run of another command
-            (``mode="update"``, with ``command`` given). The message starts with ``option``.
+            existing parent is not a writable directory, or one in which the file system
+            refuses to create a directory (``/proc``, a read-only mount: probed with a hidden
+            directory, removed at once); ``path`` is a non-empty directory that is not a
+            brachium run, holds a run of another command (``mode="update"``, with ``command``
+            given), or holds a resumable run (training, compare, sweep) of another command
+            (``mode="replace"``, with ``command`` given: never replaced by, e.g., an
+            evaluation). The message starts with ``option``.
     """
     check_choice("run directory mode", mode, MODES)
     text = str(path)
@@ -145,6 +150,8 @@ def check_output_directory(path: str | Path, *, option: str = "--out", mode: str
     if not os.access(ancestor, os.W_OK | os.X_OK):
         raise OutputDirectoryError(f"{option} {text}: cannot write in {ancestor} "
                                    f"(permission denied); choose another directory")
+    if not target.exists():
+        _probe(ancestor, option, text)
     if target.is_dir():
         if not os.access(target, os.R_OK | os.W_OK | os.X_OK):
             raise OutputDirectoryError(f"{option} {text}: directory is not writable")
@@ -158,7 +165,23 @@ def check_output_directory(path: str | Path, *, option: str = "--out", mode: str
                 raise OutputDirectoryError(
                     f"{option} {text}: holds a {summary.get('command')!r} run, not a "
                     f"{command!r} one; choose another directory")
+            if mode == "replace" and command is not None and summary.get("mode") == "update" \
+                    and summary.get("command") != command:
+                raise OutputDirectoryError(
+                    f"{option} {text}: holds a resumable {summary.get('command')!r} run "
+                    f"(not a {command!r} result to replace); choose another directory")
     return target
+
+
+def _probe(ancestor: Path, option: str, text: str) -> None:
+    """Create and remove a hidden directory in ``ancestor``: OutputDirectoryError if the file
+    system refuses (``/proc``, a read-only mount, a full disk) although the permission bits
+    allow it."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".brachium-probe-", dir=ancestor))
+    except OSError as exc:
+        raise OutputDirectoryError(f"{option} {text}: cannot create a directory in {ancestor} "
+                                   f"({exc.strerror}); choose another directory") from None
 
 
 # ------------------------------------------------------------------------------ file writes
@@ -280,6 +303,9 @@ class RunDirectory:
                 where = self.destination if self.destination is not None else self.path
                 print(f"{self.command}: interrupted; what was computed is kept in {where} "
                       f"(summary.json: interrupted, incomplete)", file=sys.stderr)
+                if exc is not None:  # tells the command line the run said where it is kept
+                    with contextlib.suppress(AttributeError):
+                        exc.run_directory = where  # type: ignore[union-attr]
             elif self.destination is not None and self.destination != self.path:
                 print(f"{self.command}: incomplete run kept in {self.destination}; the "
                       f"complete result in {self.path} is untouched", file=sys.stderr)

@@ -87,9 +87,17 @@ def _dispatch(prog: str, make_parser: Callable[[], argparse.ArgumentParser],
                 return interrupts.exit_code(signum)
             return code
         except KeyboardInterrupt as exc:
-            signum = getattr(exc, "signum", None) or interrupts.received() or 2
-            print(f"{prog}: interrupted before any result was written", file=sys.stderr)
-            return interrupts.exit_code(signum)
+            return interrupted_exit(prog, exc)
+
+
+def interrupted_exit(prog: str, exc: KeyboardInterrupt) -> int:
+    """The exit status of an interrupt (130/143). A run directory that recorded the
+    interrupt has said where its result is kept (and set ``exc.run_directory``); otherwise
+    nothing was written, and this says so."""
+    signum = getattr(exc, "signum", None) or interrupts.received() or 2
+    if getattr(exc, "run_directory", None) is None:
+        print(f"{prog}: interrupted before any result was written", file=sys.stderr)
+    return interrupts.exit_code(signum)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -116,4 +124,4 @@ def optimise_main(argv: Sequence[str] | None = None) -> int:
                      list(sys.argv[1:] if argv is None else argv))
 
 
-__all__ = ["build_parser", "main", "optimise_main"]
+__all__ = ["build_parser", "interrupted_exit", "main", "optimise_main"]

@@ -12,7 +12,6 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from brachium import interrupts
 from brachium.cli.args import integer, key_values, real
 from brachium.compare.report import Comparison
 
@@ -69,7 +68,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         comparison = run_compare_from_args(args)
     except KeyboardInterrupt as exc:
-        return interrupts.exit_code(getattr(exc, "signum", None) or interrupts.received() or 2)
+        from brachium.cli import interrupted_exit
+
+        return interrupted_exit("brachium compare", exc)
     print(sentence(comparison))
     print(f"wrote {args.out}/report.md, report.html, metrics.json, instances.csv")
     return 0

@@ -14,7 +14,6 @@ import argparse
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from brachium import interrupts
 from brachium.cli.args import integer, key_values, real_list
 from brachium.compare.sweep import DEFAULT_DELAYS, DEFAULT_GAINS, SweepResult
 from brachium.errors import ParameterError
@@ -118,7 +117,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = run_sweep_from_args(args)
     except KeyboardInterrupt as exc:
-        return interrupts.exit_code(getattr(exc, "signum", None) or interrupts.received() or 2)
+        from brachium.cli import interrupted_exit
+
+        return interrupted_exit("brachium sweep", exc)
     print(f"{len(result.rows)} points: {result.computed} computed, {result.reused} reused, "
           f"{result.failed} failed, {result.wall_s:.1f} s; wrote {result.out}/results.csv, "
           "results.json, report.md")

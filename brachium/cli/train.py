@@ -1,10 +1,13 @@
 """``brachium train ENV --algo A --out DIR``: train an agent on an environment.
 
-Exit status: 0 done, 2 bad input (one line on stderr, nothing written), 130 interrupted (a
-checkpoint saved; the same command resumes to the same total). ``--teacher-ocp M`` solves the
-OCP of M instances drawn from the environment's distribution
-(:func:`brachium.compare.teacher.teacher_demonstrations`) and behaviour-clones the policy on
-them before training; everything is validated before the first solve.
+Exit status: 0 done, 2 bad input (one line on stderr, nothing written), 130/143 interrupted
+by SIGINT/SIGTERM (the message says whether a checkpoint was saved; the same command resumes
+to the same total). ``--teacher-ocp M`` solves the OCP of M instances drawn from the
+environment's distribution (:func:`brachium.compare.teacher.teacher_demonstrations`) and
+behaviour-clones the policy on them before training; everything (every ``--hp`` and
+``--option`` value, the seed, the algorithm against the action mode and the teacher, ``--out``)
+is validated before the first solve. Without the ``rl`` extra the command says how to install
+it.
 """
 
 from __future__ import annotations
@@ -14,8 +17,9 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from brachium.cli.args import key_values
-from brachium.errors import BrachiumError
+from brachium import interrupts
+from brachium.cli.args import integer, key_values
+from brachium.errors import BrachiumError, require_extra
 
 ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn")
 
@@ -37,15 +41,16 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("env", metavar="ENV",
                         help=f"environment id ({', '.join(ENVIRONMENTS)})")
     parser.add_argument("--algo", required=True, help=f"algorithm ({'|'.join(ALGO_NAMES)})")
-    parser.add_argument("--timesteps", type=int, default=None,
+    parser.add_argument("--timesteps", type=integer(1), default=None,
                         help="total environment transitions (default: the hyperparameters')")
-    parser.add_argument("--n-envs", type=int, default=None,
+    parser.add_argument("--n-envs", type=integer(1, 4096), default=None,
                         help="rows of the batched VecEnv (default: the hyperparameters')")
-    parser.add_argument("--seed", type=int, default=0, help="seed of agent and envs (0)")
+    parser.add_argument("--seed", type=integer(0, 2**32 - 1), default=0,
+                        help="seed of agent and envs, 0 <= seed < 2**32 (0)")
     parser.add_argument("--hp", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                         help="override a hyperparameter (repeatable), e.g. learning_rate=1e-3 "
                              "or 'policy_kwargs={net_arch: [32, 32]}'")
-    parser.add_argument("--teacher-ocp", type=int, default=0, metavar="M",
+    parser.add_argument("--teacher-ocp", type=integer(0, 100_000), default=0, metavar="M",
                         help="behaviour-clone on M OCP solutions before training (ppo, sac)")
     parser.add_argument("--action-mode", default=None,
                         help="continuous | increment | levels (default: the "
@@ -77,31 +82,55 @@ def train_options(args: argparse.Namespace) -> dict[str, Any]:
             **env_options(args)}
 
 
+def _interrupted_message(error: KeyboardInterrupt, out: Path, existed: bool) -> str:
+    """What an interrupted ``train`` kept, truthfully."""
+    checkpoint = getattr(error, "checkpoint", None)
+    if checkpoint is not None:
+        return (f"brachium train: interrupted; checkpoint at {checkpoint} timesteps saved in "
+                f"{out / 'checkpoints'}; run the same command again to resume")
+    if hasattr(error, "checkpoint"):  # inside the run directory, before the agent existed
+        return (f"brachium train: interrupted before a checkpoint of this session was saved; "
+                f"{out} is marked interrupted; run the same command again to resume")
+    if existed:
+        return (f"brachium train: interrupted before this session wrote anything; {out} is "
+                "unchanged")
+    return "brachium train: interrupted before any result was written"
+
+
 def run_train(args: argparse.Namespace) -> int:
     """Run ``brachium train`` (see the module docstring for the exit status)."""
     demonstrations = getattr(args, "demonstrations", None)
+    out = Path(args.out)
+    existed = out.exists()
     try:
-        from brachium.rl.training import plan, train
+        require_extra("stable_baselines3", "rl", feature="brachium train")
+        require_extra("torch", "rl", feature="brachium train")
+        from brachium.rl.training import COMMAND, plan, train
+        from brachium.runs import check_output_directory
 
         kwargs = train_options(args)
-        if args.teacher_ocp < 0:
-            raise BrachiumError(f"--teacher-ocp must be >= 0, got {args.teacher_ocp}")
+        settings = {k: v for k, v in kwargs.items() if k not in ("out", "progress")}
+        plan(args.env, imitation=bool(args.teacher_ocp or demonstrations), **settings)
+        check_output_directory(out, mode="update", command=COMMAND)
         if args.teacher_ocp and demonstrations is None:
             from brachium.compare.teacher import teacher_demonstrations
 
-            plan(args.env, **{k: v for k, v in kwargs.items() if k not in ("out", "progress")})
             print(f"brachium train: solving {args.teacher_ocp} teacher OCPs", file=sys.stderr)
             demonstrations = teacher_demonstrations(args.env, args.teacher_ocp, seed=args.seed,
                                                     verbose=True, **env_options(args))
-        out = train(args.env, demonstrations=demonstrations, **kwargs)
+        result = train(args.env, demonstrations=demonstrations,
+                       argv=getattr(args, "argv", ()), **kwargs)
     except BrachiumError as error:
-        print(f"brachium train: error: {error}", file=sys.stderr)
+        if interrupts.received() is not None:  # the error is the interrupt's echo
+            print(_interrupted_message(KeyboardInterrupt(), out, existed), file=sys.stderr)
+            return interrupts.exit_code(interrupts.received())
+        print(f"brachium train: error: {' '.join(str(error).split())}", file=sys.stderr)
         return 2
-    except KeyboardInterrupt:
-        print(f"brachium train: interrupted; checkpoint saved in {args.out}/checkpoints; "
-              "run the same command again to resume", file=sys.stderr)
-        return 130
-    print(out / "model.zip")
+    except KeyboardInterrupt as error:
+        print(_interrupted_message(error, out, existed), file=sys.stderr)
+        return interrupts.exit_code(getattr(error, "signum", None) or interrupts.received()
+                                    or 2)
+    print(result / "model.zip")
     return 0
 
 

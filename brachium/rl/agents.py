@@ -15,6 +15,7 @@ algorithm's own keyword arguments), read by :func:`hyperparameters`.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from importlib import resources
 from typing import Any
@@ -27,7 +28,7 @@ from stable_baselines3 import DQN, PPO, SAC
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
-from brachium.errors import BrachiumError, ParameterError, check_choice, check_int, unknown_option
+from brachium.errors import BrachiumError, ParameterError, check_choice, unknown_option
 
 
 class AlgorithmError(BrachiumError, ValueError):
@@ -112,16 +113,27 @@ def algorithm(name: str) -> type[BaseAlgorithm]:
     return ALGOS[check_choice("algorithm", name, ALGOS)]
 
 
+def _check_kind(algo: str, kind: type[spaces.Space], action_mode: str) -> None:
+    algorithm(algo)
+    if not issubclass(kind, ACCEPTS[algo]):
+        modes = sorted({_MODE_OF[accepted] for accepted in ACCEPTS[algo]})
+        raise AlgorithmError(
+            f"algorithm {algo!r} cannot take the {kind.__name__} actions of "
+            f"action_mode={action_mode!r}; use action_mode "
+            f"{' or '.join(repr(m) for m in modes)} with {algo!r}")
+
+
 def check_action_space(algo: str, space: spaces.Space, action_mode: str) -> None:
     """Raise :class:`AlgorithmError` (one line, naming both) if ``algo`` cannot take
     ``space`` (the ``action_mode``'s space)."""
-    algorithm(algo)
-    if not isinstance(space, ACCEPTS[algo]):
-        modes = sorted({_MODE_OF[kind] for kind in ACCEPTS[algo]})
-        raise AlgorithmError(
-            f"algorithm {algo!r} cannot take the {type(space).__name__} actions of "
-            f"action_mode={action_mode!r}; use action_mode "
-            f"{' or '.join(repr(m) for m in modes)} with {algo!r}")
+    _check_kind(algo, type(space), action_mode)
+
+
+def check_action_mode(algo: str, action_mode: str) -> None:
+    """:func:`check_action_space` for the space of ``action_mode`` (continuous: Box,
+    increment: Discrete, levels: MultiDiscrete), without building an environment."""
+    kinds = {mode: kind for kind, mode in _MODE_OF.items()}
+    _check_kind(algo, kinds[action_mode], action_mode)
 
 
 # --------------------------------------------------------------------------- hyperparameters
@@ -158,23 +170,143 @@ def hyperparameters(env_id: str, algo: str, overrides: Mapping[str, Any] | None 
     for key in hp:
         if key not in accepted and key not in TRAIN_KEYS:
             raise unknown_option(f"hyperparameter of {algo}", key, [*accepted, *TRAIN_KEYS])
+    check_hyperparameters(hp)
     for key in ("n_envs", "n_timesteps"):
         if key in hp:
-            hp[key] = check_int(f"hyperparameter {key}", hp[key], low=1)
+            hp[key] = int(hp[key])
     return hp
 
 
 def parse_value(text: str) -> Any:
     """A ``--hp key=value`` or ``--option key=value`` value (the parser of
     :func:`brachium.cli.args.key_values`): YAML (numbers, booleans, lists, flow mappings), with
-    ``1e-3``-style floats that YAML 1.1 reads as strings converted."""
-    value = yaml.safe_load(text)
+    ``1e-3``-style floats that YAML 1.1 reads as strings converted. ParameterError for an
+    empty value or YAML that does not parse (``{net_arch: [32``)."""
+    if not text.strip():
+        raise ParameterError("must have a value after '=' (YAML: a number, true/false, a "
+                             "list or a mapping), got ''")
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        problem = " ".join(str(getattr(exc, "problem", None) or exc).split())
+        raise ParameterError(f"must be a YAML value, got {text!r} ({problem})") from None
     if isinstance(value, str):
         try:
             return float(value)
         except ValueError:
             return value
     return value
+
+
+def _real(low: float, high: float, *, low_open: bool = False, high_open: bool = False,
+          schedule_ok: bool = False) -> Any:
+    """A check of a real hyperparameter in the interval (``lin_<v>`` allowed with
+    ``schedule_ok``); returns an error text or None."""
+
+    def check(value: Any) -> str | None:
+        if schedule_ok and isinstance(value, str) and value.startswith("lin_"):
+            try:
+                value = float(value.removeprefix("lin_"))
+            except ValueError:
+                return "must be a number or lin_<number>"
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return "must be a number" + (" or lin_<number>" if schedule_ok else "")
+        if not math.isfinite(value):
+            return "must be finite"
+        below = value <= low if low_open else value < low
+        above = value >= high if high_open else value > high
+        if below or above:
+            return (f"must be in {'(' if low_open else '['}{low:g}, {high:g}"
+                    f"{')' if high_open else ']'}")
+        return None
+
+    return check
+
+
+def _whole(low: int, high: int = 10**12, *, also: tuple[int, ...] = ()) -> Any:
+    """A check of an integer hyperparameter in ``[low, high]`` (or one of ``also``)."""
+
+    def check(value: Any) -> str | None:
+        if isinstance(value, float) and math.isfinite(value) and value.is_integer():
+            value = int(value)  # YAML reads 3e5 as a float
+        if isinstance(value, bool) or not isinstance(value, int):
+            return "must be an integer"
+        if value in also:
+            return None
+        if not low <= value <= high:
+            extra = "".join(f" or {v}" for v in also)
+            return f"must be an integer in [{low}, {high}]{extra}"
+        return None
+
+    return check
+
+
+def _train_freq(value: Any) -> str | None:
+    if isinstance(value, list | tuple) and len(value) == 2:
+        return _whole(1)(value[0]) or (None if value[1] in ("step", "episode")
+                                       else "unit must be 'step' or 'episode'")
+    return _whole(1)(value)
+
+
+def _ent_coef(value: Any) -> str | None:
+    if isinstance(value, str) and value.startswith("auto"):
+        rest = value.removeprefix("auto").removeprefix("_")
+        try:
+            ok = rest == "" or float(rest) > 0
+        except ValueError:
+            ok = False
+        return None if ok else "must be a number >= 0, auto or auto_<number > 0>"
+    return _real(0, 1e6)(value)
+
+
+def _normalize(value: Any) -> str | None:
+    return None if isinstance(value, bool | Mapping) else "must be true, false or a mapping"
+
+
+def _policy_kwargs(value: Any) -> str | None:
+    if not isinstance(value, Mapping):
+        return "must be a mapping, e.g. {net_arch: [64, 64]}"
+    arch = value.get("net_arch")
+    layers = list(arch.values()) if isinstance(arch, Mapping) else [arch]
+    for layer in layers if arch is not None else []:
+        if not isinstance(layer, list) or not layer or \
+                any(_whole(1, 100_000)(n) is not None for n in layer):
+            return f"net_arch must be a list of layer sizes (integers >= 1), got {arch!r}"
+    if "activation_fn" in value and value["activation_fn"] not in ACTIVATIONS:
+        return (f"activation_fn must be one of {', '.join(ACTIVATIONS)}, got "
+                f"{value['activation_fn']!r}")
+    return None
+
+
+#: the checks of the hyperparameters' values: key -> value -> error text or None
+HYPERPARAMETER_CHECKS: dict[str, Any] = {
+    "learning_rate": _real(0, 10, low_open=True, schedule_ok=True),
+    "clip_range": _real(0, 10, low_open=True, schedule_ok=True),
+    "gamma": _real(0, 1), "gae_lambda": _real(0, 1), "tau": _real(0, 1, low_open=True),
+    "ent_coef": _ent_coef, "vf_coef": _real(0, 1e6), "max_grad_norm": _real(0, 1e6, low_open=True),
+    "exploration_fraction": _real(0, 1), "exploration_initial_eps": _real(0, 1),
+    "exploration_final_eps": _real(0, 1), "exploration_decay": _real(0, 1, low_open=True),
+    "bc_lr": _real(0, 10, low_open=True),
+    "n_steps": _whole(2), "batch_size": _whole(1), "n_epochs": _whole(1),
+    "buffer_size": _whole(1), "learning_starts": _whole(0), "train_freq": _train_freq,
+    "gradient_steps": _whole(1, also=(-1,)), "target_update_interval": _whole(1),
+    "n_envs": _whole(1, 4096), "n_timesteps": _whole(1), "eval_freq": _whole(1),
+    "n_eval_episodes": _whole(1, 100_000), "checkpoint_freq": _whole(1),
+    "bc_epochs": _whole(0, 1_000_000), "bc_batch_size": _whole(1),
+    "normalize": _normalize, "policy_kwargs": _policy_kwargs,
+}
+
+
+def check_hyperparameters(hp: Mapping[str, Any], *, option: str = "hyperparameter") -> None:
+    """Raise :class:`ParameterError` (one line, naming ``option`` and the key) for a value
+    of the wrong type or outside its range (:data:`HYPERPARAMETER_CHECKS`); any other
+    number must be finite."""
+    for key, value in hp.items():
+        check = HYPERPARAMETER_CHECKS.get(key)
+        problem = check(value) if check is not None else (
+            "must be finite" if isinstance(value, float) and not math.isfinite(value) else None)
+        if problem is not None:
+            raise ParameterError(f"{option} {key} {problem}, got {value!r}")
 
 
 def schedule(value: Any) -> Any:
@@ -200,5 +332,5 @@ def policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
 
 
 __all__ = ["ACCEPTS", "ALGOS", "TRAIN_KEYS", "AlgorithmError", "DoubleDQN", "algorithm",
-           "check_action_space", "hyperparameters", "parse_value",
-           "policy_kwargs", "schedule"]
+           "check_action_mode", "check_action_space", "check_hyperparameters",
+           "hyperparameters", "parse_value", "policy_kwargs", "schedule"]

@@ -69,9 +69,38 @@ class TrainedPolicy:
         return action
 
 
+def _read_config(path: Path) -> dict[str, Any]:
+    """A training run's config.json; RunFileError naming it when it is damaged."""
+    from brachium.errors import RunFileError
+
+    try:
+        config = json.loads(path.read_text())
+        if not isinstance(config, dict):
+            raise ValueError("not a JSON object")
+        for key in ("env_id", "algo"):
+            if not isinstance(config.get(key), str):
+                raise ValueError(f"no {key!r}")
+    except (OSError, ValueError) as exc:
+        raise RunFileError(f"{path}: damaged ({' '.join(str(exc).split())}); not a readable "
+                           f"training run configuration") from None
+    return config
+
+
 def load_policy(run_dir: str | Path) -> TrainedPolicy:
     """The trained policy of a finished run directory (``model.zip``, ``config.json``,
-    ``vecnormalize.pkl`` if it normalised observations)."""
+    ``vecnormalize.pkl`` if it normalised observations), every file checked before use.
+
+    Raises:
+        RunNotFoundError: no directory, or no finished run in it (an interrupted one says
+            how to resume it).
+        RunFileError: one line naming the file: a file the run's manifest lists is missing or
+            not the bytes it records (checked first), ``config.json`` does not parse,
+            ``model.zip`` or ``vecnormalize.pkl`` does not load, or the run trained with
+            normalised observations and its ``vecnormalize.pkl`` is gone (the policy is
+            never run without its normalisation).
+    """
+    from brachium import manifest
+    from brachium.errors import RunFileError
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.agents import algorithm
     from brachium.rl.config import make_config
@@ -79,25 +108,58 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
 
     run_dir = Path(run_dir)
     config_path, model_path = run_dir / "config.json", run_dir / "model.zip"
+    if not run_dir.is_dir():
+        raise RunNotFoundError(f"{run_dir}: no such training run directory")
     if not config_path.exists() or not model_path.exists():
         hint = " (interrupted: rerun the same brachium train command to resume it)" \
             if config_path.exists() else ""
         raise RunNotFoundError(f"{run_dir} holds no finished training run (config.json and "
                                f"model.zip){hint}")
-    config = json.loads(config_path.read_text())
+    manifest.check(run_dir, ["config.json"])
+    config = _read_config(config_path)
+    if config["env_id"] not in ENVIRONMENTS:
+        raise RunFileError(f"{config_path}: unknown environment {config['env_id']!r}")
+    normalised = bool((config.get("hyperparameters") or {}).get("normalize"))
+    vecnormalize_path = run_dir / "vecnormalize.pkl"
+    manifest.check(run_dir, ["model.zip", "vecnormalize.pkl"])
+    if normalised and not vecnormalize_path.exists():
+        raise RunFileError(f"{vecnormalize_path}: missing; the run trained with normalised "
+                           f"observations, and its policy is not run without them")
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
     fam_name, defaults = ENVIRONMENTS[env_id]
     env_config = make_config(fam_name, **{**defaults, **options})
     task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
-    model = algorithm(config["algo"]).load(model_path, device="cpu")
+    try:
+        model = algorithm(config["algo"]).load(model_path, device="cpu")
+    except Exception as exc:  # a truncated zip, a foreign file: whatever SB3 raises
+        raise RunFileError(f"{model_path}: cannot be loaded ({type(exc).__name__}: "
+                           f"{' '.join(str(exc).split())[:200]})") from None
     vecnormalize = None
-    if (run_dir / "vecnormalize.pkl").exists():
-        with (run_dir / "vecnormalize.pkl").open("rb") as f:
-            vecnormalize = pickle.load(f)
-        vecnormalize.training = False
-        vecnormalize.norm_reward = False
+    if vecnormalize_path.exists():
+        vecnormalize = _load_vecnormalize(vecnormalize_path)
     return TrainedPolicy(env_id, options, task, fam_name, model, vecnormalize, config["algo"],
                          run_dir, config)
+
+
+def _load_vecnormalize(path: Path) -> Any:
+    """The frozen VecNormalize statistics pickled at ``path``; RunFileError naming it when
+    they do not load or are not VecNormalize statistics."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from brachium.errors import RunFileError
+
+    try:
+        with path.open("rb") as f:
+            vecnormalize = pickle.load(f)
+    except Exception as exc:  # garbage bytes raise anything from UnpicklingError to KeyError
+        raise RunFileError(f"{path}: cannot be loaded ({type(exc).__name__}: "
+                           f"{' '.join(str(exc).split())[:200]})") from None
+    if not isinstance(vecnormalize, VecNormalize):
+        raise RunFileError(f"{path}: holds a {type(vecnormalize).__name__}, not the "
+                           f"VecNormalize statistics of the run")
+    vecnormalize.training = False
+    vecnormalize.norm_reward = False
+    return vecnormalize
 
 
 def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
@@ -196,19 +258,24 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
     metrics.
 
     Raises:
-        ParameterError: ``episodes`` < 1 or ``seed`` outside [0, 2**32).
-        OutputDirectoryError: ``out`` cannot be used (checked before any rollout).
+        ParameterError: ``episodes`` outside [1, 100000] or ``seed`` outside [0, 2**32).
+        OutputDirectoryError: ``out`` cannot be used: unusable, a foreign non-empty
+            directory, or a resumable run (a training run, a compare, a sweep); checked
+            before the policy is loaded.
+        RunNotFoundError, RunFileError: ``run_dir`` holds no finished run, or a missing or
+            damaged file (:func:`load_policy`).
         Interrupted: SIGINT or SIGTERM arrived (what was written is kept beside ``out``).
     """
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.config import make_config
-    from brachium.runs import run_directory
+    from brachium.runs import check_output_directory, run_directory
     from brachium.tasks import family
 
-    episodes = check_int("episodes", episodes, 1)
+    episodes = check_int("episodes", episodes, 1, 100_000)
     seed = check_int("seed", seed, 0, 2**32 - 1)
-    run = run_directory(out, command="evaluate", argv=argv)
+    check_output_directory(out, command="evaluate")
     policy = load_policy(run_dir)
+    run = run_directory(out, command="evaluate", argv=argv)
     fam_name, defaults = ENVIRONMENTS[policy.env_id]
     fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
     rng = np.random.default_rng(seed)
@@ -235,7 +302,9 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
         run.summary(complete=True, success_rate=metrics["success_rate"],
                     reached_rate=metrics["reached_rate"])
     if run.interrupted:
-        raise Interrupted(run.signal)
+        error = Interrupted(run.signal)
+        error.run_directory = run.destination  # type: ignore[attr-defined]
+        raise error
     return metrics
 
 

@@ -1,28 +1,36 @@
-"""Training runs: one directory per run, resumable after an interruption.
+"""Training runs: one directory per run, resumable after an interruption, locked while a
+session lasts, with an append-only history.
 
 :func:`train` validates everything before it writes anything, then trains an SB3 agent on the
 batched VecEnv (:func:`brachium.rl.make_vec_env`, wrapped in ``VecMonitor`` and, when the
 hyperparameters say ``normalize``, ``VecNormalize``) with a periodic deterministic evaluation on
-a separately seeded VecEnv and periodic checkpoints. The run directory::
+a separately seeded VecEnv and periodic checkpoints. The run directory is written through the
+one run writer (:func:`brachium.runs.run_directory`, ``mode="update"``: one session at a time,
+a lock naming the holder, every file atomic, ``manifest.json`` at the end of every session)::
 
+    summary.json           the run writer's (command train, run id, complete / interrupted)
+                           with timesteps, wall time, the last evaluation
     config.json            versions, seed, hyperparameters, env id and options, status
-    summary.json           timesteps, wall time, last evaluation, interrupted / complete
-    progress.csv           SB3's logger (rollout/*, train/*, eval/* incl. eval/success_rate)
+    attempts/<k>.jsonl     SB3's log records of session k (append-only, see rl.progress)
+    progress.csv           every session's records (an ``attempt`` column), rebuilt atomically
     model.zip              the final model (+ vecnormalize.pkl with normalisation)
     checkpoints/           rl_model_<steps>_steps.zip (+ _vecnormalize_, _replay_buffer_)
-    eval/                  evaluations.npz, best_model.zip (SB3's EvalCallback)
+    eval/                  evaluations.npz (every session's, an ``attempt`` array),
+                           best_model.zip
     figures/learning_curve.png
+    manifest.json          sizes and SHA-256 of every file (checked by load_policy)
 
 Rerunning :func:`train` with the same arguments into a directory whose run was interrupted
-resumes from its last checkpoint (model, VecNormalize statistics, replay buffer) to the same
-total number of timesteps; into a finished run it returns at once; into a directory holding a
-different run it refuses.
+(SIGINT, SIGTERM, SIGKILL) resumes from its newest intact checkpoint (model, VecNormalize
+statistics, replay buffer) to the same total number of timesteps; into a finished run it
+returns at once; into a directory holding a different run it refuses.
 """
 
 from __future__ import annotations
 
 import json
 import pickle
+import sys
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -30,8 +38,17 @@ from typing import Any
 
 import numpy as np
 
-from brachium.atomic import jsonable, package_version, write_file, write_json
-from brachium.errors import OutputDirectoryError, check_int, require_extra, unknown_option
+from brachium import interrupts
+from brachium.atomic import jsonable, package_version, write_file
+from brachium.errors import (
+    Interrupted,
+    OutputDirectoryError,
+    ParameterError,
+    RunFileError,
+    check_int,
+    require_extra,
+    unknown_option,
+)
 from brachium.trajectory import Trajectory
 
 require_extra("stable_baselines3", "rl", feature="brachium.rl.training")
@@ -40,11 +57,39 @@ require_extra("torch", "rl", feature="brachium.rl.training")
 from brachium.rl.agents import TRAIN_KEYS  # noqa: E402 - after the extra's check
 from brachium.rl.checkpoints import (  # noqa: E402
     Checkpoints,
+    EvaluationHistory,
     checkpoint_files,
+    checkpoints,
     latest_checkpoint,
 )
 from brachium.rl.learning_curve import learning_curve_figure  # noqa: E402
-from brachium.rl.progress import merge_progress, read_progress, set_aside  # noqa: E402
+from brachium.rl.progress import (  # noqa: E402
+    logger,
+    next_attempt,
+    read_progress,
+    rebuild_progress,
+)
+
+#: the command name in a training run's ``summary.json``
+COMMAND = "train"
+#: the largest seed (numpy's and SB3's seeds are 32-bit)
+MAX_SEED = 2**32 - 1
+
+
+class TrainingInterrupted(Interrupted):
+    """A training session stopped by SIGINT or SIGTERM (or a KeyboardInterrupt).
+
+    Attributes:
+        out: the run directory.
+        checkpoint: the timesteps of the checkpoint saved for the resume, or None (the
+            session stopped before its agent existed: an earlier checkpoint, if any, stays).
+    """
+
+    def __init__(self, signum: int, out: Path, checkpoint: int | None) -> None:
+        super().__init__(signum)
+        self.out = out
+        self.checkpoint = checkpoint
+        self.run_directory = out  # the run writer has said what it kept there
 
 
 def _versions() -> dict[str, str]:
@@ -59,28 +104,44 @@ def _versions() -> dict[str, str]:
 
 
 def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | None = None,
-         seed: int = 0, hp: Mapping[str, Any] | None = None,
+         seed: int = 0, hp: Mapping[str, Any] | None = None, imitation: bool = False,
          **env_options: Any) -> dict[str, Any]:
-    """The validated settings of a run (no file written, no environment built): the
-    hyperparameters with overrides, the environment options (the file's ``env_kwargs``
-    updated by ``env_options``), timesteps and rows. Raises a one-line BrachiumError on bad
-    input."""
+    """The validated settings of a run (no file written, no environment stepped): the
+    hyperparameters with overrides (names, types and ranges), the environment options (the
+    file's ``env_kwargs`` updated by ``env_options``; the task built from them as the
+    environment builds it, so an instance option out of range is refused here), timesteps,
+    rows, the seed (0 <= seed < 2**32), the algorithm against the action mode and, with
+    ``imitation``, against behaviour cloning. Raises a one-line BrachiumError on bad input."""
     from brachium.rl import ENVIRONMENTS
-    from brachium.rl.agents import algorithm, hyperparameters
+    from brachium.rl.agents import algorithm, check_action_mode, hyperparameters
     from brachium.rl.config import make_config
+    from brachium.tasks import family
 
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
     algorithm(algo)
+    if hp is not None and not isinstance(hp, Mapping):
+        raise ParameterError(f"hp must be a mapping of hyperparameter names to values, got "
+                             f"{hp!r}")
     params = hyperparameters(env_id, algo, hp)
     timesteps = check_int("timesteps", timesteps if timesteps is not None
                           else params.get("n_timesteps", 100_000), low=1)
     n_envs = check_int("n_envs", n_envs if n_envs is not None else params.get("n_envs", 1),
-                       low=1)
-    seed = check_int("seed", seed, low=0)
+                       low=1, high=4096)
+    seed = check_int("seed", seed, low=0, high=MAX_SEED)
     options = {**dict(params.pop("env_kwargs", None) or {}), **env_options}
-    family, defaults = ENVIRONMENTS[env_id]
-    make_config(family, **{**defaults, **options})  # option names and values
+    fam_name, defaults = ENVIRONMENTS[env_id]
+    config = make_config(fam_name, **{**defaults, **options})  # option names and values
+    check_action_mode(algo, config.action_mode)
+    if imitation and algo not in ("ppo", "sac"):
+        raise ParameterError(f"behaviour cloning from OCP teachers (--teacher-ocp) is "
+                             f"implemented for ppo and sac, not {algo!r}")
+    try:
+        family(fam_name).build(**dict(config.task_options), **dict(config.fixed))
+    except (TypeError, ValueError) as exc:
+        if isinstance(exc, ParameterError):
+            raise
+        raise ParameterError(f"an option of {env_id} is not accepted: {exc}") from None
     params["n_timesteps"], params["n_envs"] = timesteps, n_envs
     return {"env_id": env_id, "algo": algo, "seed": int(seed), "timesteps": timesteps,
             "n_envs": n_envs, "hyperparameters": jsonable(params),
@@ -108,7 +169,7 @@ def _wrap(venv: Any, normalize: Any, gamma: float, training: bool) -> Any:
 def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = None,
           n_envs: int | None = None, seed: int = 0, hp: Mapping[str, Any] | None = None,
           demonstrations: Sequence[Trajectory] | None = None, progress: bool = True,
-          callback: Any = None, **env_options: Any) -> Path:
+          callback: Any = None, argv: Sequence[str] = (), **env_options: Any) -> Path:
     """Train ``algo`` (ppo, sac, dqn, ddqn) on ``env_id`` into the run directory ``out``.
 
     Args:
@@ -119,78 +180,87 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
             ``n_timesteps``); on-policy algorithms round up to whole rollouts.
         n_envs: rows of the VecEnv (default: the hyperparameters').
         seed: seeds the agent and the VecEnv (rows ``seed + i``); the evaluation VecEnv is
-            seeded ``seed + 10_000``.
+            seeded ``seed + 10_000``; 0 <= seed < 2**32.
         hp: hyperparameter overrides (``{"learning_rate": 1e-3}``).
         demonstrations: Trajectories of the task (OCP solutions) to behaviour-clone the policy
             on before training (:mod:`brachium.rl.imitation`; PPO and SAC).
         progress: show SB3's progress bar.
         callback: an extra SB3 callback (or list of them).
+        argv: the command line, recorded in ``summary.json``.
         **env_options: environment options (``action_mode``, ``target_deg``, ...).
 
     Returns:
-        ``out``. Raises KeyboardInterrupt after saving a checkpoint and marking the run
-        ``interrupted`` when interrupted.
+        ``out``.
+
+    Raises:
+        BrachiumError: bad input (one line), before anything is written.
+        OutputDirectoryError: ``out`` is unusable, holds another run, or another process is
+            training into it (the lock's holder named).
+        TrainingInterrupted: SIGINT/SIGTERM (or a KeyboardInterrupt) during the session; a
+            checkpoint was saved (its timesteps in ``checkpoint``) and the run is marked
+            ``interrupted``.
     """
+    from brachium.runs import check_output_directory, run_directory
+
     run = plan(env_id, algo=algo, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
-               **env_options)
-    if demonstrations is not None and algo not in ("ppo", "sac"):
-        raise NotImplementedError(f"behaviour cloning from demonstrations is implemented for "
-                                  f"ppo and sac, not {algo!r}")
-    out = Path(out)
-    previous = _previous_run(out, run)
+               imitation=demonstrations is not None, **env_options)
+    target = check_output_directory(out, mode="update", command=COMMAND)
+    previous = _previous_run(target, run)
+    status = (previous or {}).get("status", {})
+    if status.get("complete") and (target / "model.zip").exists():
+        return target
     from brachium.rl import make_vec_env
-    from brachium.rl.agents import check_action_space
 
     venv = make_vec_env(env_id, run["n_envs"], seed=seed, **run["env_options"])
-    check_action_space(algo, venv.action_space, venv.config.action_mode)
-    status = (previous or {}).get("status", {})
-    if status.get("complete") and (out / "model.zip").exists():
-        return out
-
-    import torch as th
-    from stable_baselines3.common.callbacks import CallbackList
-    from stable_baselines3.common.logger import configure
-
-    out.mkdir(parents=True, exist_ok=True)
     started = time.time()
-    config = {**run, "versions": _versions(), "torch_threads": th.get_num_threads(),
-              "status": {"complete": False, "interrupted": False,
-                         "wall_time_s": float(status.get("wall_time_s", 0.0)),
-                         "resumed_from": None}}
-    checkpoint = latest_checkpoint(out)
-    model, bc_stats = _agent(run, venv, out, checkpoint, demonstrations)
-    config["status"]["resumed_from"] = None if checkpoint is None else checkpoint[0]
-    config["status"]["behaviour_cloning"] = bc_stats if bc_stats is not None else \
-        status.get("behaviour_cloning")
-    write_json(out / "config.json", config)
+    saved: int | None = None
+    with run_directory(target, command=COMMAND, argv=argv, mode="update") as directory:
+        attempt = next_attempt(target)
+        rebuild_progress(target)  # a killed session's rows join the history now
+        config = {**run, "versions": _versions(), "status": {
+            "complete": False, "interrupted": False, "attempt": attempt,
+            "wall_time_s": float(status.get("wall_time_s", 0.0)), "resumed_from": None}}
+        model, bc_stats, resumed = _agent(run, venv, target, demonstrations)
+        import torch as th
+        from stable_baselines3.common.callbacks import CallbackList
 
-    if checkpoint is not None:
-        set_aside(out)
-    model.set_logger(configure(str(out), ["csv"]))
-    evaluation = _evaluation(run, out, resumed=checkpoint is not None)
-    off_policy = _off_policy(algo)
-    total, rows = run["timesteps"], run["n_envs"]
-    checkpoints = Checkpoints(out, int(run["hyperparameters"].get(
-        "checkpoint_freq", max(total // 5, rows))), off_policy)
-    extra = [] if callback is None else (list(callback) if isinstance(callback, list | tuple)
-                                         else [callback])
-    remaining = total - model.num_timesteps
-    try:
-        if remaining > 0:
-            model.learn(total_timesteps=remaining,
-                        callback=CallbackList([evaluation, checkpoints, *extra]),
-                        reset_num_timesteps=checkpoint is None, progress_bar=progress,
-                        log_interval=1 if not off_policy else max(4 * rows, 10))
-    except KeyboardInterrupt:
-        steps = checkpoints.save_interrupted()
-        _finish(out, config, started, interrupted=True, timesteps=steps)
-        raise
-    write_file(out / "model.zip", model.save)
-    if model.get_vec_normalize_env() is not None:
-        write_file(out / "vecnormalize.pkl",
-                   lambda f: pickle.dump(model.get_vec_normalize_env(), f))
-    _finish(out, config, started, interrupted=False, timesteps=model.num_timesteps)
-    return out
+        config["torch_threads"] = th.get_num_threads()
+        config["status"]["resumed_from"] = resumed
+        config["status"]["behaviour_cloning"] = bc_stats if bc_stats is not None else \
+            status.get("behaviour_cloning")
+        directory.write_json("config.json", config)
+        directory.summary(env_id=env_id, algo=algo, seed=run["seed"],
+                          target_timesteps=run["timesteps"], attempt=attempt)
+        model.set_logger(logger(target, attempt))
+        evaluation = _evaluation(run, target, attempt)
+        off_policy = _off_policy(algo)
+        total, rows = run["timesteps"], run["n_envs"]
+        saver = Checkpoints(target, int(run["hyperparameters"].get(
+            "checkpoint_freq", max(total // 5, rows))), off_policy)
+        extra = [] if callback is None else (
+            list(callback) if isinstance(callback, list | tuple) else [callback])
+        remaining = total - model.num_timesteps
+        try:
+            if remaining > 0:
+                model.learn(total_timesteps=remaining,
+                            callback=CallbackList([evaluation, saver, *extra]),
+                            reset_num_timesteps=resumed is None, progress_bar=progress,
+                            log_interval=1 if not off_policy else max(4 * rows, 10))
+        except KeyboardInterrupt:
+            with interrupts.shielded():  # a second signal must not tear the checkpoint
+                saved = saver.save_interrupted()
+                _finish(directory, config, started, interrupted=True, timesteps=saved)
+            raise
+        with interrupts.deferred():
+            write_file(target / "model.zip", model.save)
+            if model.get_vec_normalize_env() is not None:
+                write_file(target / "vecnormalize.pkl",
+                           lambda f: pickle.dump(model.get_vec_normalize_env(), f))
+        _finish(directory, config, started, interrupted=False, timesteps=model.num_timesteps)
+        directory.summary(complete=True)
+    if directory.interrupted:
+        raise TrainingInterrupted(directory.signal or 2, target, saved)
+    return target
 
 
 def _off_policy(algo: str) -> bool:
@@ -202,30 +272,30 @@ def _off_policy(algo: str) -> bool:
     return issubclass(algorithm(algo), OffPolicyAlgorithm)
 
 
-def _agent(run: Mapping[str, Any], venv: Any, out: Path, checkpoint: tuple[int, Path] | None,
-           demonstrations: Sequence[Trajectory] | None) -> tuple[Any, dict[str, Any] | None]:
-    """The agent on the wrapped ``venv``: loaded from ``checkpoint`` (with its VecNormalize
-    statistics and replay buffer), or new (behaviour-cloned on ``demonstrations`` if given,
-    with the cloning's statistics)."""
-    from stable_baselines3.common.vec_env import VecNormalize
-
+def _agent(run: Mapping[str, Any], venv: Any, out: Path,
+           demonstrations: Sequence[Trajectory] | None
+           ) -> tuple[Any, dict[str, Any] | None, int | None]:
+    """The agent on the wrapped ``venv``: loaded from the newest checkpoint of ``out`` that
+    loads (with its VecNormalize statistics and replay buffer; a damaged one is named on
+    stderr and the one before it tried), or new (behaviour-cloned on ``demonstrations`` if
+    given). Returns the agent, the cloning's statistics and the checkpoint's timesteps
+    (None: a new agent)."""
     from brachium.rl.agents import algorithm, policy_kwargs, schedule
 
     hparams = run["hyperparameters"]
     cls = algorithm(run["algo"])
     normalize = hparams.get("normalize", False)
     gamma = float(hparams.get("gamma", 0.99))
-    if checkpoint is not None:
-        steps, path = checkpoint
-        files = checkpoint_files(out, steps)
-        wrapped = _wrap(venv, False, gamma, True)
-        if normalize:
-            wrapped = VecNormalize.load(str(files["vecnormalize"]), wrapped)
-            wrapped.training = True
-        model = cls.load(path, env=wrapped, device="cpu")
-        if _off_policy(run["algo"]) and files["replay_buffer"].exists():
-            model.load_replay_buffer(files["replay_buffer"])
-        return model, None
+    for steps, path in checkpoints(out):
+        try:
+            return _load_checkpoint(run, venv, out, steps, path), None, steps
+        except Exception as error:  # any damage: the next older checkpoint
+            print(f"brachium train: checkpoint {path.name} cannot be loaded "
+                  f"({type(error).__name__}: {' '.join(str(error).split())[:200]}); trying "
+                  f"an older one", file=sys.stderr)
+    if latest_checkpoint(out) is not None:
+        print("brachium train: no checkpoint loads; starting again from timestep 0",
+              file=sys.stderr)
     kwargs = {k: v for k, v in hparams.items() if k not in (*TRAIN_KEYS, "policy_kwargs")}
     for key in ("learning_rate", "clip_range"):
         if key in kwargs:
@@ -234,16 +304,35 @@ def _agent(run: Mapping[str, Any], venv: Any, out: Path, checkpoint: tuple[int, 
                 seed=run["seed"], device="cpu", verbose=0,
                 policy_kwargs=policy_kwargs(hparams.get("policy_kwargs")), **kwargs)
     if demonstrations is None:
-        return model, None
+        return model, None, None
     return model, _pretrain(model, run["env_id"], demonstrations, run["env_options"], hparams,
-                            run["seed"])
+                            run["seed"]), None
 
 
-def _evaluation(run: Mapping[str, Any], out: Path, *, resumed: bool) -> Any:
-    """SB3's EvalCallback: deterministic episodes on a VecEnv seeded ``seed + 10_000`` every
-    ``eval_freq`` timesteps, into ``out/eval`` (continuing a resumed run's record)."""
-    from stable_baselines3.common.callbacks import EvalCallback
+def _load_checkpoint(run: Mapping[str, Any], venv: Any, out: Path, steps: int,
+                     path: Path) -> Any:
+    """The agent of the checkpoint at ``steps``; raises if any of its files is missing or
+    does not load."""
+    from stable_baselines3.common.vec_env import VecNormalize
 
+    from brachium.rl.agents import algorithm
+
+    hparams = run["hyperparameters"]
+    files = checkpoint_files(out, steps)
+    wrapped = _wrap(venv, False, float(hparams.get("gamma", 0.99)), True)
+    if hparams.get("normalize", False):
+        wrapped = VecNormalize.load(str(files["vecnormalize"]), wrapped)
+        wrapped.training = True
+    model = algorithm(run["algo"]).load(path, env=wrapped, device="cpu")
+    if _off_policy(run["algo"]):
+        model.load_replay_buffer(files["replay_buffer"])
+    return model
+
+
+def _evaluation(run: Mapping[str, Any], out: Path, attempt: int) -> EvaluationHistory:
+    """The periodic deterministic evaluation (:class:`EvaluationHistory`): episodes on a
+    VecEnv seeded ``seed + 10_000`` every ``eval_freq`` timesteps, recorded in
+    ``out/eval`` after the earlier attempts' evaluations."""
     from brachium.rl import make_vec_env
 
     hparams = run["hyperparameters"]
@@ -253,36 +342,32 @@ def _evaluation(run: Mapping[str, Any], out: Path, *, resumed: bool) -> Any:
                      hparams.get("normalize", False), float(hparams.get("gamma", 0.99)), False)
     rows = run["n_envs"]
     eval_freq = int(hparams.get("eval_freq", max(run["timesteps"] // 10, rows)))
-    evaluation = EvalCallback(eval_env, n_eval_episodes=n_eval,
-                              eval_freq=max(eval_freq // rows, 1), log_path=str(out / "eval"),
-                              best_model_save_path=str(out / "eval"), deterministic=True,
-                              verbose=0)
-    if resumed:
-        _restore_evaluations(evaluation, out / "eval" / "evaluations.npz")
-    else:  # a new start: an interrupted first session's evaluations are stale
-        (out / "eval" / "evaluations.npz").unlink(missing_ok=True)
-    return evaluation
+    return EvaluationHistory(eval_env, out=out, attempt=attempt,
+                             scratch=out / "attempts" / f".eval-{attempt:03d}",
+                             n_eval_episodes=n_eval, eval_freq=max(eval_freq // rows, 1),
+                             deterministic=True, verbose=0)
 
 
 def _previous_run(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The config of the run in ``out`` if it is this run; None if ``out`` is new or empty;
-    OutputDirectoryError if it holds something else."""
-    if not out.exists():
-        return None
-    if not out.is_dir():
-        raise OutputDirectoryError(f"--out {out} is a file, not a run directory")
+    """The config of the run in ``out`` if it is this run; None if ``out`` holds none yet
+    (:func:`brachium.runs.check_output_directory` has refused anything but an empty
+    directory or a training run); OutputDirectoryError if it holds another run, RunFileError
+    if its config.json cannot be read."""
     config_path = out / "config.json"
     if not config_path.exists():
-        if any(out.iterdir()):
-            raise OutputDirectoryError(f"--out {out} is not empty and holds no training run "
-                                    "(no config.json); choose another directory")
         return None
-    previous = json.loads(config_path.read_text())
+    try:
+        previous = json.loads(config_path.read_text())
+        if not isinstance(previous, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, ValueError) as exc:
+        raise RunFileError(f"{config_path}: damaged ({' '.join(str(exc).split())}); the run "
+                           "cannot be resumed: choose another --out") from None
     if _identity(previous) != _identity(run):
         differ = [k for k, v in _identity(run).items() if previous.get(k) != v]
         raise OutputDirectoryError(f"--out {out} holds another run (different "
-                                f"{', '.join(differ)}); choose another directory to start a "
-                                "new one, or repeat its arguments to resume it")
+                                   f"{', '.join(differ)}); choose another directory to start "
+                                   "a new one, or repeat its arguments to resume it")
     return previous
 
 
@@ -304,34 +389,21 @@ def _pretrain(model: Any, env_id: str, demonstrations: Sequence[Trajectory],
             "wall_time_s": time.perf_counter() - t0}
 
 
-def _restore_evaluations(evaluation: Any, path: Path) -> None:
-    """Start the EvalCallback's record from the earlier sessions' evaluations.npz."""
-    if not path.exists():
-        return
-    with np.load(path) as data:
-        evaluation.evaluations_timesteps = data["timesteps"].tolist()
-        evaluation.evaluations_results = data["results"].tolist()
-        evaluation.evaluations_length = data["ep_lengths"].tolist()
-        if "successes" in data:
-            evaluation.evaluations_successes = data["successes"].tolist()
-
-
-def _finish(out: Path, config: dict[str, Any], started: float, *,
+def _finish(directory: Any, config: dict[str, Any], started: float, *,
             interrupted: bool, timesteps: int) -> None:
-    """Mark the run complete or interrupted at ``timesteps``; write config.json, the merged
-    progress.csv, the learning curve and summary.json."""
+    """Mark the session complete or interrupted at ``timesteps``: config.json, progress.csv
+    rebuilt from every attempt, the learning curve and the summary's figures."""
     wall = config["status"]["wall_time_s"] + time.time() - started
     config["status"].update(complete=not interrupted, interrupted=interrupted,
                             wall_time_s=wall, timesteps=int(timesteps))
-    merge_progress(out)
+    out = directory.path
+    rebuild_progress(out)
     try:
         learning_curve_figure(out, f"{config['algo']} on {config['env_id']}")
-    except Exception as error:  # a figure must not lose the run: recorded in config.json
+    except Exception as error:  # a figure must not lose the run: recorded
         config["status"]["figure_error"] = repr(error)
-    write_json(out / "config.json", config)
-    summary = {"env_id": config["env_id"], "algo": config["algo"], "seed": config["seed"],
-               "timesteps": int(timesteps), "target_timesteps": config["timesteps"],
-               "wall_time_s": wall, "complete": not interrupted, "interrupted": interrupted,
+    directory.write_json("config.json", config)
+    summary = {"timesteps": int(timesteps), "wall_time_s": wall,
                "behaviour_cloning": config["status"].get("behaviour_cloning")}
     data = read_progress(out)
     for key in ("eval/success_rate", "eval/mean_reward", "rollout/success_rate",
@@ -339,7 +411,8 @@ def _finish(out: Path, config: dict[str, Any], started: float, *,
         values = data.get(key)
         if values is not None and np.any(np.isfinite(values)):
             summary[f"last_{key.replace('/', '_')}"] = float(values[np.isfinite(values)][-1])
-    write_json(out / "summary.json", summary)
+    directory.summary(**summary)
 
 
-__all__ = ["latest_checkpoint", "learning_curve_figure", "plan", "read_progress", "train"]
+__all__ = ["COMMAND", "MAX_SEED", "TrainingInterrupted", "latest_checkpoint",
+           "learning_curve_figure", "plan", "read_progress", "train"]
