@@ -34,7 +34,8 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ocp", help="directory of stored OCP solutions to reuse")
     parser.add_argument("--instances", type=integer(1), default=10,
                         help="instances drawn (10)")
-    parser.add_argument("--seed", type=integer(), default=0, help="seed of the instances (0)")
+    parser.add_argument("--seed", type=integer(0, 2**32 - 1), default=0,
+                        help="seed of the instances, 0 <= seed < 2**32 (0)")
     parser.add_argument("--fixed", action="append", default=[], metavar="NAME=VALUE",
                         help="hold an instance option fixed (repeatable), e.g. target_deg=110")
     parser.add_argument("--scheme", default="hermite-simpson", help="OCP transcription")

@@ -66,7 +66,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algo", default="ppo", help="RL algorithm with --with-rl")
     parser.add_argument("--timesteps", type=integer(1), default=100_000,
                         help="RL training steps per point with --with-rl")
-    parser.add_argument("--seed", type=integer(), default=0, help="RL seed with --with-rl")
+    parser.add_argument("--seed", type=integer(0, 2**32 - 1), default=0,
+                        help="RL seed with --with-rl, 0 <= seed < 2**32")
     parser.add_argument("--executor", default="local",
                         help="local (default: one process per core), local:N or "
                         "dask://HOST:PORT")

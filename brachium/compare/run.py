@@ -24,7 +24,16 @@ from brachium import interrupts
 from brachium.atomic import jsonable
 from brachium.compare.progress import bar as progress_bar
 from brachium.compare.report import Comparison, score, write_comparison
-from brachium.errors import Interrupted, ParameterError, check_choice, check_int, require_extra
+from brachium.errors import (
+    BrachiumError,
+    Interrupted,
+    OutputDirectoryError,
+    ParameterError,
+    RunFileError,
+    check_choice,
+    check_int,
+    require_extra,
+)
 from brachium.runs import RunDirectory, check_output_directory, run_directory
 from brachium.tasks import FAMILIES, Task, from_start, replace_instance
 from brachium.trajectory import Trajectory
@@ -33,6 +42,8 @@ from brachium.trajectory import Trajectory
 COMPARE_TASKS = ("reach", "circle", "point-to-point")
 #: the command name in the directory's ``summary.json``
 COMMAND = "compare"
+#: the settings of a comparison, in its directory
+SETTINGS_FILE = "compare.json"
 
 
 def _vector(options: Mapping[str, Any]) -> np.ndarray:
@@ -138,6 +149,28 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     return [t for t in trajectories if t is not None], statuses, solved
 
 
+def check_settings(out: Path, settings: Mapping[str, Any]) -> None:
+    """OutputDirectoryError naming ``--out`` when ``out`` holds a comparison of other settings
+    (another policy, seed, instances, ...: its report would be mixed with this one's);
+    RunFileError naming its compare.json when that cannot be read."""
+    path = out / SETTINGS_FILE
+    if not path.exists():
+        return
+    try:
+        previous = json.loads(path.read_text())
+        if not isinstance(previous, dict):
+            raise TypeError("not a JSON object")
+    except (OSError, ValueError, TypeError) as exc:
+        raise RunFileError(f"{path}: damaged ({' '.join(str(exc).split())}); use another "
+                           "--out") from None
+    different = [k for k, v in jsonable(settings).items()
+                 if k != "ocp_dir" and previous.get(k) != v]
+    if different:
+        raise OutputDirectoryError(
+            f"--out {out} holds a comparison with other settings ({', '.join(different)}); "
+            f"use another --out (--ocp {out} reuses its OCP solutions)")
+
+
 def compare(task_family: str, policy_run_dir: str | Path | None = None,
             ocp_dir: str | Path | None = None, *, instances: int = 10, seed: int = 0,
             out: str | Path, scheme: str = "hermite-simpson", nodes: int = 100,
@@ -175,11 +208,18 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
         OutputDirectoryError: ``out`` is unusable or holds a run of another command.
         KeyboardInterrupt: a signal; the solutions finished so far are stored.
     """
+    from brachium import ocp
+
     check_choice("--task", task_family, COMPARE_TASKS)
-    instances = check_int("--instances", instances, 1)
+    instances = check_int("--instances", instances, 1, 100_000)
+    seed = check_int("--seed", seed, 0, 2**32 - 1)
     nodes = check_int("--nodes", nodes, 2)
     max_iter = check_int("--max-iter", max_iter, 1)
     figure_instances = check_int("--figure-instances", figure_instances, 0)
+    try:
+        ocp.transcription(scheme, nodes)
+    except BrachiumError as exc:
+        raise ParameterError(f"--scheme: {exc}") from None
     target = check_output_directory(out, mode="update", command=COMMAND)
     family = FAMILIES[task_family]
     fixed = dict(fixed or {})
@@ -215,13 +255,14 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
                 "scheme": scheme, "nodes": nodes, "fixed": fixed,
                 "policy": None if policy_run_dir is None else str(policy_run_dir),
                 "ocp_dir": None if ocp_dir is None else str(ocp_dir)}
+    check_settings(target, settings)
     interrupted: KeyboardInterrupt | None = None
     with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
         try:
-            run.write_json("compare.json", settings)
             reference, statuses, solved = solve_instances(
                 tasks, drawn, run, scheme=scheme, nodes=nodes, max_iter=max_iter,
                 ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
+            run.write_json(SETTINGS_FILE, settings)  # once the options and optima exist
             settings["ocp_solved"] = solved
             if policy is not None:
                 candidate = list(rl.rollout(policy, drawn, deterministic=True))
@@ -240,4 +281,5 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     return comparison
 
 
-__all__ = ["COMMAND", "COMPARE_TASKS", "compare", "solution_summary", "solve_instances"]
+__all__ = ["COMMAND", "COMPARE_TASKS", "SETTINGS_FILE", "check_settings", "compare",
+           "solution_summary", "solve_instances"]

@@ -45,9 +45,10 @@ def register() -> None:
 
 def make_vec_env(env_id: str, n_envs: int, seed: int | None = None, **options: Any) -> Any:
     """The batched SB3 VecEnv of ``env_id`` with ``n_envs`` rows, seeded ``seed + i``."""
-    from brachium.errors import unknown_option
-    from brachium.rl.vec_env import BatchedVecEnv
+    from brachium.errors import require_extra, unknown_option
 
+    vec_env = require_extra("brachium.rl.vec_env", "rl", feature="brachium.rl.make_vec_env")
+    BatchedVecEnv = vec_env.BatchedVecEnv
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
     fam, defaults = ENVIRONMENTS[env_id]
@@ -69,8 +70,10 @@ _LAZY = {"train": "brachium.rl.training", "evaluate": "brachium.rl.evaluation",
 
 
 def __getattr__(name: str) -> Any:
-    if name in _LAZY:
-        return getattr(importlib.import_module(_LAZY[name]), name)
+    if name in _LAZY:  # without the rl extra: MissingExtraError with the install command
+        from brachium.errors import require_extra
+
+        return getattr(require_extra(_LAZY[name], "rl", feature=f"brachium.rl.{name}"), name)
     raise AttributeError(f"module 'brachium.rl' has no attribute {name!r}")
 
 

@@ -43,7 +43,8 @@ class SweepPoint:
 
 
 def numbers(option: str, values: Iterable[float]) -> tuple[float, ...]:
-    """``values`` as finite floats, at least one; ParameterError naming ``option``."""
+    """``values`` as finite floats, at least one, none repeated (a repeated value would be one
+    grid point counted twice); ParameterError naming ``option``."""
     if isinstance(values, str | bytes | Mapping):
         raise ParameterError(f"{option} must be a sequence of numbers, got {values!r}")
     try:
@@ -54,6 +55,10 @@ def numbers(option: str, values: Iterable[float]) -> tuple[float, ...]:
         raise ParameterError(f"{option} needs at least one value")
     if any(not math.isfinite(v) for v in out):
         raise ParameterError(f"{option} values must be finite, got {list(out)}")
+    repeated = sorted({v for v in out if out.count(v) > 1})
+    if repeated:
+        raise ParameterError(f"{option} gives {', '.join(f'{v:g}' for v in repeated)} more "
+                             f"than once, got {list(out)}; each grid value once")
     return out
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import json
 import traceback
+from collections.abc import Callable
 from concurrent.futures.process import BrokenProcessPool
 from pathlib import Path
 from typing import Any
@@ -71,9 +72,12 @@ def _stop_if_signalled() -> None:
 
 
 def execute(run: RunDirectory, jobs: dict[str, PointJob], spec: ExecutorSpec, total: int,
-            progress: bool) -> tuple[int, int, KeyboardInterrupt | None]:
+            progress: bool, before_first: Callable[[], object] = lambda: None
+            ) -> tuple[int, int, KeyboardInterrupt | None]:
     """Run ``jobs`` (by point key) on the executor ``spec``, storing each as it finishes;
-    ``total`` points on the grid (for the bar). Returns (computed, failed, the interrupt or
+    ``total`` points on the grid (for the bar); ``before_first`` is called once, before the
+    first point is stored (the sweep's state file: a sweep that never stores a point, e.g.
+    its scheduler unreachable, leaves none). Returns (computed, failed, the interrupt or
     None). A point whose solver was stopped by a signal counts as an interrupt, not a
     result."""
     attempts = dict.fromkeys(jobs, 0)
@@ -110,6 +114,8 @@ def execute(run: RunDirectory, jobs: dict[str, PointJob], spec: ExecutorSpec, to
                     result = failure(point, exc)
                 if result.get("interrupted"):
                     raise KeyboardInterrupt(f"point {key}: {result['record']['solver_status']}")
+                if computed == 0:
+                    before_first()
                 record = store(run, key, result)
                 pending.pop(key)
                 computed += 1

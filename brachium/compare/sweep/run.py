@@ -27,7 +27,14 @@ from brachium.compare.sweep.design import (
 from brachium.compare.sweep.execution import POINTS, execute, load_points
 from brachium.compare.sweep.results import SweepResult, write_results
 from brachium.compare.sweep.worker import PointJob, RLSettings
-from brachium.errors import OutputDirectoryError, ParameterError, check_int, require_extra
+from brachium.errors import (
+    BrachiumError,
+    OutputDirectoryError,
+    ParameterError,
+    RunFileError,
+    check_int,
+    require_extra,
+)
 from brachium.runs import check_output_directory, run_directory
 
 #: the settings and grid of a sweep, in its directory
@@ -56,11 +63,18 @@ class SweepSettings:
 
 
 def check_settings(out: Path, settings: SweepSettings) -> None:
-    """OutputDirectoryError naming ``--out`` when ``out`` holds a sweep of other settings."""
+    """OutputDirectoryError naming ``--out`` when ``out`` holds a sweep of other settings;
+    RunFileError naming its sweep.json when that cannot be read."""
     path = out / SETTINGS_FILE
     if not path.exists():
         return
-    previous = json.loads(path.read_text()).get("settings", {})
+    try:
+        previous = json.loads(path.read_text())["settings"]
+        if not isinstance(previous, dict):
+            raise TypeError("settings is not an object")
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise RunFileError(f"{path}: damaged ({' '.join(str(exc).split())}); the stored "
+                           "points cannot be matched to settings: use another --out") from None
     current = settings.to_json()
     different = [k for k in current if previous.get(k) != current[k]]
     if different:
@@ -140,9 +154,17 @@ def run_sweep(
         require_distributed()  # a missing extra fails before anything is written
     rl = None
     if with_rl:
-        rl = RLSettings(algo, check_int("--timesteps", timesteps, 1), check_int("--seed", seed))
+        rl = RLSettings(algo, check_int("--timesteps", timesteps, 1),
+                        check_int("--seed", seed, 0, 2**32 - 1))
         require_extra("stable_baselines3", "rl", feature="a sweep with --with-rl")
         require_extra("brachium.rl", "rl", feature="a sweep with --with-rl")
+        training = require_extra("brachium.rl.training", "rl", feature="a sweep with --with-rl")
+        from brachium.compare.sweep.design import environment
+
+        try:  # the algorithm, its action space and hyperparameters, before any solve
+            training.plan(environment(task), algo=algo, timesteps=rl.timesteps, seed=rl.seed)
+        except BrachiumError as exc:
+            raise ParameterError(f"--algo {algo}: {exc}") from None
         check_rl_delays(task, delays)
     base = base_task(task, joints, delays, param_grid, scheme, nodes, options)
     nodes = int(nodes)
@@ -153,15 +175,16 @@ def run_sweep(
     check_settings(target, settings)
 
     interrupted: KeyboardInterrupt | None = None
+    state = {"settings": settings.to_json(), "executor": str(runner_spec),
+             "grid": {"exo_joint": list(joints),
+                      "exo_gain": {j: list(v) for j, v in gains.items()},
+                      "exo_delay_s": list(delays),
+                      "parameters": {k: list(v) for k, v in param_grid.items()}}}
     with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
         try:
-            run.write_json(SETTINGS_FILE, {
-                "settings": settings.to_json(), "executor": str(runner_spec),
-                "grid": {"exo_joint": list(joints),
-                         "exo_gain": {j: list(v) for j, v in gains.items()},
-                         "exo_delay_s": list(delays),
-                         "parameters": {k: list(v) for k, v in param_grid.items()}}})
             stored = load_points(target)
+            if stored:  # the state file: once the options are accepted and a result exists
+                run.write_json(SETTINGS_FILE, state)
             todo = [p for p in points if p.key not in stored
                     or (retry_failed and stored[p.key].get("status") != "ok")]
             jobs = {}
@@ -174,8 +197,9 @@ def run_sweep(
                                            task, rl, rl_dir)
             computed = failed = 0
             if jobs:
-                computed, failed, interrupted = execute(run, jobs, runner_spec, len(points),
-                                                        progress)
+                computed, failed, interrupted = execute(
+                    run, jobs, runner_spec, len(points), progress,
+                    before_first=lambda: run.write_json(SETTINGS_FILE, state))
             stored = load_points(target)
             rows = [stored[p.key] for p in points if p.key in stored]
             result = SweepResult(Path(out), rows, computed, len(points) - len(todo), failed,
