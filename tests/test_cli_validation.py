@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -18,6 +19,12 @@ SIM = ["simulate", "--model", "arm", "--duration", "0.01"]
 OPT = ["optimise", "reach", "--nodes", "10", "--quiet", "--no-figures"]
 STIFF = ["stiffness", "--posture", "literature", "--no-figures"]
 NF = ["natural-frequencies"]
+TRAIN = ["train", "brachium/ElbowReach-v0", "--algo", "ppo", "--timesteps", "256",
+         "--no-progress"]
+EVAL = ["evaluate", "no-such-run", "--episodes", "2"]
+COMPARE = ["compare", "--task", "reach", "--instances", "1", "--nodes", "10", "--no-progress"]
+SWEEP = ["sweep", "--task", "reach", "--exo-joint", "elbow", "--exo-delay", "0", "--nodes",
+         "10", "--no-progress"]
 
 # (label, command line without --out, text the one error line must contain)
 CASES = [
@@ -131,6 +138,44 @@ CASES = [
     ("st-posture-empty", [*STIFF, "--posture", "literature,,eating"], "--posture"),
     ("nf-angles-empty", [*NF, "--initial-angles-deg", "0,,90"], "--initial-angles-deg"),
     ("nf-angles-count", [*NF, "--initial-angles-deg", "0"], "--initial-angles-deg"),
+    # train: every --hp value (YAML, type, range), --option values, seeds, compatibility
+    ("tr-hp-yaml", [*TRAIN, "--hp", "policy_kwargs={net_arch: [32"], "--hp policy_kwargs"),
+    ("tr-hp-text", [*TRAIN, "--hp", "learning_rate=abc"], "--hp learning_rate"),
+    ("tr-hp-zero-steps", [*TRAIN, "--hp", "n_steps=0"], "--hp n_steps"),
+    ("tr-hp-negative-rate", [*TRAIN, "--hp", "learning_rate=-1"], "--hp learning_rate"),
+    ("tr-hp-nan-gamma", [*TRAIN, "--hp", "gamma=nan"], "--hp gamma"),
+    ("tr-hp-empty", [*TRAIN, "--hp", "gamma="], "--hp gamma"),
+    ("tr-hp-arch", [*TRAIN, "--hp", "policy_kwargs={net_arch: [0]}"], "--hp policy_kwargs"),
+    ("tr-hp-unknown", [*TRAIN, "--hp", "n_stepz=3"], "n_steps"),
+    ("tr-option-nan", [*TRAIN, "--option", "target_deg=nan"], "--option: target_deg"),
+    ("tr-option-range", [*TRAIN, "--option", "target_deg=1000"], "--option: target_deg"),
+    ("tr-option-empty", [*TRAIN, "--option", "target_deg="], "--option target_deg"),
+    ("tr-option-unknown", [*TRAIN, "--option", "targt_deg=10"], "target_deg"),
+    ("tr-seed-huge", [*TRAIN, "--seed", "4294967296"], "--seed"),
+    ("tr-seed-negative", [*TRAIN, "--seed", "-1"], "--seed"),
+    ("tr-timesteps-zero", [*TRAIN, "--timesteps", "0"], "--timesteps"),
+    ("tr-algo", [*TRAIN, "--algo", "foo"], "unknown algorithm 'foo'"),
+    ("tr-teacher-ddqn", [*TRAIN, "--algo", "ddqn", "--action-mode", "increment",
+                         "--teacher-ocp", "1"], "ppo and sac, not 'ddqn'"),
+    ("tr-action-space", [*TRAIN, "--algo", "sac", "--action-mode", "levels"],
+     "cannot take the MultiDiscrete"),
+    ("tr-env", ["train", "brachium/ElbowReech-v0", "--algo", "ppo"], "Did you mean"),
+    # evaluate
+    ("ev-episodes-zero", [*EVAL, "--episodes", "0"], "--episodes"),
+    ("ev-seed-negative", [*EVAL, "--seed", "-1"], "--seed"),
+    ("ev-seed-huge", [*EVAL, "--seed", "4294967296"], "--seed"),
+    ("ev-no-run", EVAL, "no-such-run"),
+    # compare
+    ("cmp-seed-negative", [*COMPARE, "--seed", "-1"], "--seed"),
+    ("cmp-scheme", [*COMPARE, "--scheme", "foo"], "--scheme"),
+    ("cmp-instances-zero", [*COMPARE, "--instances", "0"], "--instances"),
+    ("cmp-task", [*COMPARE, "--task", "jump"], "--task"),
+    # sweep: list items, and --with-rl checked before any OCP
+    ("sw-gain-empty-item", [*SWEEP, "--exo-gain", "0,,10"], "item 2 is empty"),
+    ("sw-gain-repeated", [*SWEEP, "--exo-gain", "10,10"], "--exo-gain gives 10 more than once"),
+    ("sw-delay-repeated", [*SWEEP, "--exo-delay", "0,0"], "--exo-delay gives 0 more than once"),
+    ("sw-rl-algo", [*SWEEP, "--with-rl", "--algo", "foo"], "--algo foo"),
+    ("sw-rl-seed", [*SWEEP, "--with-rl", "--seed", "-1"], "--seed"),
 ]
 
 
@@ -168,6 +213,10 @@ COMMANDS = {
     "simulate": [*SIM],
     "optimise": [*OPT],
     "stiffness": [*STIFF],
+    "train": [*TRAIN],
+    "evaluate": [*EVAL],
+    "compare": [*COMPARE],
+    "sweep": [*SWEEP],
 }
 
 
@@ -179,6 +228,8 @@ def _unusable(kind: str, tmp_path, monkeypatch):
     if kind == "parent-is-file":
         (tmp_path / "a-file").write_text("x")
         return tmp_path / "a-file" / "out", "is a file"
+    if kind == "under-proc":  # the permission bits allow it (as root), the kernel does not
+        return Path("/proc") / f"brachium-test-{tmp_path.name}" / "out", "cannot"
     if kind == "foreign-directory":
         path = tmp_path / "home"
         path.mkdir()
@@ -193,7 +244,7 @@ def _unusable(kind: str, tmp_path, monkeypatch):
 
 
 @pytest.mark.parametrize("kind", ["existing-file", "parent-is-file", "foreign-directory",
-                                  "read-only-parent"])
+                                  "read-only-parent", "under-proc"])
 @pytest.mark.parametrize("command", sorted(COMMANDS))
 def test_unusable_out_exit_2_before_any_work(command, kind, tmp_path, monkeypatch, capsys):
     out, text = _unusable(kind, tmp_path, monkeypatch)

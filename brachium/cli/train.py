@@ -18,8 +18,9 @@ from pathlib import Path
 from typing import Any
 
 from brachium import interrupts
-from brachium.cli.args import integer, key_values
+from brachium.cli.args import integer, key_values, naming
 from brachium.errors import BrachiumError, require_extra
+from brachium.rl import ENVIRONMENTS  # importable without the rl extra
 
 ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn")
 
@@ -36,8 +37,6 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
 
 def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``brachium train``."""
-    from brachium.rl import ENVIRONMENTS
-
     parser.add_argument("env", metavar="ENV",
                         help=f"environment id ({', '.join(ENVIRONMENTS)})")
     parser.add_argument("--algo", required=True, help=f"algorithm ({'|'.join(ALGO_NAMES)})")
@@ -73,13 +72,21 @@ def env_options(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def train_options(args: argparse.Namespace) -> dict[str, Any]:
-    """The keyword arguments of :func:`brachium.rl.training.train` from parsed arguments."""
-    from brachium.rl.agents import parse_value
+    """The keyword arguments of :func:`brachium.rl.training.train` from parsed arguments,
+    every ``--hp`` value (YAML, type, range) and ``--option`` (name, value, as the
+    environment builds its task) checked, errors naming the option."""
+    from brachium.rl.agents import check_hyperparameters, parse_value
+    from brachium.rl.training import check_env_options
 
+    hp = key_values(args.hp, "--hp", parse_value)
+    check_hyperparameters(hp, option="--hp")
+    options = env_options(args)
+    if args.env in ENVIRONMENTS:  # an unknown id is named by plan
+        with naming("--option"):
+            check_env_options(args.env, options)
     return {"algo": args.algo, "out": Path(args.out), "timesteps": args.timesteps,
-            "n_envs": args.n_envs, "seed": args.seed,
-            "hp": key_values(args.hp, "--hp", parse_value), "progress": not args.no_progress,
-            **env_options(args)}
+            "n_envs": args.n_envs, "seed": args.seed, "hp": hp,
+            "progress": not args.no_progress, **options}
 
 
 def _interrupted_message(error: KeyboardInterrupt, out: Path, existed: bool) -> str:

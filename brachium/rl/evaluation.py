@@ -109,7 +109,7 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     run_dir = Path(run_dir)
     config_path, model_path = run_dir / "config.json", run_dir / "model.zip"
     if not run_dir.is_dir():
-        raise RunNotFoundError(f"{run_dir}: no such training run directory")
+        raise RunNotFoundError(f"{run_dir} holds no finished training run (no such directory)")
     if not config_path.exists() or not model_path.exists():
         hint = " (interrupted: rerun the same brachium train command to resume it)" \
             if config_path.exists() else ""

@@ -114,8 +114,6 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
     ``imitation``, against behaviour cloning. Raises a one-line BrachiumError on bad input."""
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.agents import algorithm, check_action_mode, hyperparameters
-    from brachium.rl.config import make_config
-    from brachium.tasks import family
 
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
@@ -130,22 +128,37 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
                        low=1, high=4096)
     seed = check_int("seed", seed, low=0, high=MAX_SEED)
     options = {**dict(params.pop("env_kwargs", None) or {}), **env_options}
-    fam_name, defaults = ENVIRONMENTS[env_id]
-    config = make_config(fam_name, **{**defaults, **options})  # option names and values
+    config = check_env_options(env_id, options)
     check_action_mode(algo, config.action_mode)
     if imitation and algo not in ("ppo", "sac"):
         raise ParameterError(f"behaviour cloning from OCP teachers (--teacher-ocp) is "
                              f"implemented for ppo and sac, not {algo!r}")
+    params["n_timesteps"], params["n_envs"] = timesteps, n_envs
+    return {"env_id": env_id, "algo": algo, "seed": int(seed), "timesteps": timesteps,
+            "n_envs": n_envs, "hyperparameters": jsonable(params),
+            "env_options": jsonable(options)}
+
+
+def check_env_options(env_id: str, options: Mapping[str, Any]) -> Any:
+    """The :class:`~brachium.rl.config.EnvConfig` of ``env_id`` with ``options``, the task
+    built from it as the environment builds it (names, types and ranges of every option
+    checked; nothing stepped); a one-line BrachiumError otherwise."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.config import make_config
+    from brachium.tasks import family
+
+    if env_id not in ENVIRONMENTS:
+        raise unknown_option("environment", env_id, ENVIRONMENTS)
+    fam_name, defaults = ENVIRONMENTS[env_id]
+    config = make_config(fam_name, **{**defaults, **options})
     try:
         family(fam_name).build(**dict(config.task_options), **dict(config.fixed))
     except (TypeError, ValueError) as exc:
         if isinstance(exc, ParameterError):
             raise
-        raise ParameterError(f"an option of {env_id} is not accepted: {exc}") from None
-    params["n_timesteps"], params["n_envs"] = timesteps, n_envs
-    return {"env_id": env_id, "algo": algo, "seed": int(seed), "timesteps": timesteps,
-            "n_envs": n_envs, "hyperparameters": jsonable(params),
-            "env_options": jsonable(options)}
+        raise ParameterError(f"an option of {env_id} is not accepted: "
+                             f"{' '.join(str(exc).split())}") from None
+    return config
 
 
 def _identity(run: Mapping[str, Any]) -> dict[str, Any]:
@@ -414,5 +427,5 @@ def _finish(directory: Any, config: dict[str, Any], started: float, *,
     directory.summary(**summary)
 
 
-__all__ = ["COMMAND", "MAX_SEED", "TrainingInterrupted", "latest_checkpoint",
+__all__ = ["COMMAND", "MAX_SEED", "TrainingInterrupted", "check_env_options", "latest_checkpoint",
            "learning_curve_figure", "plan", "read_progress", "train"]
