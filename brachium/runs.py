@@ -56,9 +56,10 @@ Two modes:
     ``interrupted: true``. A directory of another command is refused.
 
 The target is checked before any work (:func:`check_output_directory`): an existing file, an
-unwritable parent, or an existing non-empty directory that is not a brachium run (no
-``summary.json``) is refused with :class:`~brachium.errors.OutputDirectoryError` naming the
-option, and nothing is created.
+unwritable parent (or one where the file system refuses a new directory: ``/proc``, a
+read-only mount), an existing non-empty directory that is not a brachium run (no
+``summary.json``), or a resumable (``update``) run of another command is refused with
+:class:`~brachium.errors.OutputDirectoryError` naming the option, and nothing is created.
 """
 
 from __future__ import annotations

@@ -124,9 +124,12 @@ def test_history_keeps_every_attempt_once_across_sigint_sigkill_sigterm(tmp_path
     counts = {a: [int(r["attempt"]) for r in rows].count(a) for a in kept}
     # rows of the killed session (2) join the history when session 3 starts
     assert counts == kept, (counts, kept)
-    for attempt in kept:  # no row repeated within an attempt
-        steps = [r["time/total_timesteps"] for r in rows if int(r["attempt"]) == attempt]
-        assert len(steps) == len(set(steps))
+    for attempt in kept:  # each attempt's rows, in its order, exactly as it logged them
+        steps = [float(r["time/total_timesteps"] or "nan") for r in rows
+                 if int(r["attempt"]) == attempt]
+        logged = read_attempt(attempt_log(out, attempt))
+        assert np.array_equal(steps, [float(r.get("time/total_timesteps", "nan"))
+                                      for r in logged], equal_nan=True)
     with np.load(out / "eval" / "evaluations.npz") as data:
         pairs = list(zip(data["attempt"].tolist(), data["timesteps"].tolist(), strict=True))
     assert len(pairs) == len(set(pairs)) and pairs == sorted(pairs)
