@@ -197,7 +197,9 @@ def test_resume_uses_the_newest_intact_checkpoint(tmp_path, capsys):
     assert f"checkpoint {path.name} cannot be loaded" in err
     config = json.loads((out / "config.json").read_text())
     assert config["status"]["resumed_from"] == older < newest
-    assert config["status"]["complete"]
+    assert config["status"]["complete"] and "figure_error" not in config["status"]
+    assert (out / "figures" / "learning_curve.png").exists()  # one line per attempt
+    assert {int(r["attempt"]) for r in _progress_rows(out)} == {1, 2}
     assert json.loads((out / "summary.json").read_text())["complete"] is True
     assert (out / "manifest.json").exists()
 
