@@ -18,7 +18,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from brachium import interrupts
 from brachium.cli.args import integer, key_values, real
 from brachium.compare.report import Comparison
 
@@ -44,7 +43,8 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ocp", help="directory of stored OCP solutions to reuse")
     parser.add_argument("--instances", type=integer(1), default=10,
                         help="instances drawn (10)")
-    parser.add_argument("--seed", type=integer(), default=0, help="seed of the instances (0)")
+    parser.add_argument("--seed", type=integer(0, 2**32 - 1), default=0,
+                        help="seed of the instances, 0 <= seed < 2**32 (0)")
     parser.add_argument("--fixed", action="append", default=[], metavar="NAME=VALUE",
                         help="hold an instance option fixed (repeatable), e.g. target_deg=110")
     parser.add_argument("--scheme", default="hermite-simpson", help="OCP transcription")
@@ -97,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         comparison = run_compare_from_args(args)
     except KeyboardInterrupt as exc:
-        return interrupts.exit_code(getattr(exc, "signum", None) or interrupts.received() or 2)
+        from brachium.cli import interrupted_exit
+
+        return interrupted_exit("brachium compare", exc)
     print(sentence(comparison))
     print(f"wrote {args.out}/report.md, report.html, metrics.json, instances.csv")
     return 0

@@ -14,7 +14,6 @@ import argparse
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from brachium import interrupts
 from brachium.cli.args import integer, key_values, real_list
 from brachium.compare.sweep import DEFAULT_DELAYS, DEFAULT_GAINS, SweepResult
 from brachium.errors import ParameterError
@@ -67,7 +66,8 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--algo", default="ppo", help="RL algorithm with --with-rl")
     parser.add_argument("--timesteps", type=integer(1), default=100_000,
                         help="RL training steps per point with --with-rl")
-    parser.add_argument("--seed", type=integer(), default=0, help="RL seed with --with-rl")
+    parser.add_argument("--seed", type=integer(0, 2**32 - 1), default=0,
+                        help="RL seed with --with-rl, 0 <= seed < 2**32")
     parser.add_argument("--executor", default="local",
                         help="local (default: one process per core), local:N or "
                         "dask://HOST:PORT")
@@ -118,7 +118,9 @@ def run(args: argparse.Namespace) -> int:
     try:
         result = run_sweep_from_args(args)
     except KeyboardInterrupt as exc:
-        return interrupts.exit_code(getattr(exc, "signum", None) or interrupts.received() or 2)
+        from brachium.cli import interrupted_exit
+
+        return interrupted_exit("brachium sweep", exc)
     print(f"{len(result.rows)} points: {result.computed} computed, {result.reused} reused, "
           f"{result.failed} failed, {result.wall_s:.1f} s; wrote {result.out}/results.csv, "
           "results.json, report.md")
