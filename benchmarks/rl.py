@@ -2,7 +2,9 @@
 
 ``python benchmarks/rl.py throughput``: environment steps per second (physics, observation and
 reward; one step = control_dt / substep_dt = 10 RK4 substeps) of the single environment through
-``env.step`` and of the batched VecEnv at N = 64 and 256, for the elbow and the arm.
+``gym.make`` (its wrappers included) and of the batched VecEnv at N = 256 (auto-resets
+included), against the compiled physics call alone on the same rows, for the elbow and the
+arm: interleaved rounds, medians of the rounds and of the per-round ratios.
 
 ``python benchmarks/rl.py learn --env elbow --algo ppo --seed 0 [--teacher-ocp M]
 [--timesteps N] [--hp key=value ...] [--out DIR]``: one training run (``brachium.rl.train``),
@@ -35,47 +37,87 @@ ENVS = {"elbow": "brachium/ElbowReach-v0", "arm": "brachium/ArmReach-v0",
         "circle": "brachium/ArmCircle-v0"}
 
 
-def throughput(seconds: float = 2.0) -> None:
-    """Steps per second of the single env and of the VecEnv."""
+def _rate(step: Any, seconds: float, per_call: int) -> float:
+    """Steps per second of ``step()`` (``per_call`` steps each) over ``seconds``."""
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        step()
+        n += 1
+    return n * per_call / (time.perf_counter() - t0)
+
+
+def throughput(seconds: float = 1.0, repeats: int = 5, rows: int = 256) -> None:
+    """Steps per second of the elbow's and the arm's environments (:func:`env_throughput`)."""
+    for name in ("elbow", "arm"):
+        env_throughput(ENVS[name], seconds, repeats, rows)
+
+
+def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None:
+    """Steps per second of the single env (``gym.make``, with its wrappers, reset when an
+    episode ends), of the batched VecEnv at N = ``rows`` (auto-resets inside), and of the
+    compiled physics call alone on N rows (:func:`brachium.rl.step.step_function` on
+    ``CompiledRows``: the RK4 substeps, the running-cost quadrature, the outputs), measured in
+    interleaved rounds of ``seconds`` [s]; the medians of ``repeats`` rounds and of the
+    per-round ratios VecEnv / compiled call. Actions: random, drawn once from the action space
+    with seed 0."""
     import gymnasium as gym
 
-    import brachium  # noqa: F401 - registers the environments
+    import brachium.rl  # noqa: F401 - registers the environments
+    from brachium.models.export import CompiledRows
     from brachium.rl import make_vec_env
+    from brachium.rl.step import step_function
 
-    for name in ("elbow", "arm"):
-        env_id = ENVS[name]
-        env = gym.make(env_id).unwrapped
-        env.reset(seed=0)
-        action = env.action_space.sample()
-        n, t0 = 0, time.perf_counter()
-        while time.perf_counter() - t0 < seconds:
-            _, _, terminated, truncated, _ = env.step(action)
-            n += 1
-            if terminated or truncated:
-                env.reset()
-        emit(benchmark="env_throughput", env=env_id, n_envs=1, interface="env.step",
-             steps_per_s=n / (time.perf_counter() - t0),
-             substeps_per_step=env.batch.n_substeps)
-        for rows in (64, 256):
-            venv = make_vec_env(env_id, rows, seed=0)
-            venv.reset()
-            actions = np.array([venv.action_space.sample() for _ in range(rows)])
-            venv.step(actions)
-            n, t0 = 0, time.perf_counter()
-            while time.perf_counter() - t0 < seconds:
-                venv.step(actions)
-                n += rows
-            emit(benchmark="env_throughput", env=env_id, n_envs=rows, interface="VecEnv.step",
-                 steps_per_s=n / (time.perf_counter() - t0))
-            t0, calls = time.perf_counter(), 0
-            batch = venv.batch
-            u = batch.excitations(actions)
-            while time.perf_counter() - t0 < seconds:
-                batch.step_fn.rows(batch.x, u, batch.p, batch.t, batch.c, batch.history[:, -1, :])
-                calls += 1
-            emit(benchmark="env_throughput", env=env_id, n_envs=rows,
-                 interface="compiled step only", steps_per_s=calls * rows
-                 / (time.perf_counter() - t0))
+    env = gym.make(env_id)
+    env.reset(seed=0)
+    env.action_space.seed(0)
+    single_actions = [env.action_space.sample() for _ in range(997)]
+    venv = make_vec_env(env_id, rows, seed=0)
+    venv.reset()
+    venv.action_space.seed(0)
+    vec_actions = [np.array([venv.action_space.sample() for _ in range(rows)])
+                   for _ in range(101)]
+    batch = venv.batch
+    physics = CompiledRows(step_function(batch.task, batch.config.control_dt, batch.n_substeps,
+                                         batch.outputs), rows)
+    args = (batch.x.copy(), np.full((rows, batch.model.nu), 0.3), batch.p.copy(),
+            batch.t.copy(), batch.c.copy(), batch.history[:, -1, :].copy())
+    count = {"single": 0, "vec": 0, "done": 0}
+
+    def single_step() -> None:
+        count["single"] += 1
+        _, _, terminated, truncated, _ = env.step(single_actions[count["single"] % 997])
+        if terminated or truncated:
+            env.reset()
+
+    def vec_step() -> None:
+        count["vec"] += 1
+        count["done"] += int(np.count_nonzero(venv.step(vec_actions[count["vec"] % 101])[2]))
+
+    def compiled_step() -> None:
+        physics.rows(*args)
+
+    for step in (single_step, vec_step, compiled_step):  # warm-up
+        step()
+    rates: dict[str, list[float]] = {"single": [], "vec": [], "compiled": []}
+    resets = []
+    for _ in range(repeats):
+        rates["single"].append(_rate(single_step, seconds, 1))
+        done, calls = count["done"], count["vec"]
+        rates["vec"].append(_rate(vec_step, seconds, rows))
+        resets.append((count["done"] - done) / (count["vec"] - calls))
+        rates["compiled"].append(_rate(compiled_step, seconds, rows))
+    ratios = [v / c for v, c in zip(rates["vec"], rates["compiled"], strict=True)]
+    emit(benchmark="env_throughput", env=env_id, n_envs=1, interface="gym.make env.step",
+         steps_per_s=float(np.median(rates["single"])), rounds=rates["single"],
+         substeps_per_step=batch.n_substeps)
+    emit(benchmark="env_throughput", env=env_id, n_envs=rows, interface="VecEnv.step",
+         steps_per_s=float(np.median(rates["vec"])), rounds=rates["vec"],
+         resets_per_step=float(np.median(resets)))
+    emit(benchmark="env_throughput", env=env_id, n_envs=rows,
+         interface="compiled physics call only", steps_per_s=float(np.median(rates["compiled"])),
+         rounds=rates["compiled"])
+    emit(benchmark="env_throughput_ratio", env=env_id, n_envs=rows,
+         vec_env_over_compiled_call=float(np.median(ratios)), rounds=ratios)
 
 
 def teachers(env_id: str, m: int, duration: float, cache: Path | None = None

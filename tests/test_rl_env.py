@@ -3,6 +3,8 @@ VecEnv = DummyVecEnv, and an OCP solution replayed through the environment."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -195,3 +197,63 @@ def test_registration_by_import_of_brachium_rl_not_of_brachium():
     assert gym.spec("brachium/ElbowReach-v0").entry_point == \
         "brachium.rl.environments:ElbowReachEnv"
     assert type(gym.make("brachium/ArmCircle-v0").unwrapped) is ArmCircleEnv
+
+
+REFERENCE = Path(__file__).parent / "data" / "rl_reference.npz"
+#: the cases of tests/data/rl_reference.py (env id, action mode, reward)
+REFERENCE_CASES = [
+    ("brachium/ElbowReach-v0", "continuous", "task"),
+    ("brachium/ElbowReach-v0", "increment", "noorani2025"),
+    ("brachium/ElbowReach-v0", "levels", "ko2018"),
+    ("brachium/ArmReach-v0", "continuous", "task"),
+    ("brachium/ArmReach-v0", "increment", "task"),
+    ("brachium/ArmReach-v0", "levels", "ko2018"),
+    ("brachium/ArmCircle-v0", "continuous", "task"),
+    ("brachium/ArmCircle-v0", "levels", "ko2018")]
+REFERENCE_KEYS = ["cost_effort", "cost_smoothness", "cost_tracking", "running_cost", "distance",
+                  "tracking_error_m", "is_success", "rms_tracking_error_m"]
+
+
+@pytest.mark.parametrize("case", range(len(REFERENCE_CASES)))
+def test_environments_reproduce_the_reference_rollouts(case):
+    """The compiled control step changes no number: the single env (80 steps with resets,
+    every info key) and the VecEnv of 5 rows on the SIMD kernel (30 steps, auto-resets,
+    terminal observations) against rollouts recorded on main 8dd14f1 before it
+    (tests/data/rl_reference.py)."""
+    env_id, mode, reward = REFERENCE_CASES[case]
+    ref = np.load(REFERENCE)
+    p = f"c{case}_"
+    short = {"revolutions": 0.3} if "Circle" in env_id else {"duration": 0.3}
+    env = gym.make(env_id, action_mode=mode, reward=reward, **short)
+    obs, _ = env.reset(seed=case)
+    observations, rewards, flags, infos = [obs], [], [], []
+    for a in ref[p + "single_actions"]:
+        action = a.astype(np.float32) if mode == "continuous" else a.astype(np.int64)
+        obs, r, terminated, truncated, info = env.step(action if mode != "increment"
+                                                       else int(action[0]))
+        observations.append(obs)
+        rewards.append(r)
+        flags.append((terminated, truncated))
+        infos.append([float(info.get(key, np.nan)) for key in REFERENCE_KEYS])
+        if terminated or truncated:
+            observations.append(env.reset()[0])
+    assert np.allclose(observations, ref[p + "single_obs"], rtol=0, atol=1e-6)
+    assert np.allclose(rewards, ref[p + "single_reward"], rtol=1e-12, atol=1e-13)
+    assert np.array_equal(np.array(flags)[:, 0], ref[p + "single_terminated"])
+    assert np.array_equal(np.array(flags)[:, 1], ref[p + "single_truncated"])
+    assert np.allclose(infos, ref[p + "single_info"], rtol=1e-12, atol=1e-13, equal_nan=True)
+    n = 5
+    vec = make_vec_env(env_id, n, seed=case, action_mode=mode, reward=reward, **short)
+    observations, rewards, dones, terminal = [vec.reset()], [], [], []
+    for a in ref[p + "vec_actions"]:
+        action = a.astype(np.float32) if mode == "continuous" else a.astype(np.int64)
+        o, r, d, i = vec.step(action.reshape(n) if mode == "increment" else action)
+        observations.append(o)
+        rewards.append(r)
+        dones.append(d)
+        terminal.append([i[k]["terminal_observation"] if d[k] else np.full(o.shape[1], np.nan)
+                         for k in range(n)])
+    assert np.allclose(observations, ref[p + "vec_obs"], rtol=0, atol=1e-6)
+    assert np.allclose(rewards, ref[p + "vec_reward"], rtol=1e-6, atol=1e-7)  # float32
+    assert np.array_equal(dones, ref[p + "vec_done"])
+    assert np.allclose(terminal, ref[p + "vec_terminal"], rtol=0, atol=1e-6, equal_nan=True)

@@ -72,7 +72,9 @@ class CompiledRows:
     of :mod:`brachium.models.simd` (rows 2, 4 or 8 at a time in vector registers) where it is
     available and N >= 4, else the serial ``fn.map(N)`` of :class:`CompiledFunction`.
 
-    :meth:`rows` takes each input as an (N, k) array and returns each output as (N, k). SIMD
+    :meth:`rows` takes each input as an (N, k) array and returns each output as (N, k);
+    :meth:`evaluate` works in place on the preallocated buffers :attr:`inputs` and
+    :attr:`outputs` (lists of (N, k) arrays), for callers that keep their state in them. SIMD
     results equal the scalar ones to ~1e-14 relative (vector maths library); below 4 rows and
     in the fallback they are bit for bit the scalar function's.
     """
@@ -90,9 +92,31 @@ class CompiledRows:
         if self._simd is None:
             self._fallback = CompiledFunction(fn if self.n == 1 else mapped(fn, self.n), backend)
             self.backend = self._fallback.backend
+            kernel = self._fallback._kernel
+            # the serial map's column-major (k, N) buffers are the C-order (N, k) rows
+            self.inputs = [b.reshape(self.n, -1) for b in kernel.inputs]
+            self.outputs = [b.reshape(self.n, -1) for b in kernel.outputs]
         else:
             self.backend = "c"
+            bufs = self._simd.buffers(self.n)
+            self.inputs, self.outputs = bufs.inputs, bufs.outputs
+            self._args = bufs.args
         self._lock = threading.Lock()
+
+    def evaluate(self, begin: int = 0, end: int | None = None, scalar: bool = False) -> None:
+        """Evaluate in place: :attr:`inputs` (N, k_i) to :attr:`outputs` (N, k_j), the
+        preallocated buffers (no copy). With the SIMD kernel only rows ``[begin, end)``, and with
+        ``scalar`` by its scalar code, row by row (bit for bit the scalar function's); without
+        it every row."""
+        if not self._lock.acquire(blocking=False):
+            raise RuntimeError("CompiledRows called from two threads at once")
+        try:
+            if self._simd is None:
+                self._fallback._kernel()
+            else:
+                self._simd(self._args, begin, self.n if end is None else end, 1 if scalar else 0)
+        finally:
+            self._lock.release()
 
     def rows(self, *inputs: np.ndarray) -> list[np.ndarray]:
         """Evaluate on row-stacked inputs (N, k_i); return row-stacked outputs (copies)."""

@@ -12,13 +12,31 @@ import inspect
 from dataclasses import dataclass
 from typing import Any
 
-from brachium.errors import ParameterError, check_choice, check_positive, unknown_option
+import numpy as np
+
+from brachium.errors import (
+    ParameterError,
+    check_choice,
+    check_int,
+    check_positive,
+    unknown_option,
+)
 from brachium.models.model import Model
 from brachium.models.stepping import safe_rk4_substeps
 from brachium.rl.rewards import REWARDS
 from brachium.tasks import family
 
 ACTION_MODES = ("continuous", "increment", "levels")
+#: maps of a ``continuous`` action a in [-1, 1] to an excitation: ``linear`` u = (a + 1) / 2,
+#: ``sigmoid`` (MyoSuite's) u = 1 / (1 + exp(-5 (a - 0.5))), 7.6 % at a = 0
+ACTION_MAPS = ("linear", "sigmoid")
+#: what ``info`` holds: ``terms`` every reward term each step (the single environment's
+#: default), ``episode`` only the end-of-episode keys (the VecEnv's default)
+INFO_LEVELS = ("terms", "episode")
+#: most RK4 substeps in one control interval (control_dt / substep_dt)
+MAX_SUBSTEPS = 10_000
+#: most control steps in one episode (duration / control_dt)
+MAX_EPISODE_STEPS = 100_000
 #: excitation change per step of the ``increment`` mode (Noorani et al. 2025: ±0.5 %)
 INCREMENT = 0.005
 #: number of excitation levels of the ``levels`` mode (Ko et al. 2018's code: 0, 0.1, ..., 0.9)
@@ -43,6 +61,7 @@ class EnvConfig:
         task_options: the remaining options of the family's builder (duration, weights,
             exoskeleton...).
         terminate_on_success: end the episode on success (False: run to the time limit).
+        action_map: how a ``continuous`` action becomes an excitation (:data:`ACTION_MAPS`).
     """
 
     family: str
@@ -53,11 +72,13 @@ class EnvConfig:
     fixed: tuple[tuple[str, Any], ...]
     task_options: tuple[tuple[str, Any], ...]
     terminate_on_success: bool = True
+    action_map: str = "linear"
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
                 control_dt: float = 0.01, substep_dt: float | None = None,
-                terminate_on_success: bool = True, **options: Any) -> EnvConfig:
+                terminate_on_success: bool = True, action_map: str = "linear",
+                **options: Any) -> EnvConfig:
     """Validate options into an :class:`EnvConfig` (clear errors naming the option).
 
     Args:
@@ -65,17 +86,31 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
         action_mode: see :data:`ACTION_MODES`.
         reward: see :data:`brachium.rl.rewards.REWARDS`.
         control_dt: control interval [s].
-        substep_dt: RK4 step [s] (a whole fraction of ``control_dt``), or None.
-        terminate_on_success: end the episode on success.
+        substep_dt: RK4 step [s] (a whole fraction of ``control_dt``, at most
+            :data:`MAX_SUBSTEPS` of them), or None.
+        terminate_on_success: end the episode on success (a bool).
+        action_map: see :data:`ACTION_MAPS` (``continuous`` actions only).
         **options: the family builder's options (instance options among them are fixed).
     """
     fam = family(family_name)
     check_choice("action_mode", action_mode, ACTION_MODES)
     check_choice("reward", reward, REWARDS)
+    check_choice("action_map", action_map, ACTION_MAPS)
+    if action_map != "linear" and action_mode != "continuous":
+        raise ParameterError(f"action_map={action_map!r} maps continuous actions; "
+                             f"action_mode={action_mode!r} has its own excitations")
+    if not isinstance(terminate_on_success, bool | np.bool_):
+        raise ParameterError(f"terminate_on_success must be True or False, got "
+                             f"{terminate_on_success!r}")
     control_dt = check_positive("control_dt", control_dt, "s")
     if substep_dt is not None:
         substep_dt = check_positive("substep_dt", substep_dt, "s")
         n_sub = control_dt / substep_dt
+        if n_sub > MAX_SUBSTEPS:
+            raise ParameterError(
+                f"control_dt / substep_dt must be at most {MAX_SUBSTEPS} RK4 substeps per "
+                f"control interval, got {n_sub:.6g} (control_dt {control_dt} s, substep_dt "
+                f"{substep_dt} s)")
         if abs(n_sub - round(n_sub)) > 1e-9 or round(n_sub) < 1:
             raise ParameterError(f"control_dt ({control_dt} s) must be a whole multiple of "
                                  f"substep_dt ({substep_dt} s)")
@@ -87,11 +122,11 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
         if key not in accepted:
             raise unknown_option(f"option of the {family_name} environment", key,
                                  [*accepted, "action_mode", "reward", "control_dt",
-                                  "substep_dt", "terminate_on_success"])
+                                  "substep_dt", "terminate_on_success", "action_map"])
     fixed = {k: options.pop(k) for k in list(options) if k in fam.instance_options}
     return EnvConfig(family_name, action_mode, reward, control_dt, substep_dt,
                      tuple(sorted(fixed.items())), tuple(sorted(options.items())),
-                     bool(terminate_on_success))
+                     bool(terminate_on_success), action_map)
 
 
 def substeps_of(config: EnvConfig, model: Model) -> int:
@@ -99,9 +134,28 @@ def substeps_of(config: EnvConfig, model: Model) -> int:
     ``substep_dt=None`` the model's safe number
     (:func:`brachium.models.stepping.safe_rk4_substeps`)."""
     if config.substep_dt is None:
-        return safe_rk4_substeps(model, config.control_dt)
+        return check_int(f"the safe RK4 substeps of {model.name!r} in control_dt = "
+                         f"{config.control_dt} s", safe_rk4_substeps(model, config.control_dt),
+                         1, MAX_SUBSTEPS)
     return int(round(config.control_dt / config.substep_dt))
 
 
-__all__ = ["ACTION_MODES", "DWELL_STEPS", "INCREMENT", "LEVELS", "EnvConfig", "make_config",
+def episode_steps(duration: float, control_dt: float) -> int:
+    """Control steps of an episode of ``duration`` [s]: a whole number of ``control_dt`` [s]
+    (within 1e-9), at least 1 and at most :data:`MAX_EPISODE_STEPS`; ParameterError naming
+    both otherwise."""
+    m = duration / control_dt
+    if not 1 - 1e-9 <= m <= MAX_EPISODE_STEPS + 1e-9:
+        raise ParameterError(f"the episode must last 1 to {MAX_EPISODE_STEPS} control intervals, "
+                             f"got duration / control_dt = {duration} s / {control_dt} s = "
+                             f"{m:.6g}")
+    if abs(m - round(m)) > 1e-9 * max(1.0, m):
+        raise ParameterError(f"the episode's duration ({duration} s) must be a whole number of "
+                             f"control intervals (control_dt = {control_dt} s), got {m:.6g}; "
+                             f"use {round(m) * control_dt:.6g} s or another control_dt")
+    return round(m)
+
+
+__all__ = ["ACTION_MAPS", "ACTION_MODES", "DWELL_STEPS", "INCREMENT", "INFO_LEVELS", "LEVELS",
+           "MAX_EPISODE_STEPS", "MAX_SUBSTEPS", "EnvConfig", "episode_steps", "make_config",
            "substeps_of"]

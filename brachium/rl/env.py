@@ -6,8 +6,13 @@ The registered environments (:mod:`brachium.rl.environments`: ``ElbowReachEnv``,
 options are :data:`brachium.rl.ENVIRONMENTS`. Options use the task's own names (``initial_deg``,
 ``target_deg``, ``duration``, ``phase``, ``start``, ``end``, weights, ``exo_joint``,
 ``exo_gain``, ``exo_delay``): an instance option given is fixed, one left out is drawn from the
-seeded generator at every reset; plus ``action_mode``, ``reward``, ``control_dt``,
-``substep_dt`` and ``terminate_on_success``.
+seeded generator at every reset; plus ``action_mode``, ``action_map``, ``reward``,
+``control_dt``, ``substep_dt`` and ``terminate_on_success``; and, of the environment itself,
+``info_level`` and ``backend``.
+
+A step is one call of the compiled control step on a one-row buffer: the action is checked
+and copied in, the observation copied out (the one array a step allocates, besides its
+``info`` dict).
 """
 
 from __future__ import annotations
@@ -16,9 +21,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from brachium.errors import require_extra
+from brachium.errors import check_choice, require_extra
 from brachium.rl.batch import Batch
-from brachium.rl.config import LEVELS, make_config
+from brachium.rl.config import INFO_LEVELS, LEVELS, make_config
 from brachium.tasks import Task
 
 gym = require_extra("gymnasium", "rl", feature="the brachium environments")
@@ -46,15 +51,21 @@ def observation_space(batch: Batch) -> gym.spaces.Box:
 class BrachiumEnv(gym.Env):
     """One episode of the task family of :attr:`env_id` on the compiled model.
 
-    ``reset`` returns ``info["instance"]`` (the instance options drawn); ``step`` returns in
-    ``info`` every reward term of the step (``cost_<term>``: weight × the term's integral over
-    the interval; ``running_cost``; ``distance`` to the target; ``tracking_error_m``) and, at
-    the end of an episode, ``is_success``. Time limit → ``truncated``; leaving the joint range,
-    a non-finite state or (by default) success → ``terminated``.
+    ``reset`` returns ``info["instance"]`` (the instance options drawn); ``reset(options=...)``
+    fixes instance options for that episode, refusing an unknown key, a non-finite value or
+    one outside the family's range (:class:`~brachium.errors.ParameterError` naming it).
+    ``step`` returns in ``info`` every reward term of the step (``info_level="terms"``:
+    ``cost_<term>``: weight × the term's integral over the interval; ``running_cost``;
+    ``distance`` to the target; ``tracking_error_m``) and, at the end of an episode,
+    ``is_success``; ``info_level="episode"`` gives only the end-of-episode keys. Time limit →
+    ``truncated``; leaving the joint range, a non-finite state or (by default) success →
+    ``terminated``. An action of the wrong size, a non-finite one or one outside its discrete
+    space raises :class:`~brachium.errors.ParameterError`.
 
     Args:
         render_mode: None (the environments do not render).
         backend: compile backend of the step function (``auto``, ``c``, ``casadi``).
+        info_level: ``terms`` (default) or ``episode`` (:data:`brachium.rl.config.INFO_LEVELS`).
         **options: the environment's options (see the module docstring), over the id's
             defaults.
     """
@@ -64,12 +75,14 @@ class BrachiumEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, render_mode: str | None = None, backend: str = "auto",
-                 **options: Any) -> None:
+                 info_level: str = "terms", **options: Any) -> None:
         from brachium.rl import ENVIRONMENTS
 
+        self.info_level = check_choice("info_level", info_level, INFO_LEVELS)
         family, defaults = ENVIRONMENTS[self.env_id]
         self.config = make_config(family, **{**defaults, **options})
         self.batch = Batch(self.config, 1, backend)
+        self._row = np.array([0])
         self.action_space = action_space(self.batch)
         self.observation_space = observation_space(self.batch)
         self.render_mode = render_mode
@@ -84,13 +97,17 @@ class BrachiumEnv(gym.Env):
               ) -> tuple[np.ndarray, dict[str, Any]]:
         """Start an episode: ``options`` fix instance options of this episode only."""
         super().reset(seed=seed)
-        self.batch.reset_rows(np.array([0]), [self.np_random], [options])
-        return self.batch.observe(np.array([0]))[0], {"instance": dict(self.batch.instances[0])}
+        self.batch.reset_rows(self._row, [self.np_random], [options])
+        return self.batch.obs[0].copy(), {"instance": dict(self.batch.instances[0])}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control interval with ``action``."""
-        obs, reward, terminated, truncated, infos = self.batch.step(np.asarray(action)[None])
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), infos[0]
+        batch = self.batch
+        batch.advance(action)
+        values = batch.info_values[0].tolist()
+        terminated, truncated = values[1] != 0.0, values[2] != 0.0
+        info = batch.info(values, terminated or truncated, self.info_level)
+        return batch.obs[0].copy(), values[0], terminated, truncated, info
 
 
 __all__ = ["OBS_BOUND", "BrachiumEnv", "action_space", "observation_space"]

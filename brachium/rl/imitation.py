@@ -79,7 +79,7 @@ def demonstration_pairs(env_id: str, trajectories: Sequence[Trajectory], **env_o
             "action cannot reproduce an arbitrary excitation; use 'continuous' or 'levels'")
     batch = Batch(config, 1)
     model = batch.model
-    idx = batch._muscle_idx
+    idx = list(batch.muscles)
     obs_all, act_all = [], []
     for traj in trajectories:
         if traj.state_names != model.states or traj.control_names != model.controls:
@@ -87,9 +87,7 @@ def demonstration_pairs(env_id: str, trajectories: Sequence[Trajectory], **env_o
                                  f"{traj.control_names}) are not those of {env_id}'s model")
         options = _instance_options(traj, batch.family.instance_options)
         batch.reset_rows(np.array([0]), [np.random.default_rng(0)], [options])
-        batch.x[0] = traj.x[0]
-        batch.history[0] = batch.x[0, batch._delay_states]
-        batch._outputs_at(np.array([0]))
+        batch.set_state(0, traj.x[0])
         u = control_grid_excitations(traj, config.control_dt, batch.n_steps)[:, idx]
         for k in range(len(u)):
             obs_all.append(batch.observe(np.array([0]))[0])

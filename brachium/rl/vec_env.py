@@ -4,9 +4,17 @@ Physics, observations and rewards of all N rows come from one :class:`brachium.r
 (the same code as the single environments, :mod:`brachium.rl.environments`). SB3's contract
 is honoured: ``reset()`` returns observations only (infos in ``reset_infos``); on a finished row
 ``step_wait`` puts its last observation in ``infos[i]["terminal_observation"]``, sets
-``infos[i]["TimeLimit.truncated"]``, and returns the first observation of the next episode;
-each row keeps its own numpy Generator, seeded ``seed + i`` by :meth:`seed` (as
+``infos[i]["TimeLimit.truncated"]`` and ``is_success``, and returns the first observation of
+the next episode (auto-reset inside the batch: the finished rows are reset and observed by one
+compiled call); each row keeps its own numpy Generator, seeded ``seed + i`` by :meth:`seed` (as
 ``DummyVecEnv`` seeds its environments), so auto-resets stay reproducible.
+
+**Infos.** ``step_wait`` returns the same N dicts at every step (SB3 reads them within the step;
+copy one to keep it), holding by default (``info_level="episode"``) only what SB3's
+``VecMonitor``, its callbacks and its buffers read: ``TimeLimit.truncated`` (every row),
+``terminal_observation`` and ``is_success`` (and the circle's ``rms_tracking_error_m``) on a
+finished row, so that a step builds no dict. ``info_level="terms"`` adds every reward term of
+every row at every step, as the single environment does (slower: N dicts filled per step).
 """
 
 from __future__ import annotations
@@ -16,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from brachium.errors import check_int, require_extra
+from brachium.errors import check_choice, check_int, require_extra
 from brachium.rl.batch import Batch
-from brachium.rl.config import make_config
+from brachium.rl.config import INFO_LEVELS, make_config
 from brachium.rl.env import action_space, observation_space
 
 gym = require_extra("gymnasium", "rl", feature="the batched VecEnv")
@@ -31,15 +39,28 @@ from stable_baselines3.common.vec_env.base_vec_env import (  # noqa: E402 - afte
 
 
 class BatchedVecEnv(VecEnv):
-    """N episodes of one task family (see the module docstring)."""
+    """N episodes of one task family (see the module docstring).
 
-    def __init__(self, family: str, n_envs: int, backend: str = "auto", **options: Any) -> None:
+    Args:
+        family: the task family.
+        n_envs: number of rows.
+        backend: compile backend of the step function (``auto``, ``c``, ``casadi``).
+        info_level: ``episode`` (default) or ``terms`` (see the module docstring).
+        **options: the environment's options (:func:`brachium.rl.config.make_config`).
+    """
+
+    def __init__(self, family: str, n_envs: int, backend: str = "auto",
+                 info_level: str = "episode", **options: Any) -> None:
         n_envs = check_int("n_envs", n_envs, low=1)
+        self.info_level = check_choice("info_level", info_level, INFO_LEVELS)
         self.config = make_config(family, **options)
         self.batch = Batch(self.config, n_envs, backend)
         self.render_mode = None
         self._rngs: list[np.random.Generator | None] = [None] * n_envs
         self._actions: np.ndarray | None = None
+        self._infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False}
+                                             for _ in range(n_envs)]
+        self._ended = np.zeros(0, dtype=np.int64)  # rows whose dicts hold end-of-episode keys
         super().__init__(n_envs, observation_space(self.batch), action_space(self.batch))
 
     @property
@@ -64,23 +85,37 @@ class BatchedVecEnv(VecEnv):
         return self.batch.observe(rows)
 
     def step_async(self, actions: np.ndarray) -> None:
-        self._actions = np.asarray(actions)
+        self._actions = actions
 
     def step_wait(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, list[dict[str, Any]]]:
-        obs, reward, terminated, truncated, infos = self.batch.step(self._actions)
-        done = terminated | truncated
-        for i, info in enumerate(infos):
-            info["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
-        rows = np.nonzero(done)[0]
+        batch, infos = self.batch, self._infos
+        batch.advance(self._actions)
+        for i in self._ended:  # last step's finished rows: back to the per-step keys
+            infos[i].clear()
+            infos[i]["TimeLimit.truncated"] = False
+        done = batch.terminated | batch.truncated
+        reward = batch.reward.astype(np.float32)
+        if self.info_level == "terms":
+            for info, v in zip(infos, batch.info_values.tolist(), strict=True):
+                info.update(batch.info(v, False))
+        rows = np.flatnonzero(done)
+        self._ended = rows
         if len(rows):
+            obs = batch.obs.copy()
+            values = batch.info_values[rows].tolist()
+            for i, v in zip(rows.tolist(), values, strict=True):
+                info = infos[i]
+                info["TimeLimit.truncated"] = bool(batch.truncated[i])
+                info["terminal_observation"] = obs[i].copy()
+                batch.end_of_episode(v, info)
+            batch.reset_rows(rows, [self._rngs[i] or self._rng(i) for i in rows],
+                             [None] * len(rows))
+            obs[rows] = batch.obs[rows]
             for i in rows:
-                infos[i]["terminal_observation"] = obs[i].copy()
-            self.batch.reset_rows(rows, [self._rngs[i] or self._rng(i) for i in rows],
-                                  [None] * len(rows))
-            obs[rows] = self.batch.observe(rows)
-            for i in rows:
-                self.reset_infos[i] = {"instance": dict(self.batch.instances[i])}
-        return obs, reward.astype(np.float32), done, infos
+                self.reset_infos[i] = {"instance": dict(batch.instances[i])}
+        else:
+            obs = batch.obs.copy()
+        return obs, reward, done, infos
 
     def close(self) -> None:
         """Nothing to release (the compiled library stays cached)."""
