@@ -58,8 +58,9 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
     compiled physics call alone on N rows (:func:`brachium.rl.step.step_function` on
     ``CompiledRows``: the RK4 substeps, the running-cost quadrature, the outputs), measured in
     interleaved rounds of ``seconds`` [s]; the medians of ``repeats`` rounds and of the
-    per-round ratios VecEnv / compiled call. Actions: random, drawn once from the action space
-    with seed 0."""
+    per-round ratios VecEnv / compiled physics call. Where the batch has one compiled control
+    step (``CompiledRows.evaluate``), also that kernel alone. Actions: random, drawn once from
+    the action space with seed 0."""
     import gymnasium as gym
 
     import brachium.rl  # noqa: F401 - registers the environments
@@ -79,8 +80,9 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
     batch = venv.batch
     physics = CompiledRows(step_function(batch.task, batch.config.control_dt, batch.n_substeps,
                                          batch.outputs), rows)
-    args = (batch.x.copy(), np.full((rows, batch.model.nu), 0.3), batch.p.copy(),
-            batch.t.copy(), batch.c.copy(), batch.history[:, -1, :].copy())
+    args = (batch.x.copy(), np.full((rows, batch.model.nu), 0.3),
+            np.tile(batch.p0, (rows, 1)), batch.t.copy(), batch.c.copy(),
+            batch.history[:, -1, :].copy())
     count = {"single": 0, "vec": 0, "done": 0}
 
     def single_step() -> None:
@@ -96,9 +98,14 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
     def compiled_step() -> None:
         physics.rows(*args)
 
-    for step in (single_step, vec_step, compiled_step):  # warm-up
-        step()
+    steps = [single_step, vec_step, compiled_step]
     rates: dict[str, list[float]] = {"single": [], "vec": [], "compiled": []}
+    evaluate = getattr(batch.step_fn, "evaluate", None)  # the whole control step's kernel
+    if evaluate is not None:
+        steps.append(evaluate)
+        rates["control"] = []
+    for step in steps:  # warm-up
+        step()
     resets = []
     for _ in range(repeats):
         rates["single"].append(_rate(single_step, seconds, 1))
@@ -106,6 +113,8 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
         rates["vec"].append(_rate(vec_step, seconds, rows))
         resets.append((count["done"] - done) / (count["vec"] - calls))
         rates["compiled"].append(_rate(compiled_step, seconds, rows))
+        if evaluate is not None:
+            rates["control"].append(_rate(evaluate, seconds, rows))
     ratios = [v / c for v, c in zip(rates["vec"], rates["compiled"], strict=True)]
     emit(benchmark="env_throughput", env=env_id, n_envs=1, interface="gym.make env.step",
          steps_per_s=float(np.median(rates["single"])), rounds=rates["single"],
@@ -116,6 +125,10 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
     emit(benchmark="env_throughput", env=env_id, n_envs=rows,
          interface="compiled physics call only", steps_per_s=float(np.median(rates["compiled"])),
          rounds=rates["compiled"])
+    if evaluate is not None:
+        emit(benchmark="env_throughput", env=env_id, n_envs=rows,
+             interface="compiled control step only (physics, reward, observation)",
+             steps_per_s=float(np.median(rates["control"])), rounds=rates["control"])
     emit(benchmark="env_throughput_ratio", env=env_id, n_envs=rows,
          vec_env_over_compiled_call=float(np.median(ratios)), rounds=ratios)
 

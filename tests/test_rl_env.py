@@ -257,3 +257,123 @@ def test_environments_reproduce_the_reference_rollouts(case):
     assert np.allclose(rewards, ref[p + "vec_reward"], rtol=1e-6, atol=1e-7)  # float32
     assert np.array_equal(dones, ref[p + "vec_done"])
     assert np.allclose(terminal, ref[p + "vec_terminal"], rtol=0, atol=1e-6, equal_nan=True)
+
+
+def test_reset_and_rollout_instance_options_are_checked():
+    """reset(options=...) and rollout instances (both through Batch.reset_rows): unknown key,
+    non-finite value, value outside the family's range: one line naming key, value, range."""
+    env = gym.make("brachium/ElbowReach-v0")
+    with pytest.raises(ParameterError, match=r"target_deg=1000: target_deg must lie in "
+                                             r"\[\d+\.\d+, \d+\.\d+\] deg, got 1000.0 deg"):
+        env.reset(seed=0, options={"target_deg": 1000})
+    with pytest.raises(ParameterError, match=r"reset option target_deg must be a finite number.*"
+                                             "got nan"):
+        env.reset(options={"target_deg": float("nan")})
+    with pytest.raises(UnknownOptionError, match=r"reset option .* 'foo'; accepted: initial_deg, "
+                                                 "target_deg"):
+        env.reset(options={"foo": 1})
+    with pytest.raises(UnknownOptionError, match="Did you mean 'target_deg'"):
+        env.reset(options={"target_dg": 100})
+    assert env.reset(options={"target_deg": 100})[1]["instance"]["target_deg"] == 100.0
+    arm = make_vec_env("brachium/ArmReach-v0", 2, seed=0).batch
+    with pytest.raises(ParameterError, match=r"end=\(5, 5\): hand position \(5.000, 5.000\) m"):
+        arm.reset_rows(np.arange(2), [np.random.default_rng(0)] * 2, [{"end": (5, 5)}, None])
+    with pytest.raises(ParameterError, match=r"start must be a finite number .*got 'near'"):
+        arm.reset_rows(np.arange(1), [np.random.default_rng(0)], [{"start": "near"}])
+
+
+def test_step_counts_beyond_the_limits_are_refused_at_construction():
+    """No 15 GB hang: substeps per interval and steps per episode are bounded; a duration that
+    is not a whole number of control intervals is refused, naming the count."""
+    with pytest.raises(ParameterError, match=r"at most 10000 RK4 substeps .* got 1e\+07 "
+                                             r"\(control_dt 0.01 s, substep_dt 1e-09 s\)"):
+        gym.make("brachium/ElbowReach-v0", substep_dt=1e-9)
+    with pytest.raises(ParameterError, match=r"1 to 100000 control intervals, got duration / "
+                                             r"control_dt = 1.0 s / 1e-06 s = 1e\+06"):
+        gym.make("brachium/ElbowReach-v0", control_dt=1e-6)
+    with pytest.raises(ParameterError, match=r"\(0.505 s\) must be a whole number of control "
+                                             r"intervals \(control_dt = 0.01 s\), got 50.5"):
+        gym.make("brachium/ElbowReach-v0", duration=0.505)
+    with pytest.raises(ParameterError, match="terminate_on_success must be True or False, got "
+                                             "'no'"):
+        gym.make("brachium/ElbowReach-v0", terminate_on_success="no")
+    with pytest.raises(UnknownOptionError, match="info_level 'all'"):
+        gym.make("brachium/ElbowReach-v0", info_level="all")
+
+
+def test_bad_actions_are_refused():
+    env = gym.make("brachium/ElbowReach-v0")
+    env.reset(seed=0)
+    with pytest.raises(ParameterError, match=r"action \[nan, 0.5\] refused: a continuous "
+                                             r"action has 2 entries in \[-1, 1\] \(finite\)"):
+        env.step(np.array([np.nan, 0.5], dtype=np.float32))
+    with pytest.raises(ParameterError, match=r"action of shape \(3,\) refused: a continuous "
+                                             "action has 2 entries"):
+        env.step(np.zeros(3, dtype=np.float32))
+    x = env.unwrapped.batch.x.copy()
+    assert np.array_equal(env.unwrapped.batch.x, x)  # a refused action takes no step
+    inc = gym.make("brachium/ElbowReach-v0", action_mode="increment")
+    inc.reset(seed=0)
+    with pytest.raises(ParameterError, match=r"action \[99.0\] refused: an increment action "
+                                             r"is one integer in \[0, 4\]"):
+        inc.step(99)
+    with pytest.raises(ParameterError, match=r"action \[1.5\] refused"):
+        inc.step(1.5)
+    vec = make_vec_env("brachium/ArmReach-v0", 3, seed=0, action_mode="levels")
+    vec.reset()
+    with pytest.raises(ParameterError, match=r"action \[0.0, 1.0, 10.0, 2.0\] \(row 1\) "
+                                             r"refused: a levels action has 4 integers in "
+                                             r"\[0, 9\]"):
+        vec.step(np.array([[0, 0, 0, 0], [0, 1, 10, 2], [1, 1, 1, 1]]))
+
+
+@pytest.mark.parametrize(("action_map", "expected"), [
+    ("linear", [0.0, 0.25, 0.5, 0.75, 1.0]),
+    # MyoSuite's 1 / (1 + exp(-5 (a - 0.5))): 7.6 % at a = 0, a clipped to [-1, 1]
+    ("sigmoid", [5.5277863692359955e-4, 0.0066928509242848554, 0.07585818002124355, 0.5,
+                 0.9241418199787566]),
+])
+def test_action_maps(action_map, expected):
+    env = gym.make("brachium/ArmReach-v0", action_map=action_map)
+    env.reset(seed=0)
+    for a in ([-1.0, -0.5, 0.0, 0.5], [1.0, 3.0, -7.0, 0.0]):
+        env.step(np.array(a, dtype=np.float32))
+        u = env.unwrapped.batch.u[0, list(env.unwrapped.batch.muscles)]
+        want = [expected[{-1.0: 0, -0.5: 1, 0.0: 2, 0.5: 3, 1.0: 4}[min(max(v, -1), 1)]]
+                for v in a]
+        assert u == pytest.approx(want, rel=1e-12, abs=1e-15)
+    with pytest.raises(ParameterError, match="action_map='sigmoid' maps continuous actions"):
+        gym.make("brachium/ArmReach-v0", action_map="sigmoid", action_mode="levels")
+
+
+def test_info_levels_and_reused_vec_env_infos():
+    """The single env keeps today's info keys by default; info_level='episode' drops the
+    per-step terms. The VecEnv reuses its N dicts and by default holds only what SB3 reads,
+    with info_level='terms' the single env's terms."""
+    env = gym.make("brachium/ElbowReach-v0", duration=0.1)
+    lean = gym.make("brachium/ElbowReach-v0", duration=0.1, info_level="episode")
+    env.reset(seed=3)
+    lean.reset(seed=3)
+    a = np.array([0.2, -0.4], dtype=np.float32)
+    full_info, lean_info = env.step(a)[4], lean.step(a)[4]
+    assert set(full_info) == {"cost_effort", "cost_smoothness", "running_cost", "distance"}
+    assert lean_info == {}
+    for _ in range(9):
+        *_, truncated, full_info = env.step(a)
+        *_, lean_info = lean.step(a)
+    assert truncated and lean_info == {"is_success": full_info["is_success"]}
+    vec = make_vec_env("brachium/ElbowReach-v0", 2, seed=3, duration=0.1)
+    terms = make_vec_env("brachium/ElbowReach-v0", 2, seed=3, duration=0.1, info_level="terms")
+    vec.reset()
+    terms.reset()
+    first = vec.step(np.stack([a, a]))[3]
+    assert first == [{"TimeLimit.truncated": False}] * 2
+    info_terms = terms.step(np.stack([a, a]))[3]
+    env.reset(seed=3)
+    assert info_terms[0].pop("TimeLimit.truncated") is False
+    assert info_terms[0] == pytest.approx(env.step(a)[4], rel=1e-12)
+    for _ in range(9):
+        infos = vec.step(np.stack([a, a]))[3]
+    assert infos is first and infos[0]["TimeLimit.truncated"] is True
+    assert set(infos[0]) == {"TimeLimit.truncated", "terminal_observation", "is_success"}
+    assert vec.step(np.stack([a, a]))[3][1] == {"TimeLimit.truncated": False}

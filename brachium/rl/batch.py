@@ -171,13 +171,17 @@ class Batch:
             self.observe_rows(np.array([i]))
 
     def observe_rows(self, rows: np.ndarray) -> None:
-        """Compute the observations of ``rows`` from their state into :attr:`obs` (one compiled
-        call over the rows' range, by the scalar code: bit for bit a single environment's)."""
-        lo, hi = int(np.min(rows)), int(np.max(rows)) + 1
-        self._oz[lo:hi] = self.z[lo:hi]
-        self._oc[lo:hi] = self.c[lo:hi]
-        self._observer.evaluate(lo, hi, scalar=True)
-        self.obs[rows] = self._observer.outputs[0][rows]
+        """Compute the observations of ``rows`` from their state into :attr:`obs`: one compiled
+        call per run of consecutive rows, by the scalar code (bit for bit a single
+        environment's)."""
+        rows = np.sort(rows)
+        cuts = np.flatnonzero(np.diff(rows) > 1) + 1
+        for lo, hi in zip(rows[np.r_[0, cuts]].tolist(), (rows[np.r_[cuts - 1, -1]] + 1).tolist(),
+                          strict=True):
+            self._oz[lo:hi] = self.z[lo:hi]
+            self._oc[lo:hi] = self.c[lo:hi]
+            self._observer.evaluate(lo, hi, scalar=True)
+            self.obs[lo:hi] = self._observer.outputs[0][lo:hi]
 
     def observe(self, rows: np.ndarray) -> np.ndarray:
         """The current observations of ``rows`` (len(rows), n_obs), float32 (a copy)."""
