@@ -305,10 +305,11 @@ def test_bad_actions_are_refused():
     env = gym.make("brachium/ElbowReach-v0")
     env.reset(seed=0)
     with pytest.raises(ParameterError, match=r"action \[nan, 0.5\] refused: a continuous "
-                                             r"action has 2 entries in \[-1, 1\] \(finite\)"):
+                                             r"action has 2 finite entries \(clipped to "
+                                             r"\[-1, 1\]\)"):
         env.step(np.array([np.nan, 0.5], dtype=np.float32))
     with pytest.raises(ParameterError, match=r"action of shape \(3,\) refused: a continuous "
-                                             "action has 2 entries"):
+                                             "action has 2 finite entries"):
         env.step(np.zeros(3, dtype=np.float32))
     x = env.unwrapped.batch.x.copy()
     assert np.array_equal(env.unwrapped.batch.x, x)  # a refused action takes no step

@@ -24,6 +24,7 @@ from brachium.rl.control import EPISODE, INFO_HEAD, ControlStep
 from brachium.tasks import Family, Task, family
 
 _TERMS = len(INFO_HEAD)  # where the per-step terms start in a row of `info`
+_VALID = INFO_HEAD.index("valid_action")
 
 
 class Batch:
@@ -101,14 +102,13 @@ class Batch:
         self.c[:] = self.task.instance
         self.obs = np.zeros((n, self._obs_out.shape[1]), dtype=np.float32)
         self.reward = self.info_values[:, 0]
-        self.terminated = np.zeros(n, dtype=bool)
-        self.truncated = np.zeros(n, dtype=bool)
+        self._valid = self.info_values[:, _VALID]
         self.instances: list[dict[str, Any]] = [{} for _ in range(n)]
         self._episode = slice(parts[EPISODE[0]].start, parts[EPISODE[-1]].stop)
         self._term_keys = self.info_names[_TERMS:]
         mode, k = self.config.action_mode, self.control.n_actions
-        self._action_high = {"levels": LEVELS - 1, "increment": 2 * len(self.muscles)}.get(mode)
-        self._action_what = {"continuous": f"a continuous action has {k} entries in [-1, 1]",
+        self._action_what = {"continuous": f"a continuous action has {k} finite entries "
+                                           "(clipped to [-1, 1])",
                              "levels": f"a levels action has {k} integers in [0, {LEVELS - 1}]",
                              "increment": f"an increment action is one integer in "
                                           f"[0, {2 * len(self.muscles)}]"}[mode]
@@ -190,7 +190,7 @@ class Batch:
     # ----------------------------------------------------------------- step
 
     def _set_actions(self, actions: Any) -> None:
-        """Check the agent's actions and write them into the compiled step's input."""
+        """Write the agent's actions into the compiled step's input (refusing a wrong size)."""
         a = self._a
         arr = actions if isinstance(actions, np.ndarray) else np.asarray(actions)
         if arr.size != a.size:
@@ -198,24 +198,12 @@ class Batch:
             raise ParameterError(f"action of shape {arr.shape} refused: {per_row}"
                                  f"{self._action_what}")
         try:
-            np.copyto(a, arr.reshape(a.shape), casting="unsafe")
+            try:
+                a[...] = arr
+            except ValueError:  # the same entries in another shape: (N,) for (N, 1)
+                a[...] = arr.reshape(a.shape)
         except (TypeError, ValueError):
             raise ParameterError(f"action {actions!r} refused: {self._action_what}") from None
-        if self._action_high is None:
-            if not np.isfinite(a).all():
-                raise ParameterError(f"action {self._bad_rows(~np.isfinite(a))} refused: "
-                                     f"{self._action_what} (finite)")
-            return
-        bad = (a < 0) | (a > self._action_high)
-        if arr.dtype.kind not in "iub":
-            bad |= a != np.rint(a)
-        if bad.any():
-            raise ParameterError(f"action {self._bad_rows(bad)} refused: {self._action_what}")
-
-    def _bad_rows(self, bad: np.ndarray) -> str:
-        i = int(np.nonzero(bad.any(axis=1))[0][0])
-        values = self._a[i].tolist()
-        return f"{values}" if self.n == 1 else f"{values} (row {i})"
 
     def advance(self, actions: Any) -> None:
         """Advance every row one control interval with ``actions`` ((N, n_actions), or any
@@ -224,14 +212,28 @@ class Batch:
 
         Raises:
             ParameterError: an action of the wrong size, not finite (``continuous``), or not
-                an integer of its discrete space (``levels``, ``increment``).
+                an integer of its discrete space (``levels``, ``increment``); the compiled
+                step checks them, and a refused step changes no row.
         """
         self._set_actions(actions)
         self.step_fn.evaluate()
-        np.copyto(self.z, self._z_next)
-        np.copyto(self.obs, self._obs_out)
-        np.not_equal(self.info_values[:, 1], 0.0, out=self.terminated)
-        np.not_equal(self.info_values[:, 2], 0.0, out=self.truncated)
+        if (self.info_values[0, _VALID] == 0.0) if self.n == 1 else not self._valid.all():
+            i = int(np.flatnonzero(self._valid == 0.0)[0])
+            where = f" (row {i})" if self.n > 1 else ""
+            raise ParameterError(f"action {self._a[i].tolist()}{where} refused: "
+                                 f"{self._action_what}")
+        self.z[...] = self._z_next
+        self.obs[...] = self._obs_out
+
+    @property
+    def terminated(self) -> np.ndarray:
+        """Rows whose episode the last step terminated (N,) bool (a new array)."""
+        return self.info_values[:, 1] != 0.0
+
+    @property
+    def truncated(self) -> np.ndarray:
+        """Rows whose episode the last step truncated (N,) bool (a new array)."""
+        return self.info_values[:, 2] != 0.0
 
     def info(self, values: list[float], done: bool, level: str = "terms") -> dict[str, Any]:
         """The ``info`` dict of one row from its :attr:`info_values` (as a list): the per-step
@@ -254,10 +256,10 @@ class Batch:
         """:meth:`advance`, returning copies ``(obs, reward, terminated, truncated, infos)``
         with every row's ``info`` dict (:meth:`info`, level ``terms``)."""
         self.advance(actions)
-        done = (self.terminated | self.truncated).tolist()
+        terminated, truncated = self.terminated, self.truncated
+        done = (terminated | truncated).tolist()
         infos = [self.info(v, d) for v, d in zip(self.info_values.tolist(), done, strict=True)]
-        return (self.obs.copy(), self.reward.copy(), self.terminated.copy(),
-                self.truncated.copy(), infos)
+        return self.obs.copy(), self.reward.copy(), terminated, truncated, infos
 
 
 __all__ = ["Batch"]

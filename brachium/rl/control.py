@@ -18,7 +18,8 @@ steps, whether a previous control exists, dwell steps, success reached, the sum 
 tracking errors [m²]) and the delayed joint angles [rad] (``delay_steps + 1`` rows of the
 model's delay links). ``p`` the base parameters, ``c`` the task instance. ``info`` holds, in the
 order of :attr:`ControlStep.info_names`, the reward, terminated, truncated, is_success, the RMS
-tracking error [m], then the per-step terms that the environments' ``info`` dicts carry
+tracking error [m], whether the action is valid (finite; an integer of its discrete space), then
+the per-step terms that the environments' ``info`` dicts carry
 (``cost_<term>``, ``running_cost``, ``distance``, ``tracking_error_m``).
 """
 
@@ -39,9 +40,18 @@ EPISODE = ("t", "k", "has_prev", "dwell", "succeeded", "sq_err")
 #: the scale [rad or m] of the normalised target distance, by target kind
 DISTANCE_SCALE = {"state": 1.0, "output": 0.1}
 #: the first entries of ``info`` (the per-step terms follow)
-INFO_HEAD = ("reward", "terminated", "truncated", "is_success", "rms_tracking_error_m")
+INFO_HEAD = ("reward", "terminated", "truncated", "is_success", "rms_tracking_error_m",
+             "valid_action")
 #: largest finite double: |v| <= it is False for NaN and ±inf (a test CasADi does not simplify)
 _FINITE = 1.7976931348623157e308
+
+
+def _all(flags: list[Any]) -> Any:
+    """1 if all of the (non-empty list of) 0/1 expressions are 1."""
+    out = flags[0]
+    for f in flags[1:]:
+        out = ca.logic_and(out, f)
+    return out
 
 
 def _any(flags: list[Any]) -> Any:
@@ -128,6 +138,16 @@ class ControlStep:
                 delta = INCREMENT * (a[0] == 2 * j + 1) - INCREMENT * (a[0] == 2 * j + 2)
                 out[col] = ca.fmin(1.0, ca.fmax(0.0, u[col] + delta))
         return ca.vertcat(*out)
+
+    def valid_action(self, a: Any) -> Any:
+        """1 if the action ``a`` is valid: finite (``continuous``), or integers in
+        ``[0, LEVELS - 1]`` (``levels``) or ``[0, 2 n_muscles]`` (``increment``)."""
+        mode = self.config.action_mode
+        if mode == "continuous":
+            return _all([ca.fabs(a[j]) <= _FINITE for j in range(self.n_actions)])
+        high = LEVELS - 1 if mode == "levels" else 2 * len(self.muscles)
+        return _all([ca.logic_and(ca.logic_and(a[j] >= 0, a[j] <= high), a[j] == ca.floor(a[j]))
+                     for j in range(self.n_actions)])
 
     def observation(self, x: Any, u: Any, y: Any, r: Any, t: Any, c: Any) -> Any:
         """The observation of a row (every entry of order one): coordinates [rad], speeds / 10
@@ -237,7 +257,8 @@ class ControlStep:
         z_next = ca.vertcat(x_next, u_next, t_next, k_next, 1, dwell_next, succeeded_next,
                             sq_err, history)
         obs = self.observation(x_next, u_next, y, r, t_next, c)
-        info = ca.vertcat(reward, terminated, truncated, is_success, rms, *terms)
+        info = ca.vertcat(reward, terminated, truncated, is_success, rms, self.valid_action(a),
+                          *terms)
         return ca.Function("env_control_step", [z, a, p, c], [z_next, obs, info],
                            ["z", "a", "p", "c"], ["z_next", "obs", "info"])
 

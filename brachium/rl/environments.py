@@ -24,12 +24,16 @@ _ACTIONS = """
 
     | action_mode | space | excitation u per muscle |
     |---|---|---|
-    | ``continuous`` (default) | ``Box(-1, 1, (n,), float32)`` | (a + 1) / 2 |
+    | ``continuous`` (default) | ``Box(-1, 1, (n,), float32)`` | by ``action_map`` (below) |
     | ``increment`` | ``Discrete(1 + 2n)`` | 0 holds; 2i + 1, 2i + 2: muscle i ± 0.5 % |
     | ``levels`` | ``MultiDiscrete([10] * n)`` | level / 10 |
 
-    ``increment`` (Noorani et al. 2025) holds the excitations between steps (``INCREMENT``
-    per action); ``levels`` is Ko et al. 2018's code's.
+    ``action_map`` (``continuous`` only; a clipped to [-1, 1]): ``"linear"`` (default)
+    u = (a + 1) / 2; ``"sigmoid"`` (MyoSuite's) u = 1 / (1 + exp(−5 (a − 0.5))), so a zero
+    action is 7.6 % (0.055 % at a = −1, 92.4 % at a = 1). ``increment`` (Noorani et al. 2025)
+    holds the excitations between steps (``INCREMENT`` per action); ``levels`` is Ko et al.
+    2018's code's. A non-finite action, one of the wrong size or one outside its discrete
+    space raises ``ParameterError`` naming it.
 """
 
 _REWARDS = """
@@ -48,7 +52,8 @@ _REWARDS = """
     hand-tracking error.
 
     ``info`` holds every term each step (``cost_<term>``, ``running_cost``, ``distance``,
-    ``tracking_error_m``) and ``is_success`` at the end of an episode.
+    ``tracking_error_m``; ``info_level="terms"``, the default) and ``is_success`` at the end of
+    an episode (``info_level="episode"``: only the latter).
 """
 
 _ARGUMENTS = """
@@ -61,11 +66,18 @@ _ARGUMENTS = """
     | option | default | meaning |
     |---|---|---|
     | ``action_mode`` | ``"continuous"`` | see Action Space |
+    | ``action_map`` | ``"linear"`` | ``"linear"`` or ``"sigmoid"``, see Action Space |
     | ``reward`` | ``"task"`` | see Rewards |
     | ``control_dt`` | 0.01 | control interval [s] |
     | ``substep_dt`` | None | RK4 step [s]; None: the model's safe step (1 ms, rigid tendons) |
     | ``terminate_on_success`` | True | end the episode on success |
+    | ``info_level`` | ``"terms"`` | ``"terms"`` or ``"episode"``, see Rewards |
     | ``backend`` | ``"auto"`` | compile backend of the step function |
+
+    At most 10 000 RK4 substeps per control interval and 100 000 control steps per episode;
+    the duration must be a whole number of control intervals. ``reset(options=...)`` fixes
+    instance options for one episode, refusing unknown keys and values outside the family's
+    range.
 """
 
 

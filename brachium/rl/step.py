@@ -5,8 +5,10 @@
 integrated with the same stages (the reward's quadrature), the observed outputs and the task's
 references at the new state. The task instance ``c`` (target, phase), the base parameters
 (gravity, exoskeleton gain) and the delayed joint angles are **inputs**, so one function serves
-every episode, every row and every exoskeleton setting; :class:`brachium.rl.batch.Batch`
-compiles it once for N rows (:class:`brachium.models.export.CompiledRows`).
+every episode, every row and every exoskeleton setting. :class:`brachium.rl.control.ControlStep`
+inlines it into the compiled control step (with the actions, rewards, termination and
+observation), which :class:`brachium.rl.batch.Batch` compiles once for N rows
+(:class:`brachium.models.export.CompiledRows`).
 """
 
 from __future__ import annotations

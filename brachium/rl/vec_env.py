@@ -93,7 +93,8 @@ class BatchedVecEnv(VecEnv):
         for i in self._ended:  # last step's finished rows: back to the per-step keys
             infos[i].clear()
             infos[i]["TimeLimit.truncated"] = False
-        done = batch.terminated | batch.truncated
+        truncated = batch.truncated
+        done = batch.terminated | truncated
         reward = batch.reward.astype(np.float32)
         if self.info_level == "terms":
             for info, v in zip(infos, batch.info_values.tolist(), strict=True):
@@ -105,7 +106,7 @@ class BatchedVecEnv(VecEnv):
             values = batch.info_values[rows].tolist()
             for i, v in zip(rows.tolist(), values, strict=True):
                 info = infos[i]
-                info["TimeLimit.truncated"] = bool(batch.truncated[i])
+                info["TimeLimit.truncated"] = bool(truncated[i])
                 info["terminal_observation"] = obs[i].copy()
                 batch.end_of_episode(v, info)
             batch.reset_rows(rows, [self._rngs[i] or self._rng(i) for i in rows],
