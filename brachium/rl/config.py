@@ -62,6 +62,8 @@ class EnvConfig:
             exoskeleton...).
         terminate_on_success: end the episode on success (False: run to the time limit).
         action_map: how a ``continuous`` action becomes an excitation (:data:`ACTION_MAPS`).
+        info_level: what ``info`` holds (:data:`INFO_LEVELS`); None: the interface's default
+            (``terms`` for the single environment, ``episode`` for the VecEnv).
     """
 
     family: str
@@ -73,12 +75,13 @@ class EnvConfig:
     task_options: tuple[tuple[str, Any], ...]
     terminate_on_success: bool = True
     action_map: str = "linear"
+    info_level: str | None = None
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
                 control_dt: float = 0.01, substep_dt: float | None = None,
                 terminate_on_success: bool = True, action_map: str = "linear",
-                **options: Any) -> EnvConfig:
+                info_level: str | None = None, **options: Any) -> EnvConfig:
     """Validate options into an :class:`EnvConfig` (clear errors naming the option).
 
     Args:
@@ -90,12 +93,15 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
             :data:`MAX_SUBSTEPS` of them), or None.
         terminate_on_success: end the episode on success (a bool).
         action_map: see :data:`ACTION_MAPS` (``continuous`` actions only).
+        info_level: see :data:`INFO_LEVELS`, or None.
         **options: the family builder's options (instance options among them are fixed).
     """
     fam = family(family_name)
     check_choice("action_mode", action_mode, ACTION_MODES)
     check_choice("reward", reward, REWARDS)
     check_choice("action_map", action_map, ACTION_MAPS)
+    if info_level is not None:
+        check_choice("info_level", info_level, INFO_LEVELS)
     if action_map != "linear" and action_mode != "continuous":
         raise ParameterError(f"action_map={action_map!r} maps continuous actions; "
                              f"action_mode={action_mode!r} has its own excitations")
@@ -122,11 +128,12 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
         if key not in accepted:
             raise unknown_option(f"option of the {family_name} environment", key,
                                  [*accepted, "action_mode", "reward", "control_dt",
-                                  "substep_dt", "terminate_on_success", "action_map"])
+                                  "substep_dt", "terminate_on_success", "action_map",
+                                  "info_level"])
     fixed = {k: options.pop(k) for k in list(options) if k in fam.instance_options}
     return EnvConfig(family_name, action_mode, reward, control_dt, substep_dt,
                      tuple(sorted(fixed.items())), tuple(sorted(options.items())),
-                     bool(terminate_on_success), action_map)
+                     bool(terminate_on_success), action_map, info_level)
 
 
 def substeps_of(config: EnvConfig, model: Model) -> int:

@@ -21,9 +21,9 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from brachium.errors import check_choice, require_extra
+from brachium.errors import require_extra
 from brachium.rl.batch import Batch
-from brachium.rl.config import INFO_LEVELS, LEVELS, make_config
+from brachium.rl.config import LEVELS, make_config
 from brachium.tasks import Task
 
 gym = require_extra("gymnasium", "rl", feature="the brachium environments")
@@ -65,9 +65,9 @@ class BrachiumEnv(gym.Env):
     Args:
         render_mode: None (the environments do not render).
         backend: compile backend of the step function (``auto``, ``c``, ``casadi``).
-        info_level: ``terms`` (default) or ``episode`` (:data:`brachium.rl.config.INFO_LEVELS`).
         **options: the environment's options (see the module docstring), over the id's
-            defaults.
+            defaults; ``info_level``: ``terms`` (default) or ``episode``
+            (:data:`brachium.rl.config.INFO_LEVELS`).
     """
 
     #: the registered id (set by each subclass)
@@ -75,12 +75,12 @@ class BrachiumEnv(gym.Env):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
 
     def __init__(self, render_mode: str | None = None, backend: str = "auto",
-                 info_level: str = "terms", **options: Any) -> None:
+                 **options: Any) -> None:
         from brachium.rl import ENVIRONMENTS
 
-        self.info_level = check_choice("info_level", info_level, INFO_LEVELS)
         family, defaults = ENVIRONMENTS[self.env_id]
         self.config = make_config(family, **{**defaults, **options})
+        self.info_level = self.config.info_level or "terms"
         self.batch = Batch(self.config, 1, backend)
         self._row = np.array([0])
         self.action_space = action_space(self.batch)

@@ -24,9 +24,9 @@ from typing import Any
 
 import numpy as np
 
-from brachium.errors import check_choice, check_int, require_extra
+from brachium.errors import check_int, require_extra
 from brachium.rl.batch import Batch
-from brachium.rl.config import INFO_LEVELS, make_config
+from brachium.rl.config import make_config
 from brachium.rl.env import action_space, observation_space
 
 gym = require_extra("gymnasium", "rl", feature="the batched VecEnv")
@@ -45,15 +45,15 @@ class BatchedVecEnv(VecEnv):
         family: the task family.
         n_envs: number of rows.
         backend: compile backend of the step function (``auto``, ``c``, ``casadi``).
-        info_level: ``episode`` (default) or ``terms`` (see the module docstring).
-        **options: the environment's options (:func:`brachium.rl.config.make_config`).
+        **options: the environment's options (:func:`brachium.rl.config.make_config`);
+            ``info_level``: ``episode`` (default) or ``terms`` (see the module docstring).
     """
 
     def __init__(self, family: str, n_envs: int, backend: str = "auto",
-                 info_level: str = "episode", **options: Any) -> None:
+                 **options: Any) -> None:
         n_envs = check_int("n_envs", n_envs, low=1)
-        self.info_level = check_choice("info_level", info_level, INFO_LEVELS)
         self.config = make_config(family, **options)
+        self.info_level = self.config.info_level or "episode"
         self.batch = Batch(self.config, n_envs, backend)
         self.render_mode = None
         self._rngs: list[np.random.Generator | None] = [None] * n_envs
