@@ -360,7 +360,8 @@ def test_info_levels_and_reused_vec_env_infos():
     lean.reset(seed=3)
     a = np.array([0.2, -0.4], dtype=np.float32)
     full_info, lean_info = env.step(a)[4], lean.step(a)[4]
-    assert set(full_info) == {"cost_effort", "cost_smoothness", "running_cost", "distance"}
+    assert set(full_info) == {"cost_effort", "cost_smoothness", "cost_jerk", "running_cost",
+                              "distance"}
     assert lean_info == {}
     for _ in range(9):
         *_, truncated, full_info = env.step(a)

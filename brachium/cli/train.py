@@ -19,7 +19,7 @@ from typing import Any
 
 from brachium import interrupts
 from brachium.cli.args import integer, key_values, naming
-from brachium.errors import BrachiumError, require_extra
+from brachium.errors import BrachiumError, ParameterError, require_extra
 from brachium.rl import ENVIRONMENTS  # importable without the rl extra
 
 ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn", "apg")
@@ -117,8 +117,17 @@ def run_train(args: argparse.Namespace) -> int:
 
         kwargs = train_options(args)
         settings = {k: v for k, v in kwargs.items() if k not in ("out", "progress")}
-        plan(args.env, imitation=bool(args.teacher_ocp or demonstrations), **settings)
-        check_output_directory(out, mode="update", command=COMMAND)
+        if args.algo == "apg":  # brachium.rl.apg validates its own settings
+            from brachium.rl.apg.training import plan as apg_plan
+
+            if args.teacher_ocp or demonstrations:
+                raise ParameterError("--teacher-ocp: behaviour cloning is not implemented "
+                                     "for --algo apg (ppo, sac)")
+            apg_plan(args.env, **{k: v for k, v in settings.items()
+                                  if k not in ("algo", "n_envs")})
+        else:
+            plan(args.env, imitation=bool(args.teacher_ocp or demonstrations), **settings)
+            check_output_directory(out, mode="update", command=COMMAND)
         if args.teacher_ocp and demonstrations is None:
             from brachium.compare.teacher import teacher_demonstrations
 
