@@ -17,7 +17,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from stable_baselines3.common.callbacks import BaseCallback
 
 from brachium.cli import main
 from brachium.errors import OutputDirectoryError, ParameterError, RunFileError
@@ -25,25 +24,13 @@ from brachium.rl import load_policy, train
 from brachium.rl.checkpoints import checkpoints
 from brachium.rl.progress import attempt_log, read_attempt
 from tests.test_cli_validation import default_sigint, subprocess_env
+from tests.test_rl_train import Interrupt
 
 ELBOW = "brachium/ElbowReach-v0"
 #: a PPO run that logs every 64 steps (2 rows) and checkpoints and evaluates often
 HP = {"n_steps": 32, "batch_size": 64, "n_epochs": 1, "n_eval_episodes": 2,
       "eval_freq": 128, "checkpoint_freq": 128}
 HP_ARGS = [f"{k}={v}" for k, v in HP.items()]
-
-
-class Interrupt(BaseCallback):
-    """Raises KeyboardInterrupt (a Ctrl-C) once ``at`` timesteps are reached."""
-
-    def __init__(self, at: int) -> None:
-        super().__init__()
-        self.at = at
-
-    def _on_step(self) -> bool:
-        if self.num_timesteps >= self.at:
-            raise KeyboardInterrupt
-        return True
 
 
 @pytest.fixture(scope="module")

@@ -32,7 +32,7 @@ import json
 import pickle
 import sys
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -224,7 +224,7 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
     run = plan(env_id, algo=algo, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
                imitation=demonstrations is not None, **env_options)
     target = check_output_directory(out, mode="update", command=COMMAND)
-    previous = _previous_run(target, run)
+    previous = previous_run(target, run)
     status = (previous or {}).get("status", {})
     if status.get("complete") and (target / "model.zip").exists():
         return target
@@ -367,11 +367,14 @@ def _evaluation(run: Mapping[str, Any], out: Path, attempt: int) -> EvaluationHi
                              deterministic=True, verbose=0)
 
 
-def _previous_run(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
-    """The config of the run in ``out`` if it is this run; None if ``out`` holds none yet
-    (:func:`brachium.runs.check_output_directory` has refused anything but an empty
-    directory or a training run); OutputDirectoryError if it holds another run, RunFileError
-    if its config.json cannot be read."""
+def previous_run(out: Path, run: Mapping[str, Any],
+                 identity: Callable[[Mapping[str, Any]], dict[str, Any]] | None = None
+                 ) -> dict[str, Any] | None:
+    """The config of the run in ``out`` if it is this run (the same ``identity``: env, algo,
+    seed, settings); None if ``out`` holds none yet (:func:`brachium.runs.check_output_directory`
+    has refused anything but an empty directory or a training run); OutputDirectoryError if it
+    holds another run, RunFileError if its config.json cannot be read."""
+    identity = identity or _identity
     config_path = out / "config.json"
     if not config_path.exists():
         return None
@@ -382,8 +385,8 @@ def _previous_run(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
     except (OSError, ValueError) as exc:
         raise RunFileError(f"{config_path}: damaged ({' '.join(str(exc).split())}); the run "
                            "cannot be resumed: choose another --out") from None
-    if _identity(previous) != _identity(run):
-        differ = [k for k, v in _identity(run).items() if previous.get(k) != v]
+    if identity(previous) != identity(run):
+        differ = [k for k, v in identity(run).items() if previous.get(k) != v]
         raise OutputDirectoryError(f"--out {out} holds another run (different "
                                    f"{', '.join(differ)}); choose another directory to start "
                                    "a new one, or repeat its arguments to resume it")
@@ -434,4 +437,4 @@ def _finish(directory: Any, config: dict[str, Any], started: float, *,
 
 
 __all__ = ["COMMAND", "MAX_SEED", "TrainingInterrupted", "check_env_options", "latest_checkpoint",
-           "learning_curve_figure", "plan", "read_progress", "train"]
+           "learning_curve_figure", "plan", "previous_run", "read_progress", "train"]

@@ -131,13 +131,9 @@ def _previous(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
             raise OutputDirectoryError(f"--out {out} is not empty and holds no training run "
                                        "(no config.json); choose another directory")
         return None
-    previous = json.loads(path.read_text())
-    if _identity(previous) != _identity(run):
-        differ = [k for k, v in _identity(run).items() if previous.get(k) != v]
-        raise OutputDirectoryError(f"--out {out} holds another run (different "
-                                   f"{', '.join(differ)}); choose another directory to start "
-                                   "a new one, or repeat its arguments to resume it")
-    return previous
+    from brachium.rl.training import previous_run
+
+    return previous_run(out, run, identity=_identity)
 
 
 def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
