@@ -316,7 +316,9 @@ class RunDirectory:
         if signum is not None and self.reraise:
             if isinstance(exc, KeyboardInterrupt):
                 return False
-            raise Interrupted(signum) from exc
+            error = Interrupted(signum)
+            error.run_directory = self.destination or self.path  # type: ignore[attr-defined]
+            raise error from exc
         return exc is not None and not failed
 
     def _finalise(self, failed: bool) -> None:

@@ -314,30 +314,23 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
                                                                             strict=True)],
                 "ocp_dir": None if ocp_dir is None else str(ocp_dir)}
     check_settings(target, settings)
-    interrupted: KeyboardInterrupt | None = None
-    with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
-        try:
-            reference, statuses, solved = solve_instances(
-                tasks, drawn, run, scheme=scheme, nodes=nodes, max_iter=max_iter,
-                ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
-            run.write_json(SETTINGS_FILE, settings)  # once the options and optima exist
-            settings["ocp_solved"] = solved
-            if loaded:
-                candidates = [list(rl.rollout(policy, drawn, deterministic=True))
-                              for _, policy in loaded]
-                runs = [r for r, _ in loaded]
-            else:
-                candidates = [reference]
-                runs = [Run("OCP (self-check)", "OCP (self-check)")]
-            comparison = score(tasks, reference, candidates, drawn, ("OCP", runs[0].controller),
-                               statuses, settings, runs=runs)
-            write_comparison(run, comparison, tasks, reference, candidates, figure_instances)
-            run.summary(instances=instances, ocp_solved=solved, complete=True)
-        except KeyboardInterrupt as exc:  # the run directory records it; the caller sees it
-            interrupted = exc
-            raise
-    if interrupted is not None:
-        raise interrupted
+    with run_directory(target, command=COMMAND, argv=argv, mode="update", reraise=True) as run:
+        reference, statuses, solved = solve_instances(
+            tasks, drawn, run, scheme=scheme, nodes=nodes, max_iter=max_iter,
+            ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
+        run.write_json(SETTINGS_FILE, settings)  # once the options and optima exist
+        settings["ocp_solved"] = solved
+        if loaded:
+            candidates = [list(rl.rollout(policy, drawn, deterministic=True))
+                          for _, policy in loaded]
+            runs = [r for r, _ in loaded]
+        else:
+            candidates = [reference]
+            runs = [Run("OCP (self-check)", "OCP (self-check)")]
+        comparison = score(tasks, reference, candidates, drawn, ("OCP", runs[0].controller),
+                           statuses, settings, runs=runs)
+        write_comparison(run, comparison, tasks, reference, candidates, figure_instances)
+        run.summary(instances=instances, ocp_solved=solved, complete=True)
     return comparison
 
 

@@ -23,7 +23,7 @@ from typing import Any
 import numpy as np
 
 from brachium import plotting
-from brachium.errors import BrachiumError, Interrupted, ParameterError, check_int
+from brachium.errors import BrachiumError, ParameterError, check_int
 from brachium.statistics import describe_each
 from brachium.tasks import Task
 from brachium.tasks import metrics as scoring
@@ -279,7 +279,7 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
     seed = check_int("seed", seed, 0, 2**32 - 1)
     check_output_directory(out, command="evaluate")
     policy = load_policy(run_dir)
-    run = run_directory(out, command="evaluate", argv=argv)
+    run = run_directory(out, command="evaluate", argv=argv, reraise=True)
     fam_name, defaults = ENVIRONMENTS[policy.env_id]
     fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
     rng = np.random.default_rng(seed)
@@ -305,10 +305,6 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
                         metadata=run.png_metadata)
         run.summary(complete=True, success_rate=metrics["success_rate"],
                     reached_rate=metrics["reached_rate"])
-    if run.interrupted:
-        error = Interrupted(run.signal)
-        error.run_directory = run.destination  # type: ignore[attr-defined]
-        raise error
     return metrics
 
 
