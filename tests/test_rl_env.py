@@ -203,18 +203,21 @@ def test_registration_by_import_of_brachium_rl_not_of_brachium():
 
 
 REFERENCE = Path(__file__).parent / "data" / "rl_reference.npz"
-#: the cases of tests/data/rl_reference.py (env id, action mode, reward)
-REFERENCE_CASES = [
-    ("brachium/ElbowReach-v0", "continuous", "task"),
-    ("brachium/ElbowReach-v0", "increment", "noorani2025"),
-    ("brachium/ElbowReach-v0", "levels", "ko2018"),
-    ("brachium/ArmReach-v0", "continuous", "task"),
-    ("brachium/ArmReach-v0", "increment", "task"),
-    ("brachium/ArmReach-v0", "levels", "ko2018"),
-    ("brachium/ArmCircle-v0", "continuous", "task"),
-    ("brachium/ArmCircle-v0", "levels", "ko2018")]
-REFERENCE_KEYS = ["cost_effort", "cost_smoothness", "cost_tracking", "running_cost", "distance",
-                  "tracking_error_m", "is_success", "rms_tracking_error_m"]
+
+
+def _reference_script():
+    """tests/data/rl_reference.py, the script that recorded the reference: its CASES (env id,
+    action mode, reward) and KEYS (the info terms compared) are the test's."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rl_reference", REFERENCE.with_suffix(".py"))
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+_RECORDER = _reference_script()
+REFERENCE_CASES, REFERENCE_KEYS = _RECORDER.CASES, _RECORDER.KEYS
 
 
 @pytest.mark.parametrize("case", range(len(REFERENCE_CASES)))
