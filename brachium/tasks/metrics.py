@@ -327,15 +327,9 @@ def longest_dwell(t: np.ndarray, inside: np.ndarray) -> float:
     if not inside.any():
         return 0.0
     h = float(np.median(np.diff(t))) if len(t) > 1 else 0.0
-    best, start = 0.0, None
-    for k, flag in enumerate(inside):
-        if flag and start is None:
-            start = k
-        if start is not None and (not flag or k == len(inside) - 1):
-            end = k if flag else k - 1
-            best = max(best, float(t[end] - t[start]) + h)
-            start = None
-    return best
+    edges = np.diff(np.concatenate([[0], np.asarray(inside, dtype=np.int8), [0]]))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return float(np.max(t[ends] - t[starts])) + h
 
 
 def target_figures(task: Task, traj: Trajectory, c: np.ndarray | None = None
