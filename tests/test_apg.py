@@ -192,3 +192,48 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
     metrics = json.loads((tmp_path / "eval" / "metrics.json").read_text())
     assert metrics["algo"] == "apg" and metrics["episodes"] == 3
     assert "objective" in metrics["metrics"]
+
+
+def test_ppo_starts_from_an_apg_policy(tmp_path):
+    """``--init-from``: PPO's actor holds the apg layers (its deterministic action equals the
+    apg policy's); with a zero learning rate the trained PPO run acts as the apg policy on the
+    environment's observations; other algorithms, another environment option and a run that
+    is not apg are refused before any work."""
+    from brachium.rl.apg.export import actor_arch, load_into
+
+    hp = {**TINY, "n_iterations": 2}
+    source = train(ELBOW, algo="apg", out=tmp_path / "apg", seed=1, hp=hp, progress=False,
+                   **SHORT)
+    apg = load_policy(source).model
+    apg = MLPPolicy(apg.arch, apg.theta + np.random.default_rng(0).normal(
+        0, 0.3, apg.theta.shape))  # actions that vary with the observation
+    from stable_baselines3 import PPO
+
+    env = brachium.rl.make_vec_env(ELBOW, 1, seed=0, **SHORT)
+    model = PPO("MlpPolicy", env, policy_kwargs=actor_arch(apg.arch, {"net_arch": [8]}),
+                device="cpu", seed=0)
+    load_into(model, apg.arch, apg.theta)
+    obs = np.random.default_rng(2).normal(0, 1, (50, apg.arch.n_obs)).astype(np.float32)
+    ppo_actions, _ = model.predict(obs, deterministic=True)
+    np.testing.assert_allclose(ppo_actions, apg.predict(obs)[0], atol=1e-6)
+
+    run = train(ELBOW, algo="ppo", out=tmp_path / "ppo", seed=0, timesteps=128, n_envs=2,
+                hp={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 0.0},
+                init_from=source, progress=False, **SHORT)
+    config = json.loads((run / "config.json").read_text())
+    assert config["init_from"] == str(source.resolve())
+    assert config["hyperparameters"]["policy_kwargs"]["net_arch"]["pi"] == [6, 2]
+    assert config["hyperparameters"]["normalize"]["norm_obs"] is False
+    tuned, start = load_policy(run), load_policy(source)
+    instances = [{"initial_deg": 40.0, "target_deg": 70.0}, {"initial_deg": 100.0,
+                                                               "target_deg": 60.0}]
+    for a, b in zip(rollout(tuned, instances), rollout(start, instances), strict=True):
+        assert a.u.shape == b.u.shape and np.ptp(b.u) > 1e-3  # excitations that vary
+        np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+    for bad, match in (({"algo": "sac"}, "only ppo"),
+                       ({"duration": 0.3}, "environment options"),
+                       ({"init_from": run}, "not a run of --algo apg")):
+        kwargs = {"algo": "ppo", "init_from": source, **SHORT, **bad}
+        with pytest.raises(brachium.errors.ParameterError, match=match):
+            train(ELBOW, out=tmp_path / "bad", timesteps=128, progress=False, **kwargs)
+        assert not (tmp_path / "bad").exists()

@@ -6,8 +6,10 @@ to the same total). ``--teacher-ocp M`` solves the OCP of M instances drawn from
 environment's distribution (:func:`brachium.compare.teacher.teacher_demonstrations`) and
 behaviour-clones the policy on them before training; everything (every ``--hp`` and
 ``--option`` value, the seed, the algorithm against the action mode and the teacher, ``--out``)
-is validated before the first solve. Without the ``rl`` extra the command says how to install
-it.
+is validated before the first solve. ``--init-from RUN`` starts a ppo policy from the finished
+``--algo apg`` run RUN (:mod:`brachium.rl.apg.export`: the same environment and options, the
+actor's layers the apg policy's, observations not normalised). Without the ``rl`` extra the
+command says how to install it.
 """
 
 from __future__ import annotations
@@ -51,6 +53,9 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                              "or 'policy_kwargs={net_arch: [32, 32]}'")
     parser.add_argument("--teacher-ocp", type=integer(0, 100_000), default=0, metavar="M",
                         help="behaviour-clone on M OCP solutions before training (ppo, sac)")
+    parser.add_argument("--init-from", default=None, metavar="RUN",
+                        help="start the policy from a finished --algo apg run (ppo; the run's "
+                             "environment and options; observations not normalised)")
     parser.add_argument("--action-mode", default=None,
                         help="continuous | increment | levels (default: the "
                              "hyperparameters' env_kwargs, else continuous)")
@@ -86,7 +91,8 @@ def train_options(args: argparse.Namespace) -> dict[str, Any]:
             check_env_options(args.env, options)
     return {"algo": args.algo, "out": Path(args.out), "timesteps": args.timesteps,
             "n_envs": args.n_envs, "seed": args.seed, "hp": hp,
-            "progress": not args.no_progress, **options}
+            "progress": not args.no_progress, **options,
+            **({"init_from": Path(args.init_from)} if args.init_from else {})}
 
 
 def _interrupted_message(error: KeyboardInterrupt, out: Path, existed: bool) -> str:
@@ -123,6 +129,9 @@ def run_train(args: argparse.Namespace) -> int:
             if args.teacher_ocp or demonstrations:
                 raise ParameterError("--teacher-ocp: behaviour cloning is not implemented "
                                      "for --algo apg (ppo, sac)")
+            if args.init_from:
+                raise ParameterError("--init-from starts a ppo run from an apg policy; --algo "
+                                     "apg starts from its own initial policy")
             apg_plan(args.env, **{k: v for k, v in settings.items()
                                   if k not in ("algo", "n_envs")})
         else:

@@ -105,13 +105,15 @@ def _versions() -> dict[str, str]:
 
 def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | None = None,
          seed: int = 0, hp: Mapping[str, Any] | None = None, imitation: bool = False,
-         **env_options: Any) -> dict[str, Any]:
+         init_from: str | Path | None = None, **env_options: Any) -> dict[str, Any]:
     """The validated settings of a run (no file written, no environment stepped): the
     hyperparameters with overrides (names, types and ranges), the environment options (the
     file's ``env_kwargs`` updated by ``env_options``; the task built from them as the
     environment builds it, so an instance option out of range is refused here), timesteps,
     rows, the seed (0 <= seed < 2**32), the algorithm against the action mode and, with
-    ``imitation``, against behaviour cloning. Raises a one-line BrachiumError on bad input."""
+    ``imitation``, against behaviour cloning; with ``init_from`` (an apg run directory, see
+    :func:`_init_from`) the algorithm, the run's environment and options, and the actor's
+    layout. Raises a one-line BrachiumError on bad input."""
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.agents import algorithm, check_action_mode, hyperparameters
 
@@ -134,9 +136,40 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
         raise ParameterError(f"behaviour cloning from OCP teachers (--teacher-ocp) is "
                              f"implemented for ppo and sac, not {algo!r}")
     params["n_timesteps"], params["n_envs"] = timesteps, n_envs
-    return {"env_id": env_id, "algo": algo, "seed": int(seed), "timesteps": timesteps,
-            "n_envs": n_envs, "hyperparameters": jsonable(params),
-            "env_options": jsonable(options)}
+    run = {"env_id": env_id, "algo": algo, "seed": int(seed), "timesteps": timesteps,
+           "n_envs": n_envs, "hyperparameters": jsonable(params),
+           "env_options": jsonable(options)}
+    if init_from is not None:
+        if imitation:
+            raise ParameterError("--init-from and --teacher-ocp both set the initial policy; "
+                                 "give one of them")
+        run = _init_from(run, Path(init_from))
+    return run
+
+
+def _init_from(run: dict[str, Any], source: Path) -> dict[str, Any]:
+    """``run`` started from the policy of the apg run ``source``
+    (:mod:`brachium.rl.apg.export`): the algorithm must be one that fine-tunes it, the
+    environment and its options the source's (the observations must mean the same), the
+    actor's ``net_arch`` the source's layers, and observations are not normalised (the source
+    acts on raw ones). The run records ``init_from`` (the absolute path)."""
+    from brachium.rl.apg.export import FINE_TUNERS, actor_arch, apg_parameters
+
+    if run["algo"] not in FINE_TUNERS:
+        raise ParameterError(f"--init-from: only {', '.join(FINE_TUNERS)} can start from an "
+                             f"apg policy, not {run['algo']!r}")
+    arch, _, config = apg_parameters(source)
+    for key, what in (("env_id", "environment"), ("env_options", "environment options")):
+        if config.get(key) != run[key]:
+            raise ParameterError(f"--init-from {source}: its {what} {config.get(key)!r} differ "
+                                 f"from this run's {run[key]!r}; train on the same ones")
+    params = dict(run["hyperparameters"])
+    params["policy_kwargs"] = actor_arch(arch, params.get("policy_kwargs"))
+    normalize = params.get("normalize", False)
+    if normalize:
+        params["normalize"] = {**(dict(normalize) if isinstance(normalize, Mapping) else {}),
+                               "norm_obs": False}
+    return {**run, "hyperparameters": jsonable(params), "init_from": str(source.resolve())}
 
 
 def check_env_options(env_id: str, options: Mapping[str, Any]) -> Any:
@@ -162,7 +195,8 @@ def check_env_options(env_id: str, options: Mapping[str, Any]) -> Any:
 
 
 def _identity(run: Mapping[str, Any]) -> dict[str, Any]:
-    keys = ("env_id", "algo", "seed", "timesteps", "n_envs", "hyperparameters", "env_options")
+    keys = ("env_id", "algo", "seed", "timesteps", "n_envs", "hyperparameters", "env_options",
+            "init_from")
     return {k: run.get(k) for k in keys}
 
 
@@ -182,7 +216,8 @@ def _wrap(venv: Any, normalize: Any, gamma: float, training: bool) -> Any:
 def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = None,
           n_envs: int | None = None, seed: int = 0, hp: Mapping[str, Any] | None = None,
           demonstrations: Sequence[Trajectory] | None = None, progress: bool = True,
-          callback: Any = None, argv: Sequence[str] = (), **env_options: Any) -> Path:
+          callback: Any = None, argv: Sequence[str] = (), init_from: str | Path | None = None,
+          **env_options: Any) -> Path:
     """Train ``algo`` (ppo, sac, dqn, ddqn) on ``env_id`` into the run directory ``out``.
 
     Args:
@@ -200,6 +235,8 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
         progress: show SB3's progress bar.
         callback: an extra SB3 callback (or list of them).
         argv: the command line, recorded in ``summary.json``.
+        init_from: an apg run directory whose policy PPO starts from (``--init-from``;
+            :mod:`brachium.rl.apg.export`).
         **env_options: environment options (``action_mode``, ``target_deg``, ...).
 
     Returns:
@@ -216,13 +253,16 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
     if algo == "apg":  # analytic policy gradients: brachium.rl.apg, no SB3 agent
         from brachium.rl.apg.training import train_apg
 
+        if init_from is not None:
+            raise ParameterError("--init-from starts a ppo run from an apg policy; --algo apg "
+                                 "starts from its own initial policy")
         return train_apg(env_id, out=out, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
                          demonstrations=demonstrations, progress=progress, callback=callback,
                          **env_options)
     from brachium.runs import check_output_directory, run_directory
 
     run = plan(env_id, algo=algo, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
-               imitation=demonstrations is not None, **env_options)
+               imitation=demonstrations is not None, init_from=init_from, **env_options)
     target = check_output_directory(out, mode="update", command=COMMAND)
     previous = previous_run(target, run)
     status = (previous or {}).get("status", {})
@@ -322,6 +362,10 @@ def _agent(run: Mapping[str, Any], venv: Any, out: Path,
     model = cls(hparams.get("policy", "MlpPolicy"), _wrap(venv, normalize, gamma, True),
                 seed=run["seed"], device="cpu", verbose=0,
                 policy_kwargs=policy_kwargs(hparams.get("policy_kwargs")), **kwargs)
+    if run.get("init_from"):
+        from brachium.rl.apg.export import apg_parameters, load_into
+
+        load_into(model, *apg_parameters(run["init_from"])[:2])
     if demonstrations is None:
         return model, None, None
     return model, _pretrain(model, run["env_id"], demonstrations, run["env_options"], hparams,
