@@ -180,6 +180,7 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
                               "net_arch=[6]", *[h for h in hp if "net_arch" not in h],
                               "--no-progress", "--out", str(tmp_path / "run")])
     assert run_train(args) == 0
+    assert capsys.readouterr().out.strip() == str(tmp_path / "run" / "policy.npz")
     bad = parser.parse_args([ELBOW, "--algo", "apg", "--action-mode", "levels",
                              "--out", str(tmp_path / "bad")])
     assert run_train(bad) == 2

@@ -155,7 +155,12 @@ def run_train(args: argparse.Namespace) -> int:
         print(_interrupted_message(error, out, existed), file=sys.stderr)
         return interrupts.exit_code(getattr(error, "signum", None) or interrupts.received()
                                     or 2)
-    print(result / "model.zip")
+    if args.algo == "apg":  # its policy file, not an SB3 model
+        from brachium.rl.apg.training import POLICY_FILE
+
+        print(result / POLICY_FILE)
+    else:
+        print(result / "model.zip")
     return 0
 
 
