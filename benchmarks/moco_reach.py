@@ -4,6 +4,7 @@ OpenSim bundles its own CasADi, which crashes when imported next to brachium's; 
 imports opensim only (never brachium or casadi). Usage:
 
     python moco_reach.py params.json [result.json]
+    python moco_reach.py --rates params.json points.json rates.json
 
 ``params.json`` holds the elbow (forearm mass [kg], COM distance from the elbow [m], inertia
 about the COM [kg m²], upper-arm length [m], gravity [m/s²]), the muscles (name, f_max [N],
@@ -12,7 +13,13 @@ theta1 [rad], duration [s], theta bounds [rad], omega bound [rad/s]) and the sol
 (mesh intervals, transcription, tolerance, Hessian, repeats, midpoint control interpolation,
 activation smoothing). Every variant in ``variants`` is solved ``repeats`` times (once if a
 solve takes longer than ``single_run_above_s``). One JSON object per variant is printed; all of
-them are also written to ``result.json`` if given.
+them are also written to ``result.json`` if given; with ``solution_prefix`` in ``params.json``
+each variant's Moco solution is written to ``<solution_prefix><variant>.sto``.
+
+``--rates`` solves nothing: at each point ``[theta, omega, a_1, ..., e_1, ...]`` of
+``points.json`` (angle [rad], speed [rad/s], the activations and excitations of the muscles in
+``params.json``'s order) it writes the model's ``[omega', a_1', ...]`` and muscle forces [N]
+to ``rates.json``, to check the model Moco is given against brachium's, state by state.
 """
 
 from __future__ import annotations
@@ -110,6 +117,8 @@ def solve_once(cfg: dict[str, Any], variant: dict[str, Any]) -> dict[str, Any]:
     solution = study.solve()
     t2 = time.perf_counter()
     solution.unseal()  # a failed solution is sealed; read it anyway
+    if cfg.get("solution_prefix"):
+        solution.write(f"{cfg['solution_prefix']}{variant['name']}.sto")
     theta = solution.getStateMat("/jointset/elbow/theta_elbow/value")
     time_vec = solution.getTimeMat()
     controls = {mc["name"]: [float(v) for v in solution.getControlMat(f"/forceset/{mc['name']}")]
@@ -146,7 +155,45 @@ def run_variant(cfg: dict[str, Any], variant: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+def rates(cfg: dict[str, Any], points: list[list[float]]) -> list[dict[str, Any]]:
+    """The state derivatives of the model of :func:`build_model` at ``points`` (rows
+    ``[theta, omega, activations..., excitations...]``): ``omega_dot`` [rad/s²],
+    ``activation_dot`` [1/s] and ``force`` [N] per muscle."""
+    import opensim as osim
+
+    model = build_model(cfg)
+    state = model.initSystem()
+    coord = model.getCoordinateSet().get("theta_elbow")
+    names = [mc["name"] for mc in cfg["muscles"]]
+    muscles = [model.getMuscles().get(name) for name in names]
+    n = len(names)
+    out = []
+    for row in points:
+        coord.setValue(state, row[0])
+        coord.setSpeedValue(state, row[1])
+        for k, mus in enumerate(muscles):
+            mus.setActivation(state, row[2 + k])
+        model.realizeVelocity(state)
+        controls = osim.Vector(n, 0.0)
+        for k in range(n):
+            controls.set(k, row[2 + n + k])
+        model.setControls(state, controls)
+        model.realizeAcceleration(state)
+        out.append({
+            "omega_dot": state.getUDot().get(0),
+            "activation_dot": [model.getStateVariableDerivativeValue(
+                state, f"forceset/{name}/activation") for name in names],
+            "force": [mus.getActuation(state) for mus in muscles]})
+    return out
+
+
 def main(argv: list[str]) -> int:
+    if argv[1] == "--rates":
+        cfg = json.loads(open(argv[2]).read())
+        result = rates(cfg, json.loads(open(argv[3]).read()))
+        with open(argv[4], "w") as fh:
+            json.dump(result, fh)
+        return 0
     cfg = json.loads(open(argv[1]).read())
     import opensim as osim
 

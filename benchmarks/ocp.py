@@ -2,8 +2,8 @@
 
 Run: ``python benchmarks/ocp.py`` (about six minutes; ``--quick``: 100 intervals only;
 ``--no-moco``: skip the Moco comparison; ``--end-to-end``: only the end-to-end section and
-Moco). Every line is one JSON object; the first describes the machine. The process is pinned to
-one CPU core, and so is the Moco subprocess it starts.
+Moco; ``--moco-only``: only Moco). Every line is one JSON object; the first describes the
+machine. The process is pinned to one CPU core, and so is the Moco subprocess it starts.
 
 First, ``ocp_end_to_end`` lines: the wall (and CPU) time of whole ``ocp.solve`` calls for the
 reach and the circle with Hermite–Simpson and 100 intervals, with the NLP's functions on
@@ -18,12 +18,16 @@ re-integration of the optimal controls on a 20× finer grid).
 
 The Moco comparison solves the reach (effort only, ``smoothness_weight=0``) with Hermite–Simpson
 and 100 intervals in both tools; Moco runs in a subprocess (``benchmarks/moco_reach.py``),
-because OpenSim's bundled CasADi crashes next to brachium's.
+because OpenSim's bundled CasADi crashes next to brachium's. brachium solves it twice, with the
+midpoint controls tied to the node mean (Moco's default) and free (``--moco-variants all``
+adds the Moco solve with free midpoints); each Moco objective is compared with the brachium
+solve of the same problem.
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -82,15 +86,19 @@ def target_of(task: str, scheme: str, intervals: int) -> float | None:
 
 
 def solve_repeated(make_task, scheme: str, intervals: int, options: ocp.SolverOptions | None = None,
-                   repeats: int = 3) -> tuple[ocp.Solution, list[dict]]:
+                   repeats: int = 3, midpoint_controls: str = "free"
+                   ) -> tuple[ocp.Solution, list[dict]]:
     """Solve ``repeats`` times (once if build + solve exceeds SINGLE_RUN_ABOVE_S); the last
     Solution and the per-run times (``wall``: the whole ``ocp.solve`` call, task built
-    outside it; ``cpu``: its process CPU time, less sensitive to a shared machine)."""
+    outside it; ``cpu``: its process CPU time, less sensitive to a shared machine).
+    ``midpoint_controls``: Hermite–Simpson's (``free`` or ``linear``)."""
     runs = []
     while True:
         task = make_task()
         t0, c0 = time.perf_counter(), time.process_time()
-        sol = ocp.solve(task, ocp.transcription(scheme, intervals), options=options)
+        sol = ocp.solve(task, ocp.transcription(scheme, intervals,
+                                                midpoint_controls=midpoint_controls),
+                        options=options)
         wall, cpu = time.perf_counter() - t0, time.process_time() - c0
         runs.append({"solve": sol.solve_time_s, "build": sol.build_time_s, "wall": wall,
                      "cpu": cpu})
@@ -245,22 +253,37 @@ def run_moco(params: dict[str, Any]) -> list[dict[str, Any]]:
 
 
 def moco_benchmark(all_variants: bool) -> None:
-    """brachium and Moco on the same reach: Hermite–Simpson, 100 intervals, effort only."""
-    sol, runs = solve_repeated(lambda: tasks.reach(**MOCO_TASK), "hermite-simpson", 100)
-    ours = record_of(sol, runs, benchmark="brachium_reach_effort_only",
-                     scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
+    """brachium and Moco on the same reach: Hermite–Simpson, 100 intervals, effort only.
+
+    Each Moco variant is compared with the brachium solve of the same problem: Moco's default
+    ties each midpoint control to the mean of its interval's node controls (brachium's
+    ``midpoint_controls="linear"``), ``free-midpoint-controls`` leaves them free (brachium's
+    default). With a pure effort cost the two problems have different optima (the free
+    midpoints let the excitation alternate between nodes and midpoints), so only like is
+    compared with like."""
+    make = functools.partial(tasks.reach, **MOCO_TASK)
+    ours: dict[str, dict[str, Any]] = {}
+    final_deg: dict[str, float] = {}
+    for midpoints in ("linear", "free"):
+        sol, runs = solve_repeated(make, "hermite-simpson", 100, midpoint_controls=midpoints)
+        rec = record_of(sol, runs, benchmark="brachium_reach_effort_only",
+                        scheme="hermite-simpson", midpoint_controls=midpoints, intervals=100,
+                        tol=1e-8, hessian="exact")
+        rec["peak_excitation"] = dict(zip(sol.trajectory.control_names,
+                                          np.max(sol.trajectory.u, axis=0).tolist(),
+                                          strict=True))
+        emit(**rec)
+        ours[midpoints] = rec
+        final_deg[midpoints] = math.degrees(sol.trajectory["theta_elbow"][-1])
     compiled_options = ocp.SolverOptions(compiled=True)
-    solve_repeated(lambda: tasks.reach(**MOCO_TASK), "hermite-simpson", 100,
-                   compiled_options, repeats=1)  # builds the library if not cached
-    csol, cruns = solve_repeated(lambda: tasks.reach(**MOCO_TASK), "hermite-simpson",
-                                 100, compiled_options, repeats=5)
+    solve_repeated(make, "hermite-simpson", 100, compiled_options, repeats=1,
+                   midpoint_controls="linear")  # builds the library if not cached
+    csol, cruns = solve_repeated(make, "hermite-simpson", 100, compiled_options, repeats=5,
+                                 midpoint_controls="linear")
     compiled = record_of(csol, cruns, benchmark="brachium_reach_effort_only_compiled",
-                         scheme="hermite-simpson", intervals=100, tol=1e-8, hessian="exact")
+                         scheme="hermite-simpson", midpoint_controls="linear", intervals=100,
+                         tol=1e-8, hessian="exact")
     emit(**compiled)
-    u = sol.trajectory.u
-    ours["peak_excitation"] = dict(zip(sol.trajectory.control_names,
-                                       np.max(u, axis=0).tolist(), strict=True))
-    emit(**ours)
     variants = [{"name": "moco-defaults", "hessian": "limited-memory",
                  "interpolate_midpoint_controls": True}]
     if all_variants:
@@ -270,21 +293,26 @@ def moco_benchmark(all_variants: bool) -> None:
         emit(**rec)
         if rec.get("solve_time_s") is None:
             continue
+        midpoints = "linear" if rec["interpolate_midpoint_controls"] else "free"
+        mine = ours[midpoints]
         emit(benchmark="moco_vs_brachium_reach", variant=rec.get("variant"),
-             ratio_solve=rec["solve_time_s"] / ours["solve_time_s"],
+             midpoint_controls=midpoints,
+             ratio_solve=rec["solve_time_s"] / mine["solve_time_s"],
              ratio_incl_build=(rec["solve_time_s"] + rec["build_time_s"])
-             / (ours["solve_time_s"] + ours["build_time_s"]),
-             moco_objective=rec.get("objective"), brachium_objective=ours["objective"],
-             objective_relative_difference=(rec["objective"] - ours["objective"])
-             / ours["objective"] if rec.get("objective") is not None else None,
-             ratio_end_to_end=rec["solve_time_s"] / ours["wall_time_s"],
-             ratio_end_to_end_compiled=rec["solve_time_s"] / compiled["wall_time_s"],
+             / (mine["solve_time_s"] + mine["build_time_s"]),
+             moco_objective=rec.get("objective"), brachium_objective=mine["objective"],
+             objective_relative_difference=(rec["objective"] - mine["objective"])
+             / mine["objective"] if rec.get("objective") is not None else None,
+             objective_target=0.02,
+             ratio_end_to_end=rec["solve_time_s"] / mine["wall_time_s"],
+             ratio_end_to_end_compiled=rec["solve_time_s"] / compiled["wall_time_s"]
+             if midpoints == "linear" else None,
              target_end_to_end_compiled=50.0,
-             moco_iterations=rec.get("iterations"), brachium_iterations=ours["iterations"],
+             moco_iterations=rec.get("iterations"), brachium_iterations=mine["iterations"],
              unit="Moco / brachium wall time", target=10.0,
-             meets_target=rec["solve_time_s"] / ours["solve_time_s"] >= 10.0,
+             meets_target=rec["solve_time_s"] / mine["solve_time_s"] >= 10.0,
              final_angle_deg={"moco": math.degrees(rec["final_theta_rad"]),
-                              "brachium": math.degrees(sol.trajectory["theta_elbow"][-1])}
+                              "brachium": final_deg[midpoints]}
              if rec.get("final_theta_rad") is not None else None)
 
 
@@ -296,12 +324,16 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--no-moco", action="store_true", help="skip the Moco comparison")
     parser.add_argument("--end-to-end", action="store_true",
                         help="only the end-to-end section (VM, compiled cold and warm) and Moco")
+    parser.add_argument("--moco-only", action="store_true", help="only the Moco comparison")
     parser.add_argument("--moco-variants", choices=("default", "all"), default="default",
                         help="'all' adds Moco with free midpoint controls (about 1 min more)")
     args = parser.parse_args(argv)
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core
     emit(**machine_info())
+    if args.moco_only:
+        moco_benchmark(args.moco_variants == "all")
+        return
     end_to_end_benchmark()
     if not args.end_to_end:
         schemes_benchmark((100,) if args.quick else INTERVALS, args.all)

@@ -134,6 +134,30 @@ def test_exoskeleton_torque_law_on_the_grid():
         ocp.solve(delayed, ocp.transcription("radau", 50))
 
 
+def test_hermite_simpson_linear_midpoint_controls():
+    """Moco's default: each midpoint control is the mean of its interval's node controls. On
+    the effort-only reach the free midpoints chatter and reach a lower ∫Σu² (docs/performance.md,
+    "Moco comparison"); tied, they cannot."""
+    task = tasks.reach(smoothness_weight=0.0, jerk_weight=0.0, final_rest_weight=0.0)
+    free = ocp.solve(task, ocp.transcription("hermite-simpson", 20))
+    tied = ocp.solve(task, ocp.transcription("hermite-simpson", 20, midpoint_controls="linear"))
+    assert free.success and tied.success
+    u_free, u_tied = free.trajectory.u, tied.trajectory.u
+    assert np.max(np.abs(u_tied[1::2] - (u_tied[:-1:2] + u_tied[2::2]) / 2)) < 1e-7
+    assert np.max(np.abs(u_free[1::2] - (u_free[:-1:2] + u_free[2::2]) / 2)) > 0.05
+    assert tied.objective > 1.1 * free.objective
+    assert tied.dynamic_consistency_error < free.dynamic_consistency_error
+    assert "midpoint_controls='linear'" in tied.trajectory.metadata["scheme"]
+    # a linear optimal control lies in the tied space: the double integrator keeps J = 12
+    di, exact = double_integrator_task()
+    sol = ocp.solve(di, ocp.transcription("hermite-simpson", 16, midpoint_controls="linear"))
+    assert sol.objective == pytest.approx(exact, abs=1e-8)
+    with pytest.raises(ParameterError, match="hermite-simpson only"):
+        ocp.transcription("trapezoidal", 10, midpoint_controls="linear")
+    with pytest.raises(UnknownOptionError, match="midpoint_controls"):
+        ocp.transcription("hermite-simpson", 10, midpoint_controls="cubic")
+
+
 def test_bad_tasks_rejected_before_solving():
     with pytest.raises(ParameterError, match="arm reaches from"):
         tasks.circle(centre=(0.5, -0.5))  # the released code's circle, out of Table II's reach

@@ -130,6 +130,7 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
             value += scheme.control_rate(U, t_u)
         values[term.name] = value
     nlp.constrain(defects / ca.repmat(scale, 1, defects.shape[1]))
+    nlp.constrain(scheme.control_constraints(U))
     objective = sum(term.weight * values[term.name] for term in task.terms)
     if task.free_time:
         values["final_time"] = T

@@ -99,6 +99,11 @@ class Transcription(ABC):
         dt = t_u[:, 1:] - t_u[:, :-1]
         return ca.sum2(ca.sum1(du**2) / dt)
 
+    def control_constraints(self, U: MX) -> MX:
+        """Equalities (an expression that must vanish) the scheme imposes on its control
+        samples. Default: none."""
+        return MX(0, 1)
+
     def control_interpolant(self, U: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The scheme's own control interpolant (nu, len(tau)) at normalised times ``tau``,
         from the control samples U (nu, len(tau_u)). Default: piecewise linear."""
