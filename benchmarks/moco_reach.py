@@ -50,6 +50,7 @@ def build_model(cfg: dict[str, Any]):
     for mc in cfg["muscles"]:
         mus = add_elbow_muscle(osim, model, forearm, mc, cfg["upper_arm_length"])
         mus.set_ignore_passive_fiber_force(not passive["fibre_passive"])
+        mus.set_fiber_damping(passive.get("fibre_damping", 0.0))
         mus.set_ignore_activation_dynamics(False)
         mus.set_activation_time_constant(cfg["tau_act"])
         mus.set_deactivation_time_constant(cfg["tau_deact"])

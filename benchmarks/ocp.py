@@ -47,6 +47,7 @@ from benchmark_common import machine_info as common_machine_info
 from brachium import ocp, tasks
 from brachium.models.curves import degroote2016
 from brachium.models.elbow import D_BIC, D_TRC, ELBOW_MUSCLES, L_ARM
+from brachium.models.passive import PassivePreset, passive_preset
 from brachium.models.skeleton import TABLE_II
 
 SCHEMES = ("trapezoidal", "hermite-simpson", "radau", "multiple-shooting")
@@ -190,20 +191,23 @@ def end_to_end_benchmark() -> dict[str, float]:
 MOCO_TASK = {"smoothness_weight": 0.0, "jerk_weight": 0.0, "final_rest_weight": 0.0}
 
 
-def moco_parameters(variants: list[dict[str, Any]]) -> dict[str, Any]:
+def moco_parameters(variants: list[dict[str, Any]], task: tasks.Task | None = None,
+                    preset: str | PassivePreset | None = None) -> dict[str, Any]:
     """The brachium elbow and reach task, in numbers for moco_reach.py: the muscles, the
     passive joint element (``passive``: fibre passive force on/off, stiffness [N m/rad], rest
-    angle [rad], damping [N m s/rad]) and the activations the start is held with."""
-    from brachium.models.passive import passive_preset
-
-    task = tasks.reach(**MOCO_TASK)
+    angle [rad], damping [N m s/rad], fibre damping [-]) and the activations the start is held
+    with. Default: the benchmark's reach (``task``) with its model's passive preset
+    (``preset``, needed for a custom :class:`~brachium.models.passive.PassivePreset`)."""
+    task = task if task is not None else tasks.reach(**MOCO_TASK)
     model = task.model
-    preset = passive_preset(model.options.get("passive", "seed"))
+    preset = passive_preset(preset if preset is not None
+                            else model.options.get("passive", "seed"))
     joint = preset.elbow
     passive = {"fibre_passive": preset.fibre_passive,
                "stiffness": joint.stiffness if joint else 0.0,
                "rest_angle": joint.rest_angle if joint else 0.0,
-               "damping": joint.damping if joint else 0.0}
+               "damping": joint.damping if joint else 0.0,
+               "fibre_damping": preset.fibre_damping}
     i = model.state_index("theta_elbow")
     j = model.state_index("omega_elbow")
     muscles = []

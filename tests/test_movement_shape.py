@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 
@@ -18,10 +19,13 @@ from brachium.analysis.movement_shape import (
     joint_movement_shape,
     minimum_jerk_speed,
 )
+from brachium.errors import ParameterError
 from brachium.models import arm, elbow
+from brachium.models.elbow import ELBOW_MUSCLES
 from brachium.models.equilibrium import PostureNotHeldError, hold_posture
 from brachium.models.passive import (
     JOINT_DAMPING,
+    PASSIVE_PRESETS,
     JointPassive,
     PassivePreset,
     passive_torque,
@@ -73,6 +77,28 @@ def test_joint_element_is_linear_spring_and_damper_and_fibres_carry_no_passive_f
     assert (f1[1] - f0[1]) * inertia == pytest.approx(-JOINT_DAMPING * omega, rel=1e-9)
     angle, stiffness = relaxed_angle(model)
     assert f0[1] * inertia == pytest.approx(stiffness * (angle - x[0]), rel=1e-9)
+
+
+def test_fibre_damping_adds_beta_fmax_v_over_vmax_per_muscle() -> None:
+    """A preset's ``fibre_damping`` β adds ``β F_max v_M / v_max`` to each rigid fibre (OpenSim's
+    ``fiber_damping``; checked against OpenSim in tests/validation/test_moco_model.py): at a
+    speed ω the elbow torque gains ``-Σ r² β F_max / v_max · ω``; compliant tendons refuse it."""
+    base = PASSIVE_PRESETS["physiological"]
+    damped = dataclasses.replace(base, name="damped", fibre_damping=0.01)
+    plain = elbow(curves="degroote2016", activation_dynamics=True, passive=base)
+    model = elbow(curves="degroote2016", activation_dynamics=True, passive=damped)
+    x = np.array([math.radians(70.0), 3.0, 0.2, 0.1])
+    u = np.array([0.2, 0.1])
+    y = np.asarray(model.output_function(x, u, model.p_default)).ravel()
+    expected = -sum(y[model.output_index(f"moment_arm_{m.name}")] ** 2 * 0.01 * m.f_max
+                    / m.v_max for m in ELBOW_MUSCLES) * x[1]
+    inertia = model.options["forearm_inertia_about_elbow"]
+    dw = (np.asarray(model.dynamics(x, u, model.p_default)).ravel()[1]
+          - np.asarray(plain.dynamics(x, u, plain.p_default)).ravel()[1])
+    assert dw * inertia == pytest.approx(expected, rel=1e-9)
+    assert -0.05 < expected / x[1] < -0.01  # ~0.03 N m s/rad: 6 % of the joint viscosity
+    with pytest.raises(ParameterError, match="rigid tendons only"):
+        elbow(curves="degroote2016", tendon="compliant", passive=damped)
 
 
 # ---------------------------------------------------------------- rest that is rest

@@ -154,7 +154,8 @@ def arm(
     if muscles:
         lengths = arm_lengths(th1, th2, (r_ad, r_pd))
         params = ARM_MUSCLES if geometry == "seed" else calibrated_muscles((r_ad, r_pd))
-        mtus = [MuscleTendonUnit(m, family, tendon, passive=pre.fibre_passive) for m in params]
+        mtus = [MuscleTendonUnit(m, family, tendon, passive=pre.fibre_passive,
+                                 damping=pre.fibre_damping) for m in params]
         arms = [moment_arms(length, q) for length in lengths]  # 1 × 2 each
         velocities = [-(r @ qd) for r in arms]
         q0 = ca.DM([0.0, math.pi / 2])

@@ -115,7 +115,8 @@ def elbow(
     initial = [float(ca.substitute(length, th, th0)) for length in lengths]
     params = ELBOW_MUSCLES if geometry == "seed" else \
         calibrated_muscles(upper_arm_length, d_biceps, d_triceps)
-    mtus = [MuscleTendonUnit(m, family, tendon, passive=preset.fibre_passive) for m in params]
+    mtus = [MuscleTendonUnit(m, family, tendon, passive=preset.fibre_passive,
+                              damping=preset.fibre_damping) for m in params]
     muscle_states = add_muscles(b, mtus, lengths, velocities, initial, activation_dynamics,
                                 body_mass)
     forces = [st.force for st in muscle_states]

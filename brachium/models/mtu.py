@@ -31,7 +31,7 @@ from typing import final
 import casadi as ca
 from scipy.optimize import brentq
 
-from brachium.errors import check_choice
+from brachium.errors import ParameterError, check_choice
 from brachium.models.curves import CurveFamily
 from brachium.models.curves.base import Sym, clamp
 from brachium.models.muscle import MuscleParameters
@@ -75,9 +75,19 @@ class MuscleTendonUnit:
     #: False drops the passive fibre force ``fp`` (a model whose passive elasticity is lumped
     #: into a joint torque instead, :mod:`brachium.models.passive`)
     passive: bool = True
+    #: linear fibre damping β [-]: the fibre force gains ``β F_max v_M / v_max`` (OpenSim's
+    #: ``DeGrooteFregly2016Muscle`` property ``fiber_damping``); rigid tendon only
+    damping: float = 0.0
 
     def __post_init__(self) -> None:
         check_choice("tendon model", self.tendon, TENDON_MODELS)
+        if not (self.damping >= 0 and self.damping < float("inf")):
+            raise ParameterError(f"fibre damping must be finite and >= 0, got {self.damping}")
+        if self.damping > 0 and self.compliant:
+            raise ParameterError(
+                f"fibre damping {self.damping} is implemented for rigid tendons only (the "
+                "compliant forms carry their own parallel element, FIBRE_DAMPING); use "
+                "tendon='rigid' or damping=0")
 
     @property
     def compliant(self) -> bool:
@@ -98,7 +108,8 @@ class MuscleTendonUnit:
         fl = self.family.active_force_length(l_norm)
         fv = self.family.force_velocity(vm * (1.0 / m.v_max))
         fp = self._passive(l_norm)
-        return m.f_max * (a * fl * fv + fp), fl, fv, fp
+        damping = self.damping * vm * (1.0 / m.v_max)
+        return m.f_max * (a * fl * fv + fp + damping), fl, fv, fp
 
     def _passive(self, l_norm: Sym) -> Sym:
         """Normalised passive fibre force [-] (zero when ``passive`` is False)."""

@@ -9,9 +9,9 @@ Two presets (option ``passive=`` of :func:`brachium.models.elbow` and
   segment preset (0 for Table II, 0.5 N m s/rad for Lan 2008), none at the elbow model.
 - ``physiological``: the passive fibre force is dropped and the joint's passive properties are
   lumped into one visco-elastic joint torque ``τ_p = -k (θ - θ_r) - b θ'`` per joint, with the
-  relaxed ("neutral") elbow angle θ_r = 107° and the elbow stiffness k = 1.0 N m/rad of
-  Wiegner & Watts (1986: 19 relaxed subjects, stiffness 0.40–1.8 N m/rad, neutral angle
-  107° ± 10°), and the viscosity b = 0.5 N m s/rad of the arm in seed 1's released code
+  relaxed ("neutral") elbow angle θ_r = 107° and an elbow stiffness k = 0.5 N m/rad inside the
+  range of Wiegner & Watts (1986: 19 relaxed subjects, stiffness 0.40–1.8 N m/rad, neutral
+  angle 107° ± 10°), and the viscosity b = 0.5 N m s/rad of the arm in seed 1's released code
   (Lan 2008). A lumped passive joint moment fitted to joint measurements is the usual practice
   where the muscles' own passive curves are not calibrated to the joint (Riener & Edrich 1999):
   with seed 2's and seed 1's muscle lengths the fibres' passive force gives a passive elbow
@@ -73,12 +73,16 @@ class PassivePreset:
         fibre_passive: True keeps the curve family's passive fibre force in every muscle.
         elbow: the elbow's joint element, or None.
         shoulder: the shoulder's joint element (arm only), or None.
+        fibre_damping: linear fibre damping β [-] of every muscle, ``β F_max v_M / v_max``
+            (OpenSim's ``DeGrooteFregly2016Muscle.fiber_damping``; rigid tendons only). 0 in
+            both presets: the joint viscosity lumps it (docs/models.md §8.1).
     """
 
     name: str
     fibre_passive: bool
     elbow: JointPassive | None = None
     shoulder: JointPassive | None = None
+    fibre_damping: float = 0.0
 
 
 #: Wiegner & Watts 1986: relaxed elbow stiffness 0.40–1.8 N m/rad, neutral angle 107° ± 10°

@@ -5,11 +5,13 @@ a joint spring of 0.5 N m/rad about 107° and a viscosity of 0.5 N m s/rad, acti
 onto an OpenSim model (``benchmarks/moco_reach.py``: ``DeGrooteFregly2016Muscle`` with
 ``ignore_passive_fiber_force`` and a ``SpringGeneralizedForce``). Here both models' state
 derivatives are compared at the same states and excitations; OpenSim runs in a subprocess
-(``moco_reach.py --rates``).
+(``moco_reach.py --rates``). The same check with a fibre damping of 0.01 compares brachium's
+``MuscleTendonUnit.damping`` with OpenSim's ``fiber_damping``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 import json
 import math
@@ -21,6 +23,8 @@ import numpy as np
 import pytest
 
 from brachium import tasks
+from brachium.models.elbow import elbow
+from brachium.models.passive import PASSIVE_PRESETS
 from validation.opensim_support import opensim_available
 
 BENCHMARKS = Path(__file__).resolve().parents[2] / "benchmarks"
@@ -39,14 +43,25 @@ def _benchmark():
     return module
 
 
-def test_moco_model_has_brachiums_state_derivatives(tmp_path):
+#: the physiological preset with OpenSim's former default fibre damping (0.01) added
+FIBRE_DAMPED = dataclasses.replace(PASSIVE_PRESETS["physiological"], name="fibre-damped",
+                                   fibre_damping=0.01)
+
+
+@pytest.mark.parametrize("preset", ["physiological", FIBRE_DAMPED], ids=["benchmark", "damped"])
+def test_moco_model_has_brachiums_state_derivatives(tmp_path, preset):
     bench = _benchmark()
-    cfg = bench.moco_parameters([])
-    task = tasks.reach(**bench.MOCO_TASK)
+    if preset == "physiological":  # the benchmark's own reach
+        task = tasks.reach(**bench.MOCO_TASK)
+        assert task.model.options["passive"] == "physiological"
+    else:
+        model = elbow(curves="degroote2016", activation_dynamics=True, passive=preset)
+        task = tasks.reach(model, **bench.MOCO_TASK)
+    cfg = bench.moco_parameters([], task, preset)
     model = task.model
-    assert model.options["passive"] == "physiological"
     assert cfg["passive"] == {"fibre_passive": False, "stiffness": 0.5,
-                              "rest_angle": pytest.approx(math.radians(107.0)), "damping": 0.5}
+                              "rest_angle": pytest.approx(math.radians(107.0)), "damping": 0.5,
+                              "fibre_damping": 0.0 if preset == "physiological" else 0.01}
     names = [m["name"] for m in cfg["muscles"]]
     rng = np.random.default_rng(3)
     n = 16
