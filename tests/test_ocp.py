@@ -192,6 +192,12 @@ def test_cli_optimise_reach(tmp_path):
     assert scored["objective"] == pytest.approx(summary["objective"], rel=0.02)
     assert 0 < scored["metabolic_cost_w_per_kg"] and 0 < scored["peak_fibre_strain"] < 1
     assert (out / "figures" / "joint_angles.png").exists()
+    # the command solves the task family's own model (physiological passive dynamics) unless
+    # --passive says otherwise: the same optimum as tasks.reach
+    assert summary["model_options"]["passive"] == "physiological"
+    ref = ocp.solve(tasks.reach(target_deg=100, duration=0.4),
+                    ocp.transcription("hermite-simpson", 40))
+    assert summary["objective"] == pytest.approx(ref.objective, rel=1e-6)
 
 
 def test_cli_failed_solve_exit_1_keeps_last_iterate(tmp_path):

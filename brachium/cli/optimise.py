@@ -44,6 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--geometry", help="muscle geometry: seed (default) or calibrated "
                    "(docs/models.md)")
     p.add_argument("--preset", default="table2", help="arm preset: table2 or lan2008")
+    p.add_argument("--passive", help="passive joint dynamics: seed or physiological (default: "
+                   "the task's own, docs/models.md §8.1)")
     p.add_argument("--centre", type=real_list(2, low=-10.0, high=10.0, unit="m"),
                    help="circle centre x,y [m] (default 0.30,-0.30)")
     p.add_argument("--radius", type=real(0.0, 10.0, low_open=True, unit="m"), default=0.075,
@@ -107,12 +109,17 @@ def check_choices(args: argparse.Namespace) -> None:
         from brachium.models.calibration import GEOMETRIES
 
         check_choice("--geometry", args.geometry, GEOMETRIES)
+    if args.passive:
+        from brachium.models.passive import PASSIVE_PRESETS
+
+        check_choice("--passive", args.passive, PASSIVE_PRESETS)
 
 
 def build_task(args: argparse.Namespace) -> Any:
     """The Task described by the command-line options."""
     from brachium import models
     from brachium.tasks import TASKS, circle, point_to_point, reach
+    from brachium.tasks.circle import default_passive as circle_passive
 
     check_choice("task", args.task, TASKS)
     check_choices(args)
@@ -128,6 +135,9 @@ def build_task(args: argparse.Namespace) -> Any:
         model_opts["tendon"] = args.tendon
     if args.geometry:
         model_opts["geometry"] = args.geometry
+    # the task families' own passive dynamics unless --passive says otherwise
+    model_opts["passive"] = args.passive or (
+        circle_passive(args.preset) if args.task == "circle" else "physiological")
     if args.task == "reach":
         model_opts.setdefault("curves", "degroote2016")
         task = reach(models.elbow(**model_opts), initial_deg=args.initial_deg,

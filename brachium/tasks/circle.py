@@ -34,9 +34,17 @@ NAME = "circle"
 INSTANCE = ("phase",)
 
 
-def default_model(preset: str = "table2") -> Model:
+def default_model(preset: str = "table2", passive: str | None = None) -> Model:
     """The arm used by the optimiser: the curves of Ko et al. 2018 (ko2018), rigid tendon,
     activation dynamics on (excitations are the controls), Table II or Lan 2008 segments.
+
+    ``passive`` (:mod:`brachium.models.passive`): by default ``physiological`` for Table II
+    (as the reach and point-to-point tasks: the ko2018 passive fibre force of seed 1's arm, an
+    extending elbow torque of 1.2–5.0 N m with no relaxed angle, is replaced by Wiegner &
+    Watts' spring and a joint viscosity; the optimal circle then tracks to 0.02 mm RMS with
+    63 % less effort, docs/validation.md "Movement shape") and ``seed`` for ``lan2008``, the
+    released code's arm, whose segments carry their own 0.5 N m s/rad of joint damping (with
+    ``physiological`` on top, the 0.5 s circle is tracked to 12.8 mm RMS instead of 5.1 mm).
 
     The De Groote curves are smoother, but with Table II's muscles and the Pigeon lengths the
     biceps works at 0.54 l_opt when the elbow passes 90°, where De Groote's force–length curve
@@ -44,7 +52,14 @@ def default_model(preset: str = "table2") -> Model:
     the default circle (9.87 mm RMS error at full biceps excitation, against 0.13 mm with
     ko2018). ``arm(geometry="calibrated", curves="degroote2016")`` tracks it to 0.13 mm
     (docs/models.md)."""
-    return arm_model(curves="ko2018", activation_dynamics=True, preset=preset)
+    passive = default_passive(preset) if passive is None else passive
+    return arm_model(curves="ko2018", activation_dynamics=True, preset=preset, passive=passive)
+
+
+def default_passive(preset: str = "table2") -> str:
+    """The circle's passive preset for the arm ``preset``: ``seed`` for ``lan2008`` (the
+    released code's arm), else ``physiological`` (:func:`default_model`)."""
+    return "seed" if preset == "lan2008" else "physiological"
 
 
 def segments(model: Model) -> Segments:

@@ -2,7 +2,9 @@
 step (recorded on main 383e5eb, the last commit with the Python step and already the
 physiological reach and point-to-point tasks; ``test_environments_reproduce_the_reference_rollouts``
 replays them). Run from a checkout of that commit: ``python tests/data/rl_reference.py
-OUT.npz``."""
+OUT.npz``. The two ArmCircle cases were re-recorded the same way when the circle's Table II arm
+moved to the physiological passive preset: on 383e5eb with ``circle.default_model`` given
+``passive="physiological"`` (``"seed"`` for lan2008), the only change."""
 
 import sys
 
