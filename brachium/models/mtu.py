@@ -108,8 +108,10 @@ class MuscleTendonUnit:
         fl = self.family.active_force_length(l_norm)
         fv = self.family.force_velocity(vm * (1.0 / m.v_max))
         fp = self._passive(l_norm)
-        damping = self.damping * vm * (1.0 / m.v_max)
-        return m.f_max * (a * fl * fv + fp + damping), fl, fv, fp
+        force = a * fl * fv + fp
+        if self.damping > 0:  # (no term at all without damping: the expressions stay as they were)
+            force = force + self.damping * vm * (1.0 / m.v_max)
+        return m.f_max * force, fl, fv, fp
 
     def _passive(self, l_norm: Sym) -> Sym:
         """Normalised passive fibre force [-] (zero when ``passive`` is False)."""
