@@ -79,6 +79,29 @@ def test_joint_element_is_linear_spring_and_damper_and_fibres_carry_no_passive_f
     assert f0[1] * inertia == pytest.approx(stiffness * (angle - x[0]), rel=1e-9)
 
 
+@pytest.mark.parametrize("task", ["point-to-point", "circle"])
+def test_arm_joint_elements_elbow_spring_and_damper_shoulder_damper(task: str) -> None:
+    """The arm tasks' physiological preset: the elbow's spring about 107° and damper, the
+    shoulder's damper only (``tau_passive_<joint>``), and no passive fibre force."""
+    model = (p2p.default_model() if task == "point-to-point"
+             else sys.modules["brachium.tasks.circle"].default_model())
+    assert model.options["passive"] == "physiological"
+    x = np.zeros(model.nx)
+    q = {"theta_shoulder": 0.4, "theta_elbow": math.radians(60.0), "omega_shoulder": 1.5,
+         "omega_elbow": -2.0}
+    for name, value in q.items():
+        x[model.state_index(name)] = value
+    y = np.asarray(model.output_function(x, np.zeros(model.nu), model.p_default)).ravel()
+    elbow_k = PASSIVE_PRESETS["physiological"].elbow
+    assert y[model.output_index("tau_passive_elbow")] == pytest.approx(
+        -elbow_k.stiffness * (q["theta_elbow"] - math.radians(107.0))
+        - JOINT_DAMPING * q["omega_elbow"], rel=1e-12)
+    assert y[model.output_index("tau_passive_shoulder")] == pytest.approx(
+        -JOINT_DAMPING * q["omega_shoulder"], rel=1e-12)
+    for m in model.muscles:  # silent muscles carry no force, passive or active
+        assert y[model.output_index(f"force_{m}")] == 0.0
+
+
 def test_fibre_damping_adds_beta_fmax_v_over_vmax_per_muscle() -> None:
     """A preset's ``fibre_damping`` β adds ``β F_max v_M / v_max`` to each rigid fibre (OpenSim's
     ``fiber_damping``; checked against OpenSim in tests/validation/test_moco_model.py): at a
