@@ -218,11 +218,15 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
     ppo_actions, _ = model.predict(obs, deterministic=True)
     np.testing.assert_allclose(ppo_actions, apg.predict(obs)[0], atol=1e-6)
 
+    import torch as th
+
+    threads = th.get_num_threads()
     run = train(ELBOW, algo="ppo", out=tmp_path / "ppo", seed=0, timesteps=128, n_envs=2,
                 hp={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 0.0},
                 init_from=source, progress=False, **SHORT)
     config = json.loads((run / "config.json").read_text())
     assert config["init_from"] == str(source.resolve())
+    assert config["torch_threads"] == 1 and th.get_num_threads() == threads  # restored
     assert config["hyperparameters"]["policy_kwargs"]["net_arch"]["pi"] == [6, 2]
     assert config["hyperparameters"]["normalize"]["norm_obs"] is False
     tuned, start = load_policy(run), load_policy(source)

@@ -15,8 +15,9 @@ algorithm's own keyword arguments), read by :func:`hyperparameters`.
 
 from __future__ import annotations
 
+import contextlib
 import math
-from collections.abc import Mapping
+from collections.abc import Iterator, Mapping
 from importlib import resources
 from typing import Any
 
@@ -143,6 +144,25 @@ TRAIN_KEYS = ("n_envs", "n_timesteps", "policy", "normalize", "env_kwargs", "eva
               "n_eval_episodes", "checkpoint_freq", "bc_epochs", "bc_lr", "bc_batch_size")
 ACTIVATIONS = {"relu": th.nn.ReLU, "tanh": th.nn.Tanh, "elu": th.nn.ELU,
                "leaky_relu": th.nn.LeakyReLU}
+
+
+#: torch's intra-op threads while an agent trains. The policies are MLPs of a few thousand
+#: parameters, too small to gain from threads; on a loaded machine (several seeds or trials at
+#: once, each with torch's default of one thread per core) the threads wait for each other:
+#: measured on 2 cores at load average 12, one Adam step of a 64×64 MLP on 256 samples took
+#: 18 ms with one thread and 790 ms with two.
+TORCH_THREADS = 1
+
+
+@contextlib.contextmanager
+def torch_threads(n: int = TORCH_THREADS) -> Iterator[int]:
+    """Run the block with ``n`` torch intra-op threads; the previous number is restored."""
+    before = th.get_num_threads()
+    th.set_num_threads(n)
+    try:
+        yield n
+    finally:
+        th.set_num_threads(before)
 
 
 def hyperparameter_file(algo: str) -> str:
@@ -331,6 +351,6 @@ def policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
     return out
 
 
-__all__ = ["ACCEPTS", "ALGOS", "TRAIN_KEYS", "AlgorithmError", "DoubleDQN", "algorithm",
-           "check_action_mode", "check_action_space", "check_hyperparameters",
-           "hyperparameters", "parse_value", "policy_kwargs", "schedule"]
+__all__ = ["ACCEPTS", "ALGOS", "TORCH_THREADS", "TRAIN_KEYS", "AlgorithmError", "DoubleDQN",
+           "algorithm", "check_action_mode", "check_action_space", "check_hyperparameters",
+           "hyperparameters", "parse_value", "policy_kwargs", "schedule", "torch_threads"]

@@ -273,7 +273,10 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
     venv = make_vec_env(env_id, run["n_envs"], seed=seed, **run["env_options"])
     started = time.time()
     saved: int | None = None
-    with run_directory(target, command=COMMAND, argv=argv, mode="update") as directory:
+    from brachium.rl.agents import torch_threads
+
+    with torch_threads(), run_directory(target, command=COMMAND, argv=argv,
+                                        mode="update") as directory:
         attempt = next_attempt(target)
         rebuild_progress(target)  # a killed session's rows join the history now
         config = {**run, "versions": _versions(), "status": {
