@@ -197,9 +197,9 @@ def test_cli_train_and_evaluate(tmp_path, capsys):
 
 def test_ppo_starts_from_an_apg_policy(tmp_path):
     """``--init-from``: PPO's actor holds the apg layers (its deterministic action equals the
-    apg policy's); with a zero learning rate the trained PPO run acts as the apg policy on the
-    environment's observations; other algorithms, another environment option and a run that
-    is not apg are refused before any work."""
+    apg policy's); with a vanishing learning rate (1e-10) the trained PPO run acts as the
+    apg policy on the environment's observations; other algorithms, another environment
+    option and a run that is not apg are refused before any work."""
     from brachium.rl.apg.export import actor_arch, load_into
 
     hp = {**TINY, "n_iterations": 2}
@@ -222,7 +222,7 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
 
     threads = th.get_num_threads()
     run = train(ELBOW, algo="ppo", out=tmp_path / "ppo", seed=0, timesteps=128, n_envs=2,
-                hp={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 0.0},
+                hp={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 1e-10},
                 init_from=source, progress=False, **SHORT)
     config = json.loads((run / "config.json").read_text())
     assert config["init_from"] == str(source.resolve())
@@ -242,3 +242,28 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
         with pytest.raises(brachium.errors.ParameterError, match=match):
             train(ELBOW, out=tmp_path / "bad", timesteps=128, progress=False, **kwargs)
         assert not (tmp_path / "bad").exists()
+
+
+def test_objective_is_the_scoring_paths():
+    """The graph's per-episode objective is the task's (effort, smoothness and the terminal
+    final-rest term, at the reach's default weights) as the scoring path computes it on the
+    environment's rollout of the same policy. The jerk term is left out (weight 0): its
+    integrand jumps with each excitation step and decays within the 10 ms interval, which the
+    scoring path's trapezoid over the samples overstates about 2.4x against the graph's RK4
+    stages (docs/compare.md)."""
+    from brachium.tasks.metrics import trajectory_metrics
+
+    options = {"duration": 0.2, "jerk_weight": 0.0}
+    loop = ClosedLoop(make_config("reach", **options), hidden=(6,))
+    assert [t.name for t in loop.final] == ["final_acceleration"]
+    theta = _theta(loop, 7)
+    instances = loop.sample(np.random.default_rng(8), 3)
+    x0, c = loop.instances(instances)
+    _, episodes, _ = loop.compiled("forward", 3).rows(theta, x0, c, _w(loop))
+    policy = TrainedPolicy(ELBOW, options, loop.task, "reach", MLPPolicy(loop.arch, theta),
+                           algo="apg")
+    scored = [trajectory_metrics(loop.task, t) for t in rollout(policy, instances)]
+    final = np.array([m["cost_final_acceleration"] for m in scored])
+    assert np.all(final > 1.0)  # the terminal term dominates these rollouts
+    objective = np.array([m["objective"] for m in scored])
+    np.testing.assert_allclose(np.asarray(episodes)[:, 1], objective, rtol=1e-4)

@@ -9,13 +9,14 @@ u = (a + 1) / 2 and one call of the environments' own control-interval function
 with the running-cost integrands integrated by the same stages). The steps are chained with
 ``mapaccum``, the episodes of a batch of task instances with ``map``, and the loss
 
-    ℓ(θ) = mean over instances of [ J_running + w_T · E_T + w_R · ∫ range excess² dt ]
+    ℓ(θ) = mean over instances of [ J + w_T · E_T + w_R · ∫ range excess² dt ]
 
 is differentiated with respect to θ by CasADi's reverse mode through every RK4 substep
 (back-propagation through time; analytic policy gradients, e.g. Wiedemann et al. 2023; the
-short-horizon variant with a learnt value is SHAC, Xu et al. 2022). J_running is the task's own
-objective along the rollout (each running term's weight × its integral; the smoothness term
-from consecutive excitations, as the environments' ``task`` reward); E_T stands for the OCP's
+short-horizon variant with a learnt value is SHAC, Xu et al. 2022). J is the task's own
+objective along the rollout: each running term's weight × its integral (the smoothness term
+from consecutive excitations, as the environments' ``task`` reward) plus each terminal term's
+weight × its value at the final state (the reach's final rest); E_T stands for the OCP's
 final-state constraint: (|target value − target|² / tolerance² + |target speed|² /
 speed_tolerance²) at T, from the task's :class:`~brachium.tasks.Target` (the success band of
 the environments and of the scoring path); the range term stands for the state bounds (an
@@ -126,6 +127,7 @@ class ClosedLoop:
         self.outputs = self._observed_outputs()
         self.step = step_function(task, self.dt, self.n_substeps, self.outputs)
         self.running = [t for t in task.terms if t.integrand is not None]
+        self.final = [t for t in task.terms if t.terminal is not None]
         self.rate_weight = float(sum(t.weight for t in task.terms if t.control_rate))
         self.delay_steps = 0
         if task.exo_delay > 0:
@@ -235,6 +237,15 @@ class ClosedLoop:
             err = err + ca.sumsqr(speed) / target.speed_tolerance**2
         return err
 
+    def _final_cost(self, s: Any, c: Any) -> Any:
+        """The task's terminal cost terms at the final state (e.g. the reach's final rest,
+        Σ q''(T)²), each times its weight: part of the task's objective, as in the OCP."""
+        x = self.part(s, "x")
+        total = ca.MX(0)
+        for term in self.final:
+            total = total + term.weight * term.terminal(x, ca.DM(self.p0), c)
+        return total
+
     def _loop_step(self) -> ca.Function:
         """``(s, theta, c, k) -> (s_next, cost, excess)``: one control interval of the closed
         loop; ``cost`` the weighted running cost over it, ``excess`` ∫ range excess² dt."""
@@ -282,7 +293,7 @@ class ClosedLoop:
         ks = ca.DM(np.arange(n, dtype=float)).T
         ss, costs, excess = loop(s0, theta, c, ks)
         s_end = ss[:, -1]
-        objective = ca.sum2(costs)
+        objective = ca.sum2(costs) + self._final_cost(s_end, c)
         terminal = self._terminal(s_end, c)
         rng = ca.sum2(excess)
         shaped = terminal if self.weights.terminal_shape == "quadratic" else \
