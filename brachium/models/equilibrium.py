@@ -9,15 +9,29 @@ activations alone. :func:`hold_posture` finds the *static optimisation* solution
 (the same cost as the static optimisation of the initial guesses, ``brachium.ocp.guess``),
 with every excitation at the value that keeps its activation steady, by
 Gauss–Newton steps on the linearisation of ``q''(a)``, each a bounded least-squares problem
-(``scipy.optimize.lsq_linear``) with the acceleration match weighted by :data:`MATCH_WEIGHT`.
-For rigid tendons ``q''`` is affine in ``a`` (the fibre force is ``F_max (a fl fv(0) + fp)``),
-so one step is exact; compliant tendons take a few.
+(the bounded-variable least squares of Stark & Parker 1995, as ``scipy.optimize.lsq_linear``'s
+``bvls`` computes it) with the acceleration match weighted by :data:`MATCH_WEIGHT`. For rigid
+tendons ``q''`` is affine in ``a`` (the fibre force is ``F_max (a fl fv(0) + fp)``), so one step
+is exact; compliant tendons take a few.
+
+:func:`hold_postures` holds many postures at once (an RL reset of many rows): the accelerations
+of every row and finite-difference step in one call of the model's own dynamics (its speed rows
+only), and each bounded least-squares problem solved on its optimal face. The face is found for
+all rows together by enumerating the faces of the box (Givens QR of each face's regularised
+problem, the feasible face of least cost); the solution on it is then the one least-squares
+solve that ends ``bvls`` on that face (``numpy.linalg.lstsq`` on the free columns), so the
+result is bvls's to the last bit whenever both find the same face.
 """
 
 from __future__ import annotations
 
+import itertools
 import math
+import weakref
+from dataclasses import dataclass
+from functools import lru_cache
 
+import casadi as ca
 import numpy as np
 from scipy.optimize import brentq, lsq_linear
 
@@ -31,10 +45,19 @@ MATCH_WEIGHT = 1e5
 HOLD_TOLERANCE = 1e-6
 #: Gauss–Newton steps at most
 MAX_STEPS = 8
+#: finite-difference step of the Jacobian dq''/da [-]
+STEP = 1e-6
+#: most muscles whose 3^n faces are enumerated (more: scipy's bvls row by row)
+MAX_ENUMERATED = 6
 
 
 class PostureNotHeldError(ParameterError):
-    """No activations in [0, 1] hold the posture at rest."""
+    """No activations in [0, 1] hold the posture at rest (``row``: which row of
+    :func:`hold_postures`)."""
+
+    def __init__(self, message: str, row: int = 0) -> None:
+        super().__init__(message)
+        self.row = row
 
 
 def _muscle_layout(model: Model) -> tuple[list[int], list[int]]:
@@ -67,6 +90,36 @@ def steady_excitations(model: Model, x: np.ndarray, p: np.ndarray) -> np.ndarray
     return u
 
 
+@dataclass(frozen=True)
+class _Layout:
+    """What :func:`hold_postures` needs of a model, built once per model.
+
+    ``accelerations``: ``(x, u, p) -> q''``, the speed rows of the model's own dynamics (the
+    same operations, so the same floats). ``vectorised``: the joint accelerations do not depend
+    on the controls given the activation states, and there are no tendon states, so a trial of
+    activations is set in all rows at once (no steady excitations, no tendon equilibrium).
+    """
+
+    accelerations: ca.Function
+    vectorised: bool
+
+
+_LAYOUTS: weakref.WeakKeyDictionary[Model, _Layout] = weakref.WeakKeyDictionary()
+
+
+def _layout(model: Model) -> _Layout:
+    layout = _LAYOUTS.get(model)
+    if layout is None:
+        x, u = ca.SX.sym("x", model.nx), ca.SX.sym("u", model.nu)
+        p = ca.SX.sym("p", model.n_params)
+        acc = model.dynamics(x, u, p)[list(model.speeds)]
+        vectorised = not model.tendon_states and not (
+            model.activation_states and ca.depends_on(acc, u))
+        layout = _LAYOUTS[model] = _Layout(ca.Function("accelerations", [x, u, p], [acc]),
+                                           vectorised)
+    return layout
+
+
 def _apply(model: Model, x: np.ndarray, a: np.ndarray, p: np.ndarray
            ) -> tuple[np.ndarray, np.ndarray]:
     a_states, controls = _muscle_layout(model)
@@ -81,14 +134,210 @@ def _apply(model: Model, x: np.ndarray, a: np.ndarray, p: np.ndarray
     return x, u
 
 
-def _accelerations(model: Model, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-    return np.asarray(model.dynamics(x, u, p)).ravel()[list(model.speeds)]
+def _apply_rows(model: Model, x: np.ndarray, a: np.ndarray, p: np.ndarray
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The states and controls (k, nx), (k, nu) of activations ``a`` (k, n) in the postures
+    ``x`` (k, nx) (:func:`_apply` row by row unless the layout is vectorised; then the
+    controls of a model with activation states are zero, which its accelerations ignore)."""
+    if not _layout(model).vectorised:
+        rows = [_apply(model, xi, ai, pi) for xi, ai, pi in zip(x, a, p, strict=True)]
+        return np.array([r[0] for r in rows]), np.array([r[1] for r in rows])
+    a_states, controls = _muscle_layout(model)
+    x = x.copy()
+    u = np.zeros((len(x), model.nu))
+    if a_states:
+        x[:, a_states] = a
+    else:
+        u[:, controls] = a
+    return x, u
+
+
+def _columns(rows: np.ndarray) -> ca.DM:
+    """Rows (k, n) as the columns of a DM, one column if every row is the same (CasADi repeats
+    an argument of one column for every column of the others)."""
+    if len(rows) and (rows == rows[0]).all():
+        return _column(rows[0].tobytes())
+    return ca.DM(rows.T)
+
+
+@lru_cache(maxsize=32)
+def _column(row: bytes) -> ca.DM:
+    """The DM column of a row of floats (its bytes; the same rows recur from call to call)."""
+    return ca.DM(np.frombuffer(row))
+
+
+def _accelerations_rows(model: Model, x: np.ndarray, u: np.ndarray, p: np.ndarray
+                        ) -> np.ndarray:
+    """q'' (k, n_speeds) of the rows of ``x``, ``u``, ``p``: one call of the model's own
+    dynamics (speed rows), evaluated column by column."""
+    out = _layout(model).accelerations(ca.DM(x.T), _columns(u), _columns(p))
+    return np.asarray(out).T.reshape(len(x), -1)
+
+
+@lru_cache(maxsize=8)
+def _faces(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Every face of the box [0, 1]^n: (free mask, at-upper-bound mask), each (3^n, n)."""
+    status = np.array(list(itertools.product((0, 1, 2), repeat=n)))  # free, at 0, at 1
+    return (status == 0).astype(float), (status == 2).astype(float)
+
+
+def _optimal_faces(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The index into :func:`_faces` of the optimal face of ``min |a|² + |J a - s|²`` over
+    ``0 <= a <= 1`` for each row (``weighted`` J (k, m, n), ``target`` s (k, m)): each face's
+    minimiser (its free variables) by Givens rotations of ``[I; J_free]`` (stable, whatever
+    the rank of J_free), the feasible one of least cost (the optimum of a strictly convex
+    problem over a box is the minimiser on the face whose relative interior holds it)."""
+    k, m, n = weighted.shape
+    free, upper = _faces(n)
+    jac = weighted[:, None] * free[None, :, None, :]            # (k, f, m, n)
+    rhs = target[:, None] - np.einsum("kmn,fn->kfm", weighted, upper)
+    r = np.broadcast_to(np.eye(n), (k, len(free), n, n)).copy()
+    q = np.zeros((k, len(free), n))
+    for row in range(m):
+        bottom, t = jac[:, :, row].copy(), rhs[:, :, row].copy()
+        for j in range(n):
+            h = np.hypot(r[..., j, j], bottom[..., j])
+            c, s = (r[..., j, j] / h)[..., None], (bottom[..., j] / h)[..., None]
+            rj, bj = r[..., j, j:].copy(), bottom[..., j:].copy()
+            r[..., j, j:], bottom[..., j:] = c * rj + s * bj, c * bj - s * rj
+            qj = q[..., j].copy()
+            q[..., j], t = c[..., 0] * qj + s[..., 0] * t, c[..., 0] * t - s[..., 0] * qj
+    a = np.zeros_like(q)
+    for j in reversed(range(n)):
+        a[..., j] = (q[..., j] - np.sum(r[..., j, j + 1:] * a[..., j + 1:], -1)) / r[..., j, j]
+    a = a * free + upper
+    misfit = np.einsum("kmn,kfn->kfm", weighted, a) - target[:, None]
+    cost = np.sum(a**2, -1) + np.sum(misfit**2, -1)
+    cost[~np.all((a >= 0) & (a <= 1), -1)] = np.inf            # the vertices are feasible
+    return np.argmin(cost, 1)
+
+
+def _bounded_least_squares(lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+    """``argmin |lhs a - rhs|`` over ``0 <= a <= 1`` for each row of ``lhs`` (k, m + n, n) =
+    ``[W J; I]`` and ``rhs`` (k, m + n) = ``[W s; 0]``: scipy's bvls result, from the last
+    least-squares solve of bvls on the optimal face (:func:`_optimal_faces`)."""
+    rows, n = lhs.shape[1:]
+    if n > MAX_ENUMERATED:
+        return np.array([lsq_linear(a, b, bounds=(0.0, 1.0), method="bvls").x
+                         for a, b in zip(lhs, rhs, strict=True)])
+    free, upper = _faces(n)
+    faces = _optimal_faces(lhs[:, :rows - n], rhs[:, :rows - n])
+    out = upper[faces]  # the bound values; the free ones solved face by face below
+    for face in np.unique(faces).tolist():
+        columns = np.flatnonzero(free[face])
+        if not len(columns):
+            continue
+        group = np.flatnonzero(faces == face)
+        if len(columns) == n:  # the unbounded solution is feasible (lsq_linear's first solve)
+            out[group] = _lstsq(lhs[group], rhs[group], -1.0)
+        else:                  # bvls's solve on the free columns, the others at their bound
+            bound = rhs[group] - np.array([a.dot(x) for a, x in zip(lhs[group], out[group],
+                                                                     strict=True)])
+            out[np.ix_(group, columns)] = _lstsq(lhs[group][:, :, columns], bound, None)
+    return np.clip(out, 0.0, 1.0) + 0.0  # inside the bounds as bvls keeps them, no -0.0
+
+
+def _lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None) -> np.ndarray:
+    """``numpy.linalg.lstsq(a[i], b[i], rcond)[0]`` for each i: the same LAPACK solve (numpy's
+    own kernel, which broadcasts over the stack), so the same floats, in one call."""
+    m, n = a.shape[-2:]
+    if rcond is None:
+        rcond = np.finfo(float).eps * max(n, m)
+    kernel = getattr(np.linalg, "_umath_linalg", None)
+    if kernel is None or not hasattr(kernel, "lstsq"):  # numpy without it: row by row
+        return np.array([np.linalg.lstsq(ai, bi, rcond=rcond)[0]
+                         for ai, bi in zip(a, b, strict=True)])
+    with np.errstate(invalid="ignore", over="ignore", divide="ignore", under="ignore"):
+        return kernel.lstsq(a, b[..., None], rcond, signature="ddd->ddid")[0][..., 0]
+
+
+def _steps(a: np.ndarray) -> np.ndarray:
+    """The finite-difference points of each activation of ``a`` (k, n): ``a + STEP``, or
+    ``a - STEP`` past the upper bound."""
+    up = a + STEP
+    return np.where(up <= 1.0, up, a - STEP)
+
+
+def _evaluate(model: Model, x: np.ndarray, a: np.ndarray, p: np.ndarray, differenced: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """States, controls and accelerations of activations ``a`` (k, n) in the postures ``x``,
+    and of the ``n`` finite-difference points of the rows ``differenced`` (NaN elsewhere),
+    all in one evaluation: ``(x_a, u_a, q''(a), q''(a + step e_j))`` ((k, n, n_speeds) last)."""
+    k, n = a.shape
+    steps = np.repeat(a[differenced][:, None], n, 1)           # (r, n points, n)
+    steps[:, np.arange(n), np.arange(n)] = _steps(a[differenced])
+    every_x = np.concatenate([x, np.repeat(x[differenced], n, 0)])
+    every_p = np.concatenate([p, np.repeat(p[differenced], n, 0)])
+    xs, us = _apply_rows(model, every_x, np.concatenate([a, steps.reshape(-1, n)]), every_p)
+    acc = _accelerations_rows(model, xs, us, every_p)
+    trial = np.full((k, n, acc.shape[1]), np.nan)
+    trial[differenced] = acc[k:].reshape(len(differenced), n, acc.shape[1])
+    return xs[:k], us[:k], acc[:k], trial
 
 
 def describe(model: Model, x: np.ndarray) -> str:
     """The posture of ``x`` in degrees, e.g. ``theta_elbow = 45.0°``."""
     return ", ".join(f"{model.states[i]} = {math.degrees(x[i]):.1f}°"
                      for i in model.coordinates)
+
+
+def hold_postures(model: Model, x: np.ndarray, p: np.ndarray | None = None,
+                  tolerance: float = HOLD_TOLERANCE, controls: bool = True
+                  ) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`hold_posture` of each row of ``x`` (k, nx), with parameters ``p`` (np,) or
+    (k, np) (default: the model's), all rows together.
+
+    Returns:
+        ``(x_eq, u_eq)`` (k, nx), (k, nu); ``u_eq`` is None with ``controls=False`` (the
+        steady excitations, a root-finding per muscle and row, are then not computed).
+
+    Raises:
+        PostureNotHeldError: for the first row that cannot be held (as :func:`hold_posture`).
+    """
+    x = np.array(x, dtype=float, ndmin=2)
+    k = len(x)
+    p = np.broadcast_to(model.p_default if p is None else np.asarray(p, dtype=float),
+                        (k, model.n_params))
+    x[:, list(model.speeds)] = 0.0
+    muscles = _muscle_layout(model)[1]
+    if not muscles:
+        return x, np.zeros((k, model.nu)) if controls else None
+    n = len(muscles)
+    a = np.zeros((k, n))
+    xa, ua, acc, trial = _evaluate(model, x, a, p, np.arange(k))
+    rows = np.arange(k)  # the rows still iterating
+    for _ in range(MAX_STEPS):
+        rows = rows[~((np.max(np.abs(acc[rows]), 1) <= tolerance) & ~np.any(a[rows], 1))]
+        if not len(rows):
+            break
+        ar, accr = a[rows], acc[rows]
+        jac = np.ascontiguousarray(np.swapaxes(
+            (trial[rows] - accr[:, None]) / (_steps(ar) - ar)[..., None], 1, 2))
+        # min |a|² + W² |jac (a_new - a) + acc|², 0 <= a_new <= 1 (as hold_posture writes it)
+        lhs = np.array([np.vstack([MATCH_WEIGHT * j, np.eye(n)]) for j in jac])
+        rhs = np.array([np.concatenate([MATCH_WEIGHT * (j @ ai - ci), np.zeros(n)])
+                        for j, ai, ci in zip(jac, ar, accr, strict=True)])
+        a_new = _bounded_least_squares(lhs, rhs)
+        converged = np.max(np.abs(a_new - ar), 1) < 1e-10
+        a[rows] = a_new
+        # the new point's accelerations, and the next step's differences where one follows
+        xa[rows], ua[rows], acc[rows], trial[rows] = _evaluate(model, x[rows], a_new, p[rows],
+                                                               np.flatnonzero(~converged))
+        rows = rows[~converged]
+    worst = np.max(np.abs(acc), 1)
+    bad = np.flatnonzero(~(worst <= tolerance))
+    if len(bad):
+        i = bad[0]
+        raise PostureNotHeldError(
+            f"model {model.name!r} cannot be held at rest at {describe(model, x[i])}: with "
+            f"the best activations in [0, 1] ({', '.join(f'{v:.3f}' for v in a[i])}) the "
+            f"joints still accelerate at {worst[i]:.3g} rad/s² (allowed: {tolerance:g})",
+            row=int(i))
+    if not controls:
+        return xa, None
+    if _layout(model).vectorised and model.activation_states:
+        ua = np.array([steady_excitations(model, xi, pi) for xi, pi in zip(xa, p, strict=True)])
+    return xa, ua
 
 
 def hold_posture(model: Model, x: np.ndarray, p: np.ndarray | None = None,
@@ -112,44 +361,10 @@ def hold_posture(model: Model, x: np.ndarray, p: np.ndarray | None = None,
         PostureNotHeldError: if no activations in [0, 1] bring the accelerations within
             ``tolerance`` (the message names the posture and the acceleration left).
     """
-    p = model.p_default if p is None else np.asarray(p, dtype=float)
-    x = np.asarray(x, dtype=float).copy()
-    x[list(model.speeds)] = 0.0
-    controls = _muscle_layout(model)[1]
-    if not controls:
-        return x, np.zeros(model.nu)
-    n = len(controls)
-    a = np.zeros(n)
-    xa, ua = _apply(model, x, a, p)
-    acc = _accelerations(model, xa, ua, p)
-    h = 1e-6
-    for _ in range(MAX_STEPS):
-        if np.max(np.abs(acc)) <= tolerance and not np.any(a):
-            break
-        jac = np.empty((len(acc), n))
-        for j in range(n):
-            step = a.copy()
-            step[j] = step[j] + h if step[j] + h <= 1.0 else step[j] - h
-            xs, us = _apply(model, x, step, p)
-            jac[:, j] = (_accelerations(model, xs, us, p) - acc) / (step[j] - a[j])
-        # min |a|² + W² |jac (a_new - a) + acc|², 0 <= a_new <= 1
-        lhs = np.vstack([MATCH_WEIGHT * jac, np.eye(n)])
-        rhs = np.concatenate([MATCH_WEIGHT * (jac @ a - acc), np.zeros(n)])
-        a_new = lsq_linear(lhs, rhs, bounds=(0.0, 1.0), method="bvls").x
-        xa, ua = _apply(model, x, a_new, p)
-        acc = _accelerations(model, xa, ua, p)
-        converged = np.max(np.abs(a_new - a)) < 1e-10
-        a = a_new
-        if converged:
-            break
-    if not np.max(np.abs(acc)) <= tolerance:
-        raise PostureNotHeldError(
-            f"model {model.name!r} cannot be held at rest at {describe(model, x)}: with the "
-            f"best activations in [0, 1] ({', '.join(f'{v:.3f}' for v in a)}) the joints "
-            f"still accelerate at {np.max(np.abs(acc)):.3g} rad/s² (allowed: {tolerance:g})"
-        )
-    return xa, ua
+    xs, us = hold_postures(model, np.asarray(x, dtype=float)[None], p, tolerance)
+    assert us is not None
+    return xs[0], us[0]
 
 
 __all__ = ["HOLD_TOLERANCE", "PostureNotHeldError", "describe", "hold_posture",
-           "steady_excitations"]
+           "hold_postures", "steady_excitations"]

@@ -74,6 +74,7 @@ class Batch:
         if self.delay_steps:
             self.p0[model.delay_switch] = 1.0
         self._delay_states = np.array([link.state for link in model.delays], dtype=np.int64)
+        self._checked: set[str] = set()  # instance options check_instance accepted
         self._alloc()
 
     # ----------------------------------------------------------------- set-up helpers
@@ -125,6 +126,9 @@ class Batch:
         outside the family's range (the family builder's own checks), with a
         :class:`ParameterError` naming the option, its value and the allowed range."""
         names = self.family.instance_options
+        memo = repr(sorted(options.items(), key=lambda item: str(item[0])))
+        if memo in self._checked:  # the same options accepted before: the same verdict
+            return
         for key, value in options.items():
             if key not in names:
                 raise unknown_option(f"reset option of the {self.config.family} environment",
@@ -143,23 +147,28 @@ class Batch:
         except (ParameterError, TypeError, ValueError) as exc:
             given = ", ".join(f"{k}={v!r}" for k, v in options.items())
             raise ParameterError(f"reset option {given}: {exc}") from None
+        if len(self._checked) < 4096:
+            self._checked.add(memo)
 
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator],
                    fixed: list[Mapping[str, Any] | None]) -> None:
         """Start new episodes in ``rows``: instance options drawn with each row's generator
         (those in the config's ``fixed`` or in ``fixed[i]`` kept; ``fixed[i]`` checked by
         :meth:`check_instance`)."""
-        for i, rng, extra in zip(rows, rngs, fixed, strict=True):
+        keep = []
+        for extra in fixed:
             if extra:
                 self.check_instance(extra)
-            keep = {**dict(self.config.fixed), **dict(extra or {})}
-            options = self.family.sample(rng, self.model, keep)
-            x0, c = self.family.start(self.task, options)
-            self.instances[i] = options
-            self.c[i] = c
-            self.z[i, self._episode] = 0.0
-            self.u[i] = 0.0
-            self.set_state(i, x0, observe=False)
+            keep.append({**dict(self.config.fixed), **dict(extra or {})})
+        options = self.family.sample_rows(rngs, self.model, keep)
+        x0, c = self.family.start_rows(self.task, options)  # all rows in one batched call
+        for i, drawn in zip(rows.tolist(), options, strict=True):
+            self.instances[i] = drawn
+        self.c[rows] = c
+        self.z[rows, self._episode] = 0.0
+        self.u[rows] = 0.0
+        self.x[rows] = x0
+        self.history[rows] = x0[:, None, self._delay_states]
         self.observe_rows(rows)
 
     def set_state(self, i: int, x: np.ndarray, observe: bool = True) -> None:

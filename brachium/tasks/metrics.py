@@ -25,6 +25,7 @@ is complete.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -367,7 +368,24 @@ def instance_task(task: Task, traj: Trajectory) -> Task:
     if np.shape(vector) == np.shape(task.instance) and np.allclose(vector, task.instance,
                                                                     rtol=0, atol=1e-12):
         return task
-    return replace_instance(task, **dict(options))
+    spec = task.spec.replace(**dict(options))
+    try:
+        hash(spec)
+    except TypeError:  # an option that is not hashable: no cache
+        return replace_instance(task, **dict(options))
+    key = (spec, id(task.model))
+    cached = _INSTANCE_TASKS.get(key)
+    if cached is None or cached[0] is not task.model:
+        cached = _INSTANCE_TASKS[key] = (task.model, replace_instance(task, **dict(options)))
+        while len(_INSTANCE_TASKS) > _INSTANCE_TASKS_KEPT:
+            _INSTANCE_TASKS.pop(next(iter(_INSTANCE_TASKS)))
+    return cached[1]
+
+
+#: the tasks :func:`instance_task` rebuilt, by their spec and model (a Task is immutable and
+#: its build deterministic, so a rollout scored again on the same instance reuses it)
+_INSTANCE_TASKS: dict[tuple[Any, int], tuple[Any, Task]] = {}
+_INSTANCE_TASKS_KEPT = 256
 
 
 def trajectory_metrics(task: Task, traj: Trajectory, c: np.ndarray | None = None

@@ -9,7 +9,7 @@ within :data:`TOLERANCE_M` of the target moving slower than :data:`SPEED_TOLERAN
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import casadi as ca
@@ -17,7 +17,7 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_positive
 from brachium.models.arm import arm as arm_model
-from brachium.models.equilibrium import PostureNotHeldError, hold_posture
+from brachium.models.equilibrium import PostureNotHeldError, hold_postures
 from brachium.models.model import Model
 from brachium.models.skeleton import hand_position, inverse_kinematics, reach_error
 from brachium.tasks.circle import check_joint_range, segments
@@ -46,12 +46,24 @@ ACCELERATION_WEIGHT = 1e-2
 FINAL_REST_WEIGHT = 1.0
 
 
+def _columns(points: np.ndarray) -> tuple[ca.DM, ca.DM]:
+    """Points (k, 2) as the pair of column DMs that the kinematics of
+    :mod:`brachium.models.skeleton` evaluate element by element: every point in one
+    evaluation, each with the same floats as on its own."""
+    return ca.DM(points[:, 0]), ca.DM(points[:, 1])
+
+
+def _rows(value: ca.DM, k: int) -> np.ndarray:
+    """The (2k,) result of the kinematics on :func:`_columns` as k rows (k, 2)."""
+    return np.asarray(value).reshape(2, k).T
+
+
 def _ik(model: Model, points: np.ndarray) -> np.ndarray:
     seg = segments(model)
     problem = reach_error(seg, points)
     if problem:
         raise ParameterError(problem)
-    return np.array([np.asarray(inverse_kinematics(seg, ca.DM(p))).ravel() for p in points])
+    return _rows(inverse_kinematics(seg, _columns(points)), len(points))
 
 
 def default_model(preset: str = "table2", passive: str = "physiological") -> Model:
@@ -61,46 +73,85 @@ def default_model(preset: str = "table2", passive: str = "physiological") -> Mod
     return arm_model(curves="ko2018", activation_dynamics=True, preset=preset, passive=passive)
 
 
+def start_states(model: Model, starts: np.ndarray,
+                 parameters: Mapping[str, float] | None = None) -> np.ndarray:
+    """The states (k, nx) at rest with the hand at each row of ``starts`` (k, 2) [m]: zero
+    velocity, the activations (and tendon forces) of the static optimisation that hold the
+    posture against gravity and the passive torques
+    (:func:`brachium.models.equilibrium.hold_postures`, parameters as
+    :func:`brachium.tasks.reach.rest_parameters`), all rows together.
+
+    Raises:
+        PostureNotHeldError: the muscles cannot hold a start (the message names the first).
+    """
+    starts = np.asarray(starts, dtype=float).reshape(-1, 2)
+    x = np.zeros((len(starts), model.nx))
+    x[:, list(model.coordinates)] = _ik(model, starts)
+    try:
+        return hold_postures(model, x, rest_parameters(model, parameters), controls=False)[0]
+    except PostureNotHeldError as err:
+        start = starts[err.row]
+        raise PostureNotHeldError(f"point-to-point from rest at start = ({start[0]:g}, "
+                                  f"{start[1]:g}) m is refused: {err}") from None
+
+
 def start_state(model: Model, start: tuple[float, float],
                 parameters: Mapping[str, float] | None = None) -> np.ndarray:
-    """The state at rest with the hand at ``start`` [m]: zero velocity, the activations (and
-    tendon forces) of the static optimisation that hold the posture against gravity and the
-    passive torques (:func:`brachium.models.equilibrium.hold_posture`, parameters as
-    :func:`brachium.tasks.reach.rest_parameters`).
+    """The state at rest with the hand at ``start`` [m] (:func:`start_states` of one row).
 
     Raises:
         PostureNotHeldError: the muscles cannot hold the start (the message names it).
     """
-    q = _ik(model, np.array([start]))[0]
-    x = np.zeros(model.nx)
-    x[list(model.coordinates)] = q
-    try:
-        return hold_posture(model, x, rest_parameters(model, parameters))[0]
-    except PostureNotHeldError as err:
-        raise PostureNotHeldError(f"point-to-point from rest at start = ({start[0]:g}, "
-                             f"{start[1]:g}) m is refused: {err}") from None
+    return start_states(model, np.array([start], dtype=float), parameters)[0]
+
+
+def instances(model: Model, options: Sequence[Mapping[str, Any]],
+              parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(X0, C)`` (k, nx), (k, 2) of the instances with ``start`` and ``end`` hand points [m]:
+    each x0 at rest (:func:`start_states`; ``parameters`` as the task's ``parameters``
+    option)."""
+    return (start_states(model, np.array([o["start"] for o in options], dtype=float),
+                         parameters),
+            np.array([o["end"] for o in options], dtype=float).reshape(len(options), 2))
 
 
 def instance(model: Model, options: Mapping[str, Any],
              parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(x0, c)`` for the instance with ``start`` and ``end`` hand points [m]; x0 at rest
-    (:func:`start_state`; ``parameters`` as the task's ``parameters`` option)."""
-    return (start_state(model, tuple(options["start"]), parameters),
-            np.asarray(options["end"], dtype=float))
+    """``(x0, c)`` for the instance with ``start`` and ``end`` hand points [m] (one row of
+    :func:`instances`)."""
+    x0, c = instances(model, [options], parameters)
+    return x0[0], c[0]
+
+
+def sample_rows(rngs: Sequence[np.random.Generator], model: Model,
+                fixed: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """:func:`sample` for each generator with its ``fixed`` options (drawn in the same order);
+    the hand points of every row in one evaluation of the kinematics."""
+    out: list[dict[str, Any]] = []
+    drawn: list[tuple[int, str]] = []
+    joints = []
+    for i, (rng, keep) in enumerate(zip(rngs, fixed, strict=True)):
+        row: dict[str, Any] = {}
+        for key in ("start", "end"):
+            if keep.get(key) is not None:
+                row[key] = tuple(float(v) for v in keep[key])
+                continue
+            row[key] = None
+            joints.append(np.radians([rng.uniform(*SHOULDER_RANGE_DEG),
+                                      rng.uniform(*ELBOW_RANGE_DEG)]))
+            drawn.append((i, key))
+        out.append(row)
+    if drawn:
+        hands = _rows(hand_position(segments(model), _columns(np.array(joints))), len(joints))
+        for (i, key), hand in zip(drawn, hands.tolist(), strict=True):
+            out[i][key] = tuple(hand)
+    return out
 
 
 def sample(rng: np.random.Generator, model: Model, fixed: Mapping[str, Any]
            ) -> dict[str, Any]:
     """``start`` and ``end`` from ``fixed`` or drawn in joint space."""
-    seg = segments(model)
-    out = {}
-    for key in ("start", "end"):
-        if fixed.get(key) is not None:
-            out[key] = tuple(float(v) for v in fixed[key])
-            continue
-        q = np.radians([rng.uniform(*SHOULDER_RANGE_DEG), rng.uniform(*ELBOW_RANGE_DEG)])
-        out[key] = tuple(float(v) for v in np.asarray(hand_position(seg, ca.DM(q))).ravel())
-    return out
+    return sample_rows([rng], model, [fixed])[0]
 
 
 def build(

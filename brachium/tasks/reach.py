@@ -8,7 +8,7 @@ Success (seed 2): within ±5° of the target with |ω| < 1.57 rad/s.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import casadi as ca
@@ -16,7 +16,7 @@ import numpy as np
 
 from brachium.errors import ParameterError, check_positive, check_range
 from brachium.models.elbow import elbow as elbow_model
-from brachium.models.equilibrium import PostureNotHeldError, hold_posture
+from brachium.models.equilibrium import PostureNotHeldError, hold_postures
 from brachium.models.model import Model
 from brachium.tasks.task import (
     Exoskeleton,
@@ -68,31 +68,50 @@ def rest_parameters(model: Model, parameters: Mapping[str, float] | None = None
     return p
 
 
+def start_states(model: Model, initial_deg: Sequence[float],
+                 parameters: Mapping[str, float] | None = None) -> np.ndarray:
+    """The states (k, nx) at rest at each angle of ``initial_deg`` [deg]: zero velocity, the
+    activations (and tendon forces) of the static optimisation that hold the angle
+    (:func:`brachium.models.equilibrium.hold_postures`, all rows together), with the
+    parameters of :func:`rest_parameters`.
+
+    Raises:
+        PostureNotHeldError: the muscles cannot hold an angle (the message names the first).
+    """
+    x = np.zeros((len(initial_deg), model.nx))
+    x[:, model.state_index("theta_elbow")] = [math.radians(v) for v in initial_deg]
+    try:
+        return hold_postures(model, x, rest_parameters(model, parameters), controls=False)[0]
+    except PostureNotHeldError as err:
+        raise PostureNotHeldError(f"reach from rest at initial_deg = {initial_deg[err.row]:g}° "
+                                  f"is refused: {err}") from None
+
+
 def start_state(model: Model, initial_deg: float,
                 parameters: Mapping[str, float] | None = None) -> np.ndarray:
-    """The state at rest at ``initial_deg`` [deg]: zero velocity, the activations (and
-    tendon forces) of the static optimisation that hold the angle
-    (:func:`brachium.models.equilibrium.hold_posture`), with the parameters of
-    :func:`rest_parameters`.
+    """The state at rest at ``initial_deg`` [deg] (:func:`start_states` of one angle).
 
     Raises:
         PostureNotHeldError: the muscles cannot hold ``initial_deg`` (the message names it).
     """
-    x = np.zeros(model.nx)
-    x[model.state_index("theta_elbow")] = math.radians(initial_deg)
-    try:
-        return hold_posture(model, x, rest_parameters(model, parameters))[0]
-    except PostureNotHeldError as err:
-        raise PostureNotHeldError(f"reach from rest at initial_deg = {initial_deg:g}° is refused: "
-                             f"{err}") from None
+    return start_states(model, [initial_deg], parameters)[0]
+
+
+def instances(model: Model, options: Sequence[Mapping[str, float]],
+              parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(X0, C)`` (k, nx), (k, 1) of the instances with ``initial_deg`` and ``target_deg``:
+    each x0 at rest (:func:`start_states`; ``parameters`` as the task's ``parameters``
+    option)."""
+    return (start_states(model, [o["initial_deg"] for o in options], parameters),
+            np.array([[math.radians(o["target_deg"])] for o in options]).reshape(-1, 1))
 
 
 def instance(model: Model, options: Mapping[str, float],
              parameters: Mapping[str, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(x0, c)`` of the instance with ``initial_deg`` and ``target_deg``: x0 at rest
-    (:func:`start_state`; ``parameters`` as the task's ``parameters`` option)."""
-    return (start_state(model, options["initial_deg"], parameters),
-            np.array([math.radians(options["target_deg"])]))
+    """``(x0, c)`` of the instance with ``initial_deg`` and ``target_deg`` (one row of
+    :func:`instances`)."""
+    x0, c = instances(model, [options], parameters)
+    return x0[0], c[0]
 
 
 def sample(rng: np.random.Generator, model: Model, fixed: Mapping[str, float]

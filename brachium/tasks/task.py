@@ -36,15 +36,19 @@ class TaskSpec:
     family: str
     options: tuple[tuple[str, Any], ...] = ()
 
-    def build(self) -> Task:
-        """The task (a new, identical instance)."""
+    def build(self, model: Model | None = None) -> Task:
+        """The task (a new, identical instance); ``model``: the model to build it on instead of
+        rebuilding the one the spec names (it must be that model: its spec equals the spec's)."""
         family = importlib.import_module("brachium.tasks").FAMILIES[self.family]
-        return family.build(**self.kwargs())
+        return family.build(**self.kwargs(model))
 
-    def kwargs(self) -> dict[str, Any]:
-        """The options as keyword arguments of the family's builder (the model rebuilt)."""
+    def kwargs(self, model: Model | None = None) -> dict[str, Any]:
+        """The options as keyword arguments of the family's builder (the model rebuilt, or
+        ``model`` if its spec is the spec's model)."""
         out = dict(self.options)
-        if out.get("model") is not None:
+        if model is not None and model.spec is not None and model.spec == out.get("model"):
+            out["model"] = model
+        elif out.get("model") is not None:
             out["model"] = out["model"].build()
         if out.get("parameters") is not None:  # stored as sorted (name, value) pairs
             out["parameters"] = dict(out["parameters"])
@@ -306,10 +310,11 @@ def with_exoskeleton(task: Task, joint: str, gain: float, delay: float = 0.0) ->
 
 
 def replace_instance(task: Task, **options: Any) -> Task:
-    """The task rebuilt with some of its family's options replaced (a new instance)."""
+    """The task rebuilt with some of its family's options replaced (a new instance), on the
+    same model unless ``options`` replace it."""
     if task.spec is None:
         raise ParameterError(f"task {task.name!r} was not built by a task family")
-    return task.spec.replace(**options).build()
+    return task.spec.replace(**options).build(None if "model" in options else task.model)
 
 
 __all__ = ["Exoskeleton", "Target", "Task", "TaskSpec", "make_spec", "parameter_schedule",

@@ -332,9 +332,8 @@ class ClosedLoop:
     def instances(self, options: Sequence[Mapping[str, Any]]) -> tuple[np.ndarray, np.ndarray]:
         """``(X0, C)`` rows (n, nx), (n, n_instance) of instance-option dicts (an environment
         reset's start state and instance vector)."""
-        starts = [self.family.start(self.task, o) for o in options]
-        return (np.array([x for x, _ in starts], dtype=float),
-                np.array([c for _, c in starts], dtype=float).reshape(len(starts), -1))
+        x0, c = self.family.start_rows(self.task, options)  # the starts held in one batch
+        return np.asarray(x0, dtype=float), np.asarray(c, dtype=float).reshape(len(options), -1)
 
     def sample(self, rng: np.random.Generator, n: int) -> list[dict[str, Any]]:
         """``n`` instance-option dicts from the family's distribution (the config's fixed
