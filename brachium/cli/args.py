@@ -46,6 +46,14 @@ class ArgumentParser(argparse.ArgumentParser):
         self.exit(2, f"{self.prog}: error: {option_message(message)}\n")
 
 
+#: the help of ``--compiled`` (optimise-trajectory, compare, sweep)
+COMPILED_HELP = ("solve the OCPs with the NLP's functions (objective, constraints, their "
+                 "derivatives) as compiled C, cached on disk by the problem's content: the first "
+                 "solve of a problem compiles for seconds, later ones (any process) load it in "
+                 "milliseconds; the same iterations and objective. Without a C compiler ($CC, "
+                 "cc, gcc, clang on PATH): CasADi's virtual machine, with a warning")
+
+
 def option_message(message: str) -> str:
     """argparse's ``argument --x: <text>`` as ``--x <text>`` when ``<text>`` is ours, on one
     line."""

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from brachium.cli.args import integer, key_values, real
+from brachium.cli.args import COMPILED_HELP, integer, key_values, real
 from brachium.compare.report import Comparison
 
 
@@ -52,6 +52,7 @@ def add_compare_arguments(parser: argparse.ArgumentParser) -> None:
                         help="OCP mesh intervals (100)")
     parser.add_argument("--max-iter", type=integer(1), default=1000,
                         help="Ipopt iteration limit (1000)")
+    parser.add_argument("--compiled", action="store_true", help=COMPILED_HELP)
     parser.add_argument("--figure-instances", type=integer(0), default=1,
                         help="instances with overlaid figures (1)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -84,6 +85,7 @@ def run_compare_from_args(args: argparse.Namespace) -> Comparison:
     return compare(args.task, None, args.ocp, policies=labelled_policies(args.policy),
                    instances=args.instances, seed=args.seed,
                    out=args.out, scheme=args.scheme, nodes=args.nodes, max_iter=args.max_iter,
+                   compiled=args.compiled,
                    fixed=key_values(args.fixed, "--fixed", real()),
                    figure_instances=args.figure_instances, progress=not args.no_progress,
                    argv=getattr(args, "argv", ()))

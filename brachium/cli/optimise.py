@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from brachium.cli.args import integer, naming, real, real_list
+from brachium.cli.args import COMPILED_HELP, integer, naming, real, real_list
 from brachium.cli.simulate import TENDONS
 from brachium.errors import ParameterError, check_choice
 from brachium.runs import check_output_directory, run_directory
@@ -84,6 +84,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-iter", type=integer(0, 1_000_000), default=1000)
     p.add_argument("--tol", type=real(0.0, 1.0, low_open=True), default=1e-8)
     p.add_argument("--hessian", default="exact", help="exact or limited-memory")
+    p.add_argument("--compiled", action="store_true", help=COMPILED_HELP)
     p.add_argument("--quiet", action="store_true", help="no per-iteration progress")
     p.add_argument("--no-figures", action="store_true")
     p.add_argument("--out", default="runs/optimise", help="output directory")
@@ -176,7 +177,7 @@ def summary(task: Any, solution: Any, scheme: Any) -> dict[str, Any]:
         "cost_terms": solution.cost_terms, **solution.metrics,
         "dynamic_consistency_error": solution.dynamic_consistency_error,
         "max_constraint_violation": solution.max_constraint_violation,
-        "final_time_s": float(traj.t[-1]),
+        "final_time_s": float(traj.t[-1]), "compiled": solution.compiled,
         "metrics": trajectory_metrics(task, traj),
     }
     return out
@@ -202,7 +203,7 @@ def run(args: argparse.Namespace) -> int:
         guess = Trajectory.load(path)
     task = build_task(args)
     options = SolverOptions(tol=args.tol, max_iter=args.max_iter, hessian=args.hessian,
-                            print_progress=not args.quiet)
+                            print_progress=not args.quiet, compiled=args.compiled)
     with run_directory(out, command="optimise", argv=args.argv) as run:
         run.summary(task=task.name, model=task.model.name,
                     model_options=dict(task.model.options), task_options=dict(task.metadata),

@@ -14,7 +14,7 @@ import argparse
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from brachium.cli.args import integer, key_values, real_list
+from brachium.cli.args import COMPILED_HELP, integer, key_values, real_list
 from brachium.compare.sweep import DEFAULT_DELAYS, DEFAULT_GAINS, SweepResult
 from brachium.errors import ParameterError
 
@@ -61,6 +61,7 @@ def add_sweep_arguments(parser: argparse.ArgumentParser) -> None:
                         help="mesh intervals (default 100)")
     parser.add_argument("--max-iter", type=integer(1), default=1000,
                         help="Ipopt iteration limit (default 1000)")
+    parser.add_argument("--compiled", action="store_true", help=COMPILED_HELP)
     parser.add_argument("--with-rl", action="store_true",
                         help="also train and compare a policy at every point")
     parser.add_argument("--algo", default="ppo", help="RL algorithm with --with-rl")
@@ -105,7 +106,7 @@ def run_sweep_from_args(args: argparse.Namespace) -> SweepResult:
         task=args.task, out=args.out, exo_joints=args.exo_joint,
         exo_gains=exo_gains(args.exo_gain), exo_delays=args.exo_delay,
         params=key_values(args.param, "--param", real_list()), executor=args.executor,
-        scheme=args.scheme, nodes=args.nodes, max_iter=args.max_iter,
+        scheme=args.scheme, nodes=args.nodes, max_iter=args.max_iter, compiled=args.compiled,
         task_options={"preset": args.preset} if args.preset else None,
         with_rl=args.with_rl, algo=args.algo, timesteps=args.timesteps, seed=args.seed,
         retry_failed=args.retry_failed, progress=not args.no_progress,

@@ -89,7 +89,7 @@ def solution_summary(solution: Any) -> dict[str, Any]:
     """The figures of an :class:`~brachium.ocp.Solution` without its arrays."""
     fields = ("success", "status", "iterations", "solve_time_s", "build_time_s", "objective",
               "cost_terms", "max_constraint_violation", "dynamic_consistency_error", "metrics",
-              "scheme", "intervals")
+              "scheme", "intervals", "compiled")
     return {**{name: getattr(solution, name) for name in fields},
             "final_time_s": float(solution.trajectory.t[-1])}
 
@@ -97,13 +97,14 @@ def solution_summary(solution: Any) -> dict[str, Any]:
 def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
                     run: RunDirectory, *, scheme: str = "hermite-simpson", nodes: int = 100,
                     max_iter: int = 1000, ocp_dir: Path | None = None,
-                    progress: bool = True) -> tuple[list[Trajectory], list[str], int]:
+                    progress: bool = True, compiled: bool = False
+                    ) -> tuple[list[Trajectory], list[str], int]:
     """The optimum of every instance: reused from the run's ``ocp/`` or ``ocp_dir`` when a
     stored converged solution has the same instance, task and scheme, otherwise solved
     (warm-started from the nearest instance solved so far, from the task's own guess if that
     fails) and stored in ``ocp/instance_<i>/``. A solve stopped by a signal raises
     KeyboardInterrupt, storing nothing. Returns the trajectories, their statuses and the
-    number solved now."""
+    number solved now. ``compiled``: the NLPs as compiled C (``SolverOptions.compiled``)."""
     from brachium import ocp
     from brachium.ocp.solution import SolverOptions
 
@@ -121,7 +122,7 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
                 break
     solved = 0
     todo = [i for i, t in enumerate(trajectories) if t is None]
-    settings = SolverOptions(max_iter=max_iter)
+    settings = SolverOptions(max_iter=max_iter, compiled=compiled)
     for i in progress_bar(todo, desc="ocp", unit="instance", enabled=progress):
         done = [j for j, t in enumerate(trajectories) if t is not None]
         guess: Trajectory | str = "task"
@@ -204,7 +205,8 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
             out: str | Path, scheme: str = "hermite-simpson", nodes: int = 100,
             max_iter: int = 1000, task_options: Mapping[str, Any] | None = None,
             fixed: Mapping[str, float] | None = None, figure_instances: int = 1,
-            progress: bool = True, argv: Sequence[str] = ()) -> Comparison:
+            progress: bool = True, argv: Sequence[str] = (), compiled: bool = False
+            ) -> Comparison:
     """Compare one or several policies with the optimum on ``instances`` instances of
     ``task_family``.
 
@@ -236,6 +238,9 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
         figure_instances: how many instances get overlaid figures (>= 0).
         progress: progress bar over OCP solves.
         argv: the command line, recorded in ``summary.json``.
+        compiled: solve the OCPs with compiled NLP functions (``SolverOptions.compiled``: the
+            same optima, faster for many instances; without a compiler the virtual machine
+            with a warning). Not part of the settings a resumed run must match.
 
     Raises:
         ParameterError: a bad option (named), before any work.
@@ -317,7 +322,8 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
     with run_directory(target, command=COMMAND, argv=argv, mode="update", reraise=True) as run:
         reference, statuses, solved = solve_instances(
             tasks, drawn, run, scheme=scheme, nodes=nodes, max_iter=max_iter,
-            ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress)
+            ocp_dir=None if ocp_dir is None else Path(ocp_dir), progress=progress,
+            compiled=compiled)
         run.write_json(SETTINGS_FILE, settings)  # once the options and optima exist
         settings["ocp_solved"] = solved
         if loaded:

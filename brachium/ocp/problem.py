@@ -156,6 +156,7 @@ def solve(task: Task, scheme: Transcription, *, guess: Trajectory | str = "task"
         max_constraint_violation=result.max_violation,
         dynamic_consistency_error=consistency, metrics=task_metrics(task, traj),
         scheme=repr(scheme), intervals=scheme.intervals, history=result.history,
+        compiled=result.compiled,
     )
 
 

@@ -63,6 +63,9 @@ class Solution:
     scheme: str = ""
     intervals: int = 0
     history: list[tuple[int, float, float]] = field(default_factory=list)
+    #: whether the NLP's functions ran as compiled C (``SolverOptions(compiled=True)`` with a
+    #: compiler), not CasADi's virtual machine
+    compiled: bool = False
 
     @property
     def interrupted(self) -> bool:

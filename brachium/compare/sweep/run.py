@@ -97,6 +97,7 @@ def run_sweep(
     nodes: int = 100,
     max_iter: int = 1000,
     tol: float = 1e-8,
+    compiled: bool = False,
     task_options: Mapping[str, Any] | None = None,
     with_rl: bool = False,
     algo: str = "ppo",
@@ -122,6 +123,9 @@ def run_sweep(
         executor: ``local``, ``local:N`` or ``dask://HOST:PORT``.
         scheme, nodes: the transcription and its number of intervals (>= 2).
         max_iter, tol: Ipopt's iteration limit (>= 1) and tolerance (in (0, 1)).
+        compiled: solve with compiled NLP functions (``SolverOptions.compiled``; each worker
+            loads them from the disk cache, the first builds them); the same optima, so not a
+            setting that stored points must match.
         task_options: other options of the task's builder (e.g. ``preset``, ``radius``).
         with_rl: also train a policy per point (``algo``, ``timesteps`` >= 1, ``seed``) and
             compare it with the optimum (needs the ``rl`` extra; on Dask, a filesystem shared
@@ -194,7 +198,7 @@ def run_sweep(
                                          parameters=dict(point.parameters) or None)
                 rl_dir = str(target / POINTS / point.key / "rl") if rl else None
                 jobs[point.key] = PointJob(point, spec, scheme, nodes, max_iter, float(tol),
-                                           task, rl, rl_dir)
+                                           task, rl, rl_dir, bool(compiled))
             computed = failed = 0
             if jobs:
                 computed, failed, interrupted = execute(

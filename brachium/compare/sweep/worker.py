@@ -39,6 +39,7 @@ class PointJob:
     family: str
     rl: RLSettings | None = None
     rl_dir: str | None = None
+    compiled: bool = False  # the NLPs as compiled C (SolverOptions.compiled)
 
 
 def solve_point(job: PointJob) -> dict[str, Any]:
@@ -55,14 +56,15 @@ def solve_point(job: PointJob) -> dict[str, Any]:
     start = time.perf_counter()
     task = job.spec.build()
     solution = ocp.solve(task, ocp.transcription(job.scheme, job.nodes),
-                         options=SolverOptions(max_iter=job.max_iter, tol=job.tol))
+                         options=SolverOptions(max_iter=job.max_iter, tol=job.tol,
+                                               compiled=job.compiled))
     record: dict[str, Any] = {
         **job.point.row(),
         "status": "ok" if solution.success else "solver-failed",
         "error": "" if solution.success else f"Ipopt: {solution.status}",
         "solver_status": solution.status, "success": bool(solution.success),
         "iterations": solution.iterations, "solve_time_s": solution.solve_time_s,
-        "solver_objective": solution.objective,
+        "solver_objective": solution.objective, "compiled": solution.compiled,
         "dynamic_consistency_error": solution.dynamic_consistency_error,
         **trajectory_metrics(task, solution.trajectory),
     }
@@ -110,7 +112,8 @@ def _rl_point(job: PointJob, task: Task, optimum: Trajectory) -> dict[str, Any]:
     (rollout,) = rl.rollout(policy, [fixed], deterministic=True)
     start_task = from_start(family, task, fixed)
     reference = ocp.solve(start_task, ocp.transcription(job.scheme, job.nodes),
-                          guess=optimum).trajectory
+                          guess=optimum, options=ocp.SolverOptions(compiled=job.compiled)
+                          ).trajectory
     ocp_metrics = trajectory_metrics(start_task, reference)
     rl_metrics = trajectory_metrics(start_task, rollout)
     out: dict[str, Any] = {f"rl_{k}": v for k, v in rl_metrics.items()}
