@@ -37,10 +37,11 @@ ENVS = {"elbow": "brachium/ElbowReach-v0", "arm": "brachium/ArmReach-v0",
         "circle": "brachium/ArmCircle-v0"}
 
 
-def _rate(step: Any, seconds: float, per_call: int) -> float:
-    """Steps per second of ``step()`` (``per_call`` steps each) over ``seconds``."""
+def _rate(step: Any, seconds: float, per_call: int, min_calls: int = 1) -> float:
+    """Steps per second of ``step()`` (``per_call`` steps each) over ``seconds`` and at least
+    ``min_calls`` calls (an episode's steps: every round then holds its share of resets)."""
     n, t0 = 0, time.perf_counter()
-    while time.perf_counter() - t0 < seconds:
+    while n < min_calls or time.perf_counter() - t0 < seconds:
         step()
         n += 1
     return n * per_call / (time.perf_counter() - t0)
@@ -57,7 +58,8 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
     episode ends), of the batched VecEnv at N = ``rows`` (auto-resets inside), and of the
     compiled physics call alone on N rows (:func:`brachium.rl.step.step_function` on
     ``CompiledRows``: the RK4 substeps, the running-cost quadrature, the outputs), measured in
-    interleaved rounds of ``seconds`` [s]; the medians of ``repeats`` rounds and of the
+    interleaved rounds of ``seconds`` [s] (the environments' rounds at least one episode long,
+    so that each holds its share of resets); the medians of ``repeats`` rounds and of the
     per-round ratios VecEnv / compiled physics call. Where the batch has one compiled control
     step (``CompiledRows.evaluate``), also that kernel alone. Actions: random, drawn once from
     the action space with seed 0."""
@@ -107,10 +109,11 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
     for step in steps:  # warm-up
         step()
     resets = []
+    episode = batch.n_steps  # a round holds at least one episode of every row, resets included
     for _ in range(repeats):
-        rates["single"].append(_rate(single_step, seconds, 1))
+        rates["single"].append(_rate(single_step, seconds, 1, episode))
         done, calls = count["done"], count["vec"]
-        rates["vec"].append(_rate(vec_step, seconds, rows))
+        rates["vec"].append(_rate(vec_step, seconds, rows, episode))
         resets.append((count["done"] - done) / (count["vec"] - calls))
         rates["compiled"].append(_rate(compiled_step, seconds, rows))
         if evaluate is not None:

@@ -162,6 +162,15 @@ class NLPResult:
 #: core); the functions run as fast as with -O1 (15-20 ms per solve) where -O0's take 3x
 #: longer, and Ipopt's iterates are the same.
 NLP_CFLAGS = ("-Og", "-shared", "-fPIC")
+#: Options of the NLP's oracle when its C is generated: derivative functions of at most 8
+#: directions (the constraint Jacobian's 24 forward directions of the circle's arm dynamics
+#: become three calls of an 8-direction function, a third of the C), which cuts the circle's
+#: generated C from 5.2 to 2.0 MB with the comments off (``NLP_CODEGEN``) and gcc's CPU time
+#: by about a fifth (docs/performance.md, "Cold compile"); the derivatives are the same.
+NLP_ORACLE_OPTIONS = {"max_num_dir": 8}
+#: CodeGenerator options: no comment per operation (they held the index lists of every
+#: selection, 60 % of the file)
+NLP_CODEGEN = {"with_header": False, "verbose": False}
 _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 
 
@@ -183,11 +192,13 @@ def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any]) 
         warnings.warn("compiled NLP requested but no C compiler found ($CC, cc, gcc, clang); "
                       "using CasADi's virtual machine", RuntimeWarning, stacklevel=3)
         return None
-    key = ca.Function("brachium_nlp", [w], [f, g]).serialize()
+    key = ca.Function("brachium_nlp", [w], [f, g]).serialize() + repr(
+        (sorted(NLP_ORACLE_OPTIONS.items()), sorted(NLP_CODEGEN.items())))
 
     def source() -> str:
-        solver = ca.nlpsol("nlp", "ipopt", {"x": w, "f": f, "g": g}, dict(opts))
-        cg = ca.CodeGenerator("brachium_nlp", {"with_header": False})
+        solver = ca.nlpsol("nlp", "ipopt", {"x": w, "f": f, "g": g},
+                           {**dict(opts), "oracle_options": dict(NLP_ORACLE_OPTIONS)})
+        cg = ca.CodeGenerator("brachium_nlp", dict(NLP_CODEGEN))
         cg.add(solver.oracle())
         for name in _NLP_FUNCTIONS:
             if solver.has_function(name):
