@@ -75,6 +75,10 @@ class Batch:
             self.p0[model.delay_switch] = 1.0
         self._delay_states = np.array([link.state for link in model.delays], dtype=np.int64)
         self._checked: set[str] = set()  # instance options check_instance accepted
+        # auto-reset lookahead: per row, the next episodes' (generator, its state before
+        # the draw, options, x0, c), drawn for many rows at once (:meth:`auto_reset_rows`)
+        self._ahead: list[list[tuple[np.random.Generator, Any, dict[str, Any], np.ndarray,
+                                     np.ndarray]]] = [[] for _ in range(n)]
         self._alloc()
 
     # ----------------------------------------------------------------- set-up helpers
@@ -164,6 +168,59 @@ class Batch:
         x0, c = self.family.start_rows(self.task, options)  # all rows in one batched call
         for i, drawn in zip(rows.tolist(), options, strict=True):
             self.instances[i] = drawn
+        self._start_rows(rows, x0, c)
+
+    #: episodes per row drawn ahead by :meth:`auto_reset_rows`
+    LOOKAHEAD = 4
+
+    def auto_reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+        """:meth:`reset_rows` of ``rows`` with no reset options (an auto-reset), from episodes
+        drawn ahead: when one of them has none left, the next :data:`LOOKAHEAD` episodes of
+        every row short of them are drawn (``rngs``: every row's generator, one per row of the
+        batch; each row's draws in its own order) and their start states held in one batched
+        call, so that rows finishing a few at a time do not each pay a call. The same
+        instances and start states as :meth:`reset_rows`; :meth:`discard_lookahead` gives
+        the draws back to the generators."""
+        if any(not self._ahead[i] for i in rows.tolist()):
+            self._draw_ahead(rngs)
+        entries = [self._ahead[i].pop(0) for i in rows.tolist()]
+        for i, entry in zip(rows.tolist(), entries, strict=True):
+            self.instances[i] = entry[2]
+        self._start_rows(rows, np.array([e[3] for e in entries]),
+                         np.array([e[4] for e in entries]))
+
+    def _draw_ahead(self, rngs: list[np.random.Generator]) -> None:
+        """Fill every row's lookahead to :data:`LOOKAHEAD` episodes (``rngs[i]``: row i's)."""
+        keep = dict(self.config.fixed)
+        drawn: list[tuple[np.random.Generator, Any, dict[str, Any], int]] = []
+        count = [len(a) for a in self._ahead]
+        for _ in range(self.LOOKAHEAD):  # one draw per short row and round: each row in order
+            short = [i for i in range(self.n) if count[i] < self.LOOKAHEAD]
+            if not short:
+                break
+            generators = [rngs[i] for i in short]
+            states = [rng.bit_generator.state for rng in generators]
+            options = self.family.sample_rows(generators, self.model, [keep] * len(short))
+            for i, rng, state, o in zip(short, generators, states, options, strict=True):
+                drawn.append((rng, state, o, i))
+                count[i] += 1
+        if not drawn:
+            return
+        x0, c = self.family.start_rows(self.task, [d[2] for d in drawn])  # all at once
+        for (rng, state, options, i), x, ci in zip(drawn, x0, c, strict=True):
+            self._ahead[i].append((rng, state, options, x, ci))
+
+    def discard_lookahead(self) -> None:
+        """Give back the episodes drawn ahead: each row's generator returns to its state before
+        the first of them (a reset with options, or a new seed, then draws as it would have)."""
+        for ahead in self._ahead:
+            if ahead:
+                ahead[0][0].bit_generator.state = ahead[0][1]
+            ahead.clear()
+
+    def _start_rows(self, rows: np.ndarray, x0: np.ndarray, c: np.ndarray) -> None:
+        """Put ``rows`` at the start of an episode: states ``x0``, instances ``c``, zero
+        episode counters and held controls, the delay history at ``x0``; and observe them."""
         self.c[rows] = c
         self.z[rows, self._episode] = 0.0
         self.u[rows] = 0.0

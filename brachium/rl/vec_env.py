@@ -6,8 +6,10 @@ is honoured: ``reset()`` returns observations only (infos in ``reset_infos``); o
 ``step_wait`` puts its last observation in ``infos[i]["terminal_observation"]``, sets
 ``infos[i]["TimeLimit.truncated"]`` and ``is_success``, and returns the first observation of
 the next episode (auto-reset inside the batch: the finished rows are reset and observed by one
-compiled call); each row keeps its own numpy Generator, seeded ``seed + i`` by :meth:`seed` (as
-``DummyVecEnv`` seeds its environments), so auto-resets stay reproducible.
+compiled call, their instances and start states drawn ahead for every row at once,
+:meth:`brachium.rl.batch.Batch.auto_reset_rows`); each row keeps its own numpy Generator,
+seeded ``seed + i`` by :meth:`seed` (as ``DummyVecEnv`` seeds its environments), so auto-resets
+stay reproducible (``reset()`` first gives the draws made ahead back to the generators).
 
 **Infos.** ``step_wait`` returns the same N dicts at every step (SB3 reads them within the step;
 copy one to keep it), holding by default (``info_level="episode"``) only what SB3's
@@ -77,6 +79,7 @@ class BatchedVecEnv(VecEnv):
 
     def reset(self) -> np.ndarray:
         rows = np.arange(self.num_envs)
+        self.batch.discard_lookahead()  # the draws made ahead go back to their generators
         rngs = [self._rng(i) for i in rows]
         self.batch.reset_rows(rows, rngs, [o or None for o in self._options])
         self.reset_infos = [{"instance": dict(self.batch.instances[i])} for i in rows]
@@ -109,8 +112,8 @@ class BatchedVecEnv(VecEnv):
                 info["TimeLimit.truncated"] = bool(truncated[i])
                 info["terminal_observation"] = obs[i].copy()
                 batch.end_of_episode(v, info)
-            batch.reset_rows(rows, [self._rngs[i] or self._rng(i) for i in rows],
-                             [None] * len(rows))
+            batch.auto_reset_rows(rows, [self._rngs[i] or self._rng(i)
+                                         for i in range(self.num_envs)])
             obs[rows] = batch.obs[rows]
             for i in rows:
                 self.reset_infos[i] = {"instance": dict(batch.instances[i])}
