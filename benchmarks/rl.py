@@ -6,6 +6,12 @@ reward; one step = control_dt / substep_dt = 10 RK4 substeps) of the single envi
 included), against the compiled physics call alone on the same rows, for the elbow and the
 arm: interleaved rounds, medians of the rounds and of the per-round ratios.
 
+``--myosuite-python PATH``: also MyoSuite's elbow (``myoElbowPose1D6MRandom-v0``, MuJoCo, 6
+muscles) stepped through ``gym.make`` by that interpreter (a virtualenv with ``pip install
+myosuite``, never brachium's own environment; MyoSuite is no dependency of brachium), in a
+subprocess, rounds before and after brachium's elbow, and the ratio of the two single-env
+rates.
+
 ``python benchmarks/rl.py learn --env elbow --algo ppo --seed 0 [--teacher-ocp M]
 [--timesteps N] [--hp key=value ...] [--out DIR]``: one training run (``brachium.rl.train``),
 then 100 deterministic episodes on random instances drawn with seed 12345
@@ -47,21 +53,82 @@ def _rate(step: Any, seconds: float, per_call: int, min_calls: int = 1) -> float
     return n * per_call / (time.perf_counter() - t0)
 
 
-def throughput(seconds: float = 1.0, repeats: int = 5, rows: int = 256) -> None:
-    """Steps per second of the elbow's and the arm's environments (:func:`env_throughput`)."""
-    for name in ("elbow", "arm"):
-        env_throughput(ENVS[name], seconds, repeats, rows)
+def throughput(seconds: float = 1.0, repeats: int = 5, rows: int = 256,
+               myosuite_python: str | None = None) -> None:
+    """Steps per second of the elbow's and the arm's environments (:func:`env_throughput`),
+    and with ``myosuite_python`` MyoSuite's elbow beside brachium's (:func:`myosuite_rate`)."""
+    myo: list[float] = []
+    if myosuite_python:
+        myo += myosuite_rate(myosuite_python, seconds, max(1, repeats // 2))
+    single = {"elbow": env_throughput(ENVS["elbow"], seconds, repeats, rows)}
+    if myosuite_python:
+        myo += myosuite_rate(myosuite_python, seconds, max(1, repeats - repeats // 2))
+        emit(benchmark="env_throughput", env=MYOSUITE_ELBOW, n_envs=1,
+             interface="gym.make env.step (MyoSuite, subprocess)",
+             steps_per_s=float(np.median(myo)), rounds=myo)
+    single["arm"] = env_throughput(ENVS["arm"], seconds, repeats, rows)
+    if myosuite_python:
+        for name, target in (("elbow", 18.0), ("arm", 7.0)):  # issue 17's targets
+            emit(benchmark="env_throughput_ratio", env=ENVS[name], n_envs=1,
+                 over=MYOSUITE_ELBOW, single_env_over_myosuite_elbow=single[name]
+                 / float(np.median(myo)), target=target)
 
 
-def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None:
+#: MyoSuite's elbow pose task (MuJoCo, 6 muscles), beside brachium's elbow
+MYOSUITE_ELBOW = "myoElbowPose1D6MRandom-v0"
+_MYOSUITE_SCRIPT = """
+import json, sys, time
+import gymnasium as gym
+import myosuite  # noqa: F401 - registers the environments
+seconds, repeats, env_id = float(sys.argv[1]), int(sys.argv[2]), sys.argv[3]
+env = gym.make(env_id)
+env.reset(seed=0)
+env.action_space.seed(0)
+actions = [env.action_space.sample() for _ in range(997)]
+k = 0
+def step():
+    global k
+    k += 1
+    _, _, terminated, truncated, _ = env.step(actions[k % 997])
+    if terminated or truncated:
+        env.reset()
+step()
+rates = []
+for _ in range(repeats):
+    n, t0 = 0, time.perf_counter()
+    while time.perf_counter() - t0 < seconds:
+        step()
+        n += 1
+    rates.append(n / (time.perf_counter() - t0))
+print(json.dumps(rates))
+"""
+
+
+def myosuite_rate(python: str, seconds: float, repeats: int) -> list[float]:
+    """Single-env steps per second of MyoSuite's elbow (``gym.make``, its wrappers, reset when
+    an episode ends, random actions drawn once with seed 0), ``repeats`` rounds of
+    ``seconds``, run by the interpreter ``python`` (which has MyoSuite installed)."""
+    import subprocess
+
+    out = subprocess.run([python, "-c", _MYOSUITE_SCRIPT, str(seconds), str(repeats),
+                          MYOSUITE_ELBOW], capture_output=True, text=True, check=False,
+                         timeout=600)
+    if out.returncode != 0:
+        raise SystemExit(f"--myosuite-python {python}: the MyoSuite run failed:\n"
+                         f"{out.stderr[-2000:]}")
+    return [float(v) for v in json.loads(out.stdout.strip().splitlines()[-1])]
+
+
+def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> float:
     """Steps per second of the single env (``gym.make``, with its wrappers, reset when an
     episode ends), of the batched VecEnv at N = ``rows`` (auto-resets inside), and of the
     compiled physics call alone on N rows (:func:`brachium.rl.step.step_function` on
     ``CompiledRows``: the RK4 substeps, the running-cost quadrature, the outputs), measured in
     interleaved rounds of ``seconds`` [s] (the environments' rounds at least one episode long,
     so that each holds its share of resets); the medians of ``repeats`` rounds and of the
-    per-round ratios VecEnv / compiled physics call. Where the batch has one compiled control
-    step (``CompiledRows.evaluate``), also that kernel alone. Actions: random, drawn once from
+    per-round ratios VecEnv / compiled physics call (returns the single env's median). Where
+    the batch has one compiled control step (``CompiledRows.evaluate``), also that kernel
+    alone. Actions: random, drawn once from
     the action space with seed 0."""
     import gymnasium as gym
 
@@ -134,6 +201,7 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> None
              steps_per_s=float(np.median(rates["control"])), rounds=rates["control"])
     emit(benchmark="env_throughput_ratio", env=env_id, n_envs=rows,
          vec_env_over_compiled_call=float(np.median(ratios)), rounds=ratios)
+    return float(np.median(rates["single"]))
 
 
 def teachers(env_id: str, m: int, duration: float, cache: Path | None = None
@@ -222,7 +290,9 @@ def learn(args: argparse.Namespace) -> None:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
-    sub.add_parser("throughput")
+    t = sub.add_parser("throughput")
+    t.add_argument("--myosuite-python", help="an interpreter with MyoSuite installed (its own "
+                   "virtualenv): also measure MyoSuite's elbow in a subprocess")
     p = sub.add_parser("learn")
     p.add_argument("--env", choices=sorted(ENVS), default="elbow")
     p.add_argument("--algo", default="ppo")
@@ -235,7 +305,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     emit(**machine_info())
     if args.command == "throughput":
-        throughput()
+        throughput(myosuite_python=args.myosuite_python)
     else:
         learn(args)
     return 0
