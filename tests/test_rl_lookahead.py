@@ -43,3 +43,29 @@ def test_lookahead_resets_equal_one_reset_at_a_time() -> None:
     assert np.array_equal(first, dummy.reset())
     assert all(info["instance"]["end"] == (0.35, -0.2) for info in vec.reset_infos)
     _steps(vec, dummy, n, 11)
+
+
+def test_single_env_resets_drawn_ahead_are_those_of_its_generator() -> None:
+    from brachium.tasks import FAMILIES
+
+    env = gym.make("brachium/ArmReach-v0", end=(0.3, -0.3))
+    model = env.unwrapped.task.model
+    family = FAMILIES["point-to-point"]
+    got = [env.reset(seed=3)[1]["instance"]] + [env.reset()[1]["instance"] for _ in range(20)]
+    options = {"start": (0.25, -0.35)}
+    got.append(env.reset(options=options)[1]["instance"])  # the draws ahead given back
+    got += [env.reset()[1]["instance"] for _ in range(3)]
+    rng = gym.utils.seeding.np_random(3)[0]
+    fixed = {"end": (0.3, -0.3)}
+    expected = [family.sample(rng, model, fixed) for _ in range(21)]
+    expected.append(family.sample(rng, model, {**fixed, **options}))
+    expected += [family.sample(rng, model, fixed) for _ in range(3)]
+    assert got == expected
+    # and the start state is the instance's own
+    obs = env.reset(seed=5)[0]
+    again = gym.make("brachium/ArmReach-v0", end=(0.3, -0.3))
+    assert np.array_equal(obs, again.reset(seed=5)[0])
+    for _ in range(5):
+        a, b = env.reset()[0], again.unwrapped
+        b.batch.reset_rows(b._row, [b.np_random], [None])  # one at a time
+        assert np.array_equal(a, b.batch.obs[0])

@@ -173,29 +173,30 @@ class Batch:
     #: episodes per row drawn ahead by :meth:`auto_reset_rows`
     LOOKAHEAD = 4
 
-    def auto_reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator]) -> None:
+    def auto_reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator],
+                        ahead: int = LOOKAHEAD) -> None:
         """:meth:`reset_rows` of ``rows`` with no reset options (an auto-reset), from episodes
-        drawn ahead: when one of them has none left, the next :data:`LOOKAHEAD` episodes of
+        drawn ahead: when one of them has none left, the next ``ahead`` episodes of
         every row short of them are drawn (``rngs``: every row's generator, one per row of the
         batch; each row's draws in its own order) and their start states held in one batched
         call, so that rows finishing a few at a time do not each pay a call. The same
         instances and start states as :meth:`reset_rows`; :meth:`discard_lookahead` gives
         the draws back to the generators."""
         if any(not self._ahead[i] for i in rows.tolist()):
-            self._draw_ahead(rngs)
+            self._draw_ahead(rngs, ahead)
         entries = [self._ahead[i].pop(0) for i in rows.tolist()]
         for i, entry in zip(rows.tolist(), entries, strict=True):
             self.instances[i] = entry[2]
         self._start_rows(rows, np.array([e[3] for e in entries]),
                          np.array([e[4] for e in entries]))
 
-    def _draw_ahead(self, rngs: list[np.random.Generator]) -> None:
-        """Fill every row's lookahead to :data:`LOOKAHEAD` episodes (``rngs[i]``: row i's)."""
+    def _draw_ahead(self, rngs: list[np.random.Generator], ahead: int) -> None:
+        """Fill every row's lookahead to ``ahead`` episodes (``rngs[i]``: row i's)."""
         keep = dict(self.config.fixed)
         drawn: list[tuple[np.random.Generator, Any, dict[str, Any], int]] = []
         count = [len(a) for a in self._ahead]
-        for _ in range(self.LOOKAHEAD):  # one draw per short row and round: each row in order
-            short = [i for i in range(self.n) if count[i] < self.LOOKAHEAD]
+        for _ in range(ahead):  # one draw per short row and round: each row in its order
+            short = [i for i in range(self.n) if count[i] < ahead]
             if not short:
                 break
             generators = [rngs[i] for i in short]

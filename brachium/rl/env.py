@@ -30,6 +30,9 @@ gym = require_extra("gymnasium", "rl", feature="the brachium environments")
 
 #: bound of the observation box (observations are of order one; a diverged state exceeds it)
 OBS_BOUND = 1000.0
+#: episodes a single environment draws and starts ahead at once (its start states are one
+#: batched static optimisation; a reset alone costs milliseconds, a step microseconds)
+LOOKAHEAD = 16
 
 
 def action_space(batch: Batch) -> gym.spaces.Space:
@@ -95,9 +98,18 @@ class BrachiumEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None
               ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Start an episode: ``options`` fix instance options of this episode only."""
+        """Start an episode: ``options`` fix instance options of this episode only.
+
+        Without a seed or options, the episode comes from :data:`LOOKAHEAD` episodes drawn
+        ahead with the environment's generator and started in one batched call
+        (:meth:`brachium.rl.batch.Batch.auto_reset_rows`: the same instances as one at a
+        time); a seed or options first give those draws back to the generator."""
         super().reset(seed=seed)
-        self.batch.reset_rows(self._row, [self.np_random], [options])
+        if seed is None and not options:
+            self.batch.auto_reset_rows(self._row, [self.np_random], LOOKAHEAD)
+        else:
+            self.batch.discard_lookahead()
+            self.batch.reset_rows(self._row, [self.np_random], [options])
         return self.batch.obs[0].copy(), {"instance": dict(self.batch.instances[0])}
 
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
@@ -110,4 +122,4 @@ class BrachiumEnv(gym.Env):
         return batch.obs[0].copy(), values[0], terminated, truncated, info
 
 
-__all__ = ["OBS_BOUND", "BrachiumEnv", "action_space", "observation_space"]
+__all__ = ["LOOKAHEAD", "OBS_BOUND", "BrachiumEnv", "action_space", "observation_space"]
