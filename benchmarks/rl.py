@@ -125,7 +125,8 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> floa
     compiled physics call alone on N rows (:func:`brachium.rl.step.step_function` on
     ``CompiledRows``: the RK4 substeps, the running-cost quadrature, the outputs), measured in
     interleaved rounds of ``seconds`` [s] (the environments' rounds at least one episode long,
-    so that each holds its share of resets); the medians of ``repeats`` rounds and of the
+    or as many episodes as are drawn ahead at once where they are, so that each holds its share
+    of resets); the medians of ``repeats`` rounds and of the
     per-round ratios VecEnv / compiled physics call (returns the single env's median). Where
     the batch has one compiled control step (``CompiledRows.evaluate``), also that kernel
     alone. Actions: random, drawn once from
@@ -176,11 +177,15 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> floa
     for step in steps:  # warm-up
         step()
     resets = []
-    episode = batch.n_steps  # a round holds at least one episode of every row, resets included
+    # a round holds at least one episode of every row, or as many as are drawn ahead at once
+    # (Batch.auto_reset_rows): its resets are then counted at their share
+    episode = batch.n_steps
+    single_cycle = episode * getattr(sys.modules.get("brachium.rl.env"), "LOOKAHEAD", 1)
+    vec_cycle = episode * getattr(batch, "LOOKAHEAD", 1)
     for _ in range(repeats):
-        rates["single"].append(_rate(single_step, seconds, 1, episode))
+        rates["single"].append(_rate(single_step, seconds, 1, single_cycle))
         done, calls = count["done"], count["vec"]
-        rates["vec"].append(_rate(vec_step, seconds, rows, episode))
+        rates["vec"].append(_rate(vec_step, seconds, rows, vec_cycle))
         resets.append((count["done"] - done) / (count["vec"] - calls))
         rates["compiled"].append(_rate(compiled_step, seconds, rows))
         if evaluate is not None:
