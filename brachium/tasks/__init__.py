@@ -86,7 +86,7 @@ def _circle_start(task: Task, options: Mapping[str, Any]) -> tuple[np.ndarray, n
 
 FAMILIES: dict[str, Family] = {
     "reach": Family("reach", _reach.build, ("initial_deg", "target_deg"), _reach.sample,
-                    lambda task, o: _reach.instance(task.model, o), _each_sample(_reach.sample),
+                    lambda task, o: _reach.instance(task.model, o), _reach.sample_rows,
                     lambda task, o: _reach.instances(task.model, o)),
     "circle": Family("circle", _circle.build, ("phase",), _circle.sample, _circle_start,
                      _each_sample(_circle.sample), _each_start(_circle_start)),

@@ -114,15 +114,25 @@ def instance(model: Model, options: Mapping[str, float],
     return x0[0], c[0]
 
 
+def sample_rows(rngs: Sequence[np.random.Generator], model: Model,
+                fixed: Sequence[Mapping[str, float]]) -> list[dict[str, float]]:
+    """:func:`sample` for each generator with its ``fixed`` options (the joint range read
+    once)."""
+    lo, hi = joint_range_deg(model)
+    out = []
+    for rng, keep in zip(rngs, fixed, strict=True):
+        row = {}
+        for key in ("initial_deg", "target_deg"):
+            row[key] = float(keep[key]) if keep.get(key) is not None else \
+                float(rng.uniform(lo + MARGIN_DEG, hi - MARGIN_DEG))
+        out.append(row)
+    return out
+
+
 def sample(rng: np.random.Generator, model: Model, fixed: Mapping[str, float]
            ) -> dict[str, float]:
     """Instance options: those in ``fixed``, the others uniform over the range."""
-    lo, hi = joint_range_deg(model)
-    out = {}
-    for key in ("initial_deg", "target_deg"):
-        out[key] = float(fixed[key]) if fixed.get(key) is not None else \
-            float(rng.uniform(lo + MARGIN_DEG, hi - MARGIN_DEG))
-    return out
+    return sample_rows([rng], model, [fixed])[0]
 
 
 def build(
