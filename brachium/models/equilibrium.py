@@ -181,14 +181,12 @@ def _faces(n: int) -> tuple[np.ndarray, np.ndarray]:
     return (status == 0).astype(float), (status == 2).astype(float)
 
 
-def _optimal_faces(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
-    """The index into :func:`_faces` of the optimal face of ``min |a|² + |J a - s|²`` over
-    ``0 <= a <= 1`` for each row (``weighted`` J (k, m, n), ``target`` s (k, m)): each face's
-    minimiser (its free variables) by Givens rotations of ``[I; J_free]`` (stable, whatever
-    the rank of J_free), the feasible one of least cost (the optimum of a strictly convex
-    problem over a box is the minimiser on the face whose relative interior holds it)."""
+def _face_minimisers(weighted: np.ndarray, target: np.ndarray, free: np.ndarray,
+                     upper: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Each face's minimiser of ``|a|² + |J a - s|²`` (its free variables; the others at their
+    bound) and its cost, infinite where it leaves the box: (k, f, n), (k, f). By Givens
+    rotations of ``[I; J_free]`` (stable, whatever the rank of J_free)."""
     k, m, n = weighted.shape
-    free, upper = _faces(n)
     jac = weighted[:, None] * free[None, :, None, :]            # (k, f, m, n)
     rhs = target[:, None] - np.einsum("kmn,fn->kfm", weighted, upper)
     r = np.broadcast_to(np.eye(n), (k, len(free), n, n)).copy()
@@ -209,7 +207,40 @@ def _optimal_faces(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
     misfit = np.einsum("kmn,kfn->kfm", weighted, a) - target[:, None]
     cost = np.sum(a**2, -1) + np.sum(misfit**2, -1)
     cost[~np.all((a >= 0) & (a <= 1), -1)] = np.inf            # the vertices are feasible
-    return np.argmin(cost, 1)
+    return a, cost
+
+
+@lru_cache(maxsize=8)
+def _lower_faces(n: int) -> np.ndarray:
+    """The indices into :func:`_faces` of the faces with no variable at its upper bound."""
+    status = np.array(list(itertools.product((0, 1, 2), repeat=n)))
+    return np.flatnonzero(np.all(status != 2, axis=1))
+
+
+def _optimal_faces(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
+    """The index into :func:`_faces` of the optimal face of ``min |a|² + |J a - s|²`` over
+    ``0 <= a <= 1`` for each row (``weighted`` J (k, m, n), ``target`` s (k, m)): the feasible
+    face minimiser of least cost (the optimum of a strictly convex problem over a box is the
+    minimiser on the face whose relative interior holds it). The 2^n faces without an upper
+    bound first; a row whose best of them fails the optimality test (a gradient component
+    < 0 on a variable at 0) is enumerated over all 3^n."""
+    n = weighted.shape[2]
+    free, upper = _faces(n)
+    lower = _lower_faces(n)
+    a, cost = _face_minimisers(weighted, target, free[lower], upper[lower])
+    best = np.argmin(cost, 1)
+    rows = np.arange(len(best))
+    point = a[rows, best]
+    gradient = point + np.einsum("kmn,km->kn", weighted,
+                                 np.einsum("kmn,kn->km", weighted, point) - target)
+    at_zero = free[lower][best] == 0
+    optimal = np.isfinite(cost[rows, best]) & np.all(~at_zero | (gradient > 0), axis=1)
+    out = lower[best]
+    again = np.flatnonzero(~optimal)
+    if len(again):
+        out[again] = np.argmin(_face_minimisers(weighted[again], target[again], free,
+                                                upper)[1], 1)
+    return out
 
 
 def _bounded_least_squares(lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
