@@ -345,7 +345,8 @@ def hold_postures(model: Model, x: np.ndarray, p: np.ndarray | None = None,
         jac = np.ascontiguousarray(np.swapaxes(
             (trial[rows] - accr[:, None]) / (_steps(ar) - ar)[..., None], 1, 2))
         # min |a|² + W² |jac (a_new - a) + acc|², 0 <= a_new <= 1 (as hold_posture writes it)
-        lhs = np.array([np.vstack([MATCH_WEIGHT * j, np.eye(n)]) for j in jac])
+        lhs = np.concatenate([MATCH_WEIGHT * jac, np.broadcast_to(np.eye(n), (len(jac), n, n))],
+                             axis=1)
         rhs = np.array([np.concatenate([MATCH_WEIGHT * (j @ ai - ci), np.zeros(n)])
                         for j, ai, ci in zip(jac, ar, accr, strict=True)])
         a_new = _bounded_least_squares(lhs, rhs)

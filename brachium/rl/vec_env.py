@@ -112,8 +112,9 @@ class BatchedVecEnv(VecEnv):
                 info["TimeLimit.truncated"] = bool(truncated[i])
                 info["terminal_observation"] = obs[i].copy()
                 batch.end_of_episode(v, info)
-            batch.auto_reset_rows(rows, [self._rngs[i] or self._rng(i)
-                                         for i in range(self.num_envs)])
+            rngs = self._rngs if None not in self._rngs else [
+                self._rngs[i] or self._rng(i) for i in range(self.num_envs)]
+            batch.auto_reset_rows(rows, rngs)
             obs[rows] = batch.obs[rows]
             for i in rows:
                 self.reset_infos[i] = {"instance": dict(batch.instances[i])}
