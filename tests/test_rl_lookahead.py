@@ -69,3 +69,15 @@ def test_single_env_resets_drawn_ahead_are_those_of_its_generator() -> None:
         a, b = env.reset()[0], again.unwrapped
         b.batch.reset_rows(b._row, [b.np_random], [None])  # one at a time
         assert np.array_equal(a, b.batch.obs[0])
+
+
+def test_a_replaced_generator_voids_the_draws_ahead() -> None:
+    env = gym.make("brachium/ElbowReach-v0")
+    env.reset(seed=1)
+    env.reset()  # draws ahead with the seeded generator
+    env.unwrapped.np_random = np.random.default_rng(99)
+    got = env.reset()[1]["instance"]
+    from brachium.tasks import FAMILIES
+
+    expected = FAMILIES["reach"].sample(np.random.default_rng(99), env.unwrapped.task.model, {})
+    assert got == expected

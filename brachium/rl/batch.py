@@ -182,6 +182,8 @@ class Batch:
         call, so that rows finishing a few at a time do not each pay a call. The same
         instances and start states as :meth:`reset_rows`; :meth:`discard_lookahead` gives
         the draws back to the generators."""
+        if any(a and a[0][0] is not rngs[i] for i, a in enumerate(self._ahead)):
+            self.discard_lookahead()  # a row's generator was replaced: its draws are void
         if any(not self._ahead[i] for i in rows.tolist()):
             self._draw_ahead(rngs, ahead)
         entries = [self._ahead[i].pop(0) for i in rows.tolist()]
