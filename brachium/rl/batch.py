@@ -74,6 +74,11 @@ class Batch:
         if self.delay_steps:
             self.p0[model.delay_switch] = 1.0
         self._delay_states = np.array([link.state for link in model.delays], dtype=np.int64)
+        self._checked: set[str] = set()  # instance options check_instance accepted
+        # auto-reset lookahead: per row, the next episodes' (generator, its state before
+        # the draw, options, x0, c), drawn for many rows at once (:meth:`auto_reset_rows`)
+        self._ahead: list[list[tuple[np.random.Generator, Any, dict[str, Any], np.ndarray,
+                                     np.ndarray]]] = [[] for _ in range(n)]
         self._alloc()
 
     # ----------------------------------------------------------------- set-up helpers
@@ -125,6 +130,9 @@ class Batch:
         outside the family's range (the family builder's own checks), with a
         :class:`ParameterError` naming the option, its value and the allowed range."""
         names = self.family.instance_options
+        memo = repr(sorted(options.items(), key=lambda item: str(item[0])))
+        if memo in self._checked:  # the same options accepted before: the same verdict
+            return
         for key, value in options.items():
             if key not in names:
                 raise unknown_option(f"reset option of the {self.config.family} environment",
@@ -143,23 +151,84 @@ class Batch:
         except (ParameterError, TypeError, ValueError) as exc:
             given = ", ".join(f"{k}={v!r}" for k, v in options.items())
             raise ParameterError(f"reset option {given}: {exc}") from None
+        if len(self._checked) < 4096:
+            self._checked.add(memo)
 
     def reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator],
                    fixed: list[Mapping[str, Any] | None]) -> None:
         """Start new episodes in ``rows``: instance options drawn with each row's generator
         (those in the config's ``fixed`` or in ``fixed[i]`` kept; ``fixed[i]`` checked by
         :meth:`check_instance`)."""
-        for i, rng, extra in zip(rows, rngs, fixed, strict=True):
+        keep = []
+        for extra in fixed:
             if extra:
                 self.check_instance(extra)
-            keep = {**dict(self.config.fixed), **dict(extra or {})}
-            options = self.family.sample(rng, self.model, keep)
-            x0, c = self.family.start(self.task, options)
-            self.instances[i] = options
-            self.c[i] = c
-            self.z[i, self._episode] = 0.0
-            self.u[i] = 0.0
-            self.set_state(i, x0, observe=False)
+            keep.append({**dict(self.config.fixed), **dict(extra or {})})
+        options = self.family.sample_rows(rngs, self.model, keep)
+        x0, c = self.family.start_rows(self.task, options)  # all rows in one batched call
+        for i, drawn in zip(rows.tolist(), options, strict=True):
+            self.instances[i] = drawn
+        self._start_rows(rows, x0, c)
+
+    #: episodes per row drawn ahead by :meth:`auto_reset_rows`
+    LOOKAHEAD = 4
+
+    def auto_reset_rows(self, rows: np.ndarray, rngs: list[np.random.Generator],
+                        ahead: int = LOOKAHEAD) -> None:
+        """:meth:`reset_rows` of ``rows`` with no reset options (an auto-reset), from episodes
+        drawn ahead: when one of them has none left, the next ``ahead`` episodes of
+        every row short of them are drawn (``rngs``: every row's generator, one per row of the
+        batch; each row's draws in its own order) and their start states held in one batched
+        call, so that rows finishing a few at a time do not each pay a call. The same
+        instances and start states as :meth:`reset_rows`; :meth:`discard_lookahead` gives
+        the draws back to the generators."""
+        if any(a and a[0][0] is not rngs[i] for i, a in enumerate(self._ahead)):
+            self.discard_lookahead()  # a row's generator was replaced: its draws are void
+        if any(not self._ahead[i] for i in rows.tolist()):
+            self._draw_ahead(rngs, ahead)
+        entries = [self._ahead[i].pop(0) for i in rows.tolist()]
+        for i, entry in zip(rows.tolist(), entries, strict=True):
+            self.instances[i] = entry[2]
+        self._start_rows(rows, np.array([e[3] for e in entries]),
+                         np.array([e[4] for e in entries]))
+
+    def _draw_ahead(self, rngs: list[np.random.Generator], ahead: int) -> None:
+        """Fill every row's lookahead to ``ahead`` episodes (``rngs[i]``: row i's)."""
+        keep = dict(self.config.fixed)
+        drawn: list[tuple[np.random.Generator, Any, dict[str, Any], int]] = []
+        count = [len(a) for a in self._ahead]
+        for _ in range(ahead):  # one draw per short row and round: each row in its order
+            short = [i for i in range(self.n) if count[i] < ahead]
+            if not short:
+                break
+            generators = [rngs[i] for i in short]
+            states = [rng.bit_generator.state for rng in generators]
+            options = self.family.sample_rows(generators, self.model, [keep] * len(short))
+            for i, rng, state, o in zip(short, generators, states, options, strict=True):
+                drawn.append((rng, state, o, i))
+                count[i] += 1
+        if not drawn:
+            return
+        x0, c = self.family.start_rows(self.task, [d[2] for d in drawn])  # all at once
+        for (rng, state, options, i), x, ci in zip(drawn, x0, c, strict=True):
+            self._ahead[i].append((rng, state, options, x, ci))
+
+    def discard_lookahead(self) -> None:
+        """Give back the episodes drawn ahead: each row's generator returns to its state before
+        the first of them (a reset with options, or a new seed, then draws as it would have)."""
+        for ahead in self._ahead:
+            if ahead:
+                ahead[0][0].bit_generator.state = ahead[0][1]
+            ahead.clear()
+
+    def _start_rows(self, rows: np.ndarray, x0: np.ndarray, c: np.ndarray) -> None:
+        """Put ``rows`` at the start of an episode: states ``x0``, instances ``c``, zero
+        episode counters and held controls, the delay history at ``x0``; and observe them."""
+        self.c[rows] = c
+        self.z[rows, self._episode] = 0.0
+        self.u[rows] = 0.0
+        self.x[rows] = x0
+        self.history[rows] = x0[:, None, self._delay_states]
         self.observe_rows(rows)
 
     def set_state(self, i: int, x: np.ndarray, observe: bool = True) -> None:
