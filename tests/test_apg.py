@@ -3,6 +3,7 @@ environments, its gradient against finite differences, training, resume and refu
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
 import numpy as np
@@ -245,15 +246,14 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
 
 
 def test_objective_is_the_scoring_paths():
-    """The graph's per-episode objective is the task's (effort, smoothness and the terminal
-    final-rest term, at the reach's default weights) as the scoring path computes it on the
-    environment's rollout of the same policy. The jerk term is left out (weight 0): its
-    integrand jumps with each excitation step and decays within the 10 ms interval, which the
-    scoring path's trapezoid over the samples overstates about 2.4x against the graph's RK4
-    stages (docs/compare.md)."""
-    from brachium.tasks.metrics import trajectory_metrics
+    """The graph's per-episode objective is the task's (effort, smoothness, jerk and the
+    terminal final-rest term, at the reach's default weights) as the scoring path computes it
+    on the environment's rollout of the same policy: the rollout's held excitations make the
+    scoring path integrate the running terms by the simulation's RK4 stages, as the graph does
+    (the trapezoid over the 10 ms samples overstates the jerk about 2.4x)."""
+    from brachium.tasks.metrics import HOLD_SUBSTEPS, trajectory_metrics
 
-    options = {"duration": 0.2, "jerk_weight": 0.0}
+    options = {"duration": 0.2}
     loop = ClosedLoop(make_config("reach", **options), hidden=(6,))
     assert [t.name for t in loop.final] == ["final_acceleration"]
     theta = _theta(loop, 7)
@@ -262,8 +262,12 @@ def test_objective_is_the_scoring_paths():
     _, episodes, _ = loop.compiled("forward", 3).rows(theta, x0, c, _w(loop))
     policy = TrainedPolicy(ELBOW, options, loop.task, "reach", MLPPolicy(loop.arch, theta),
                            algo="apg")
-    scored = [trajectory_metrics(loop.task, t) for t in rollout(policy, instances)]
-    final = np.array([m["cost_final_acceleration"] for m in scored])
-    assert np.all(final > 1.0)  # the terminal term dominates these rollouts
+    trajs = rollout(policy, instances)
+    scored = [trajectory_metrics(loop.task, t) for t in trajs]
+    assert np.all([m["cost_final_acceleration"] > 1.0 for m in scored])  # the term matters
     objective = np.array([m["objective"] for m in scored])
     np.testing.assert_allclose(np.asarray(episodes)[:, 1], objective, rtol=1e-4)
+    trapezoid = [trajectory_metrics(loop.task, dataclasses.replace(
+        t, metadata={**t.metadata, HOLD_SUBSTEPS: None})) for t in trajs]  # the samples alone
+    ratio = [a["cost_jerk"] / b["cost_jerk"] for a, b in zip(trapezoid, scored, strict=True)]
+    assert min(ratio) > 1.5, ratio

@@ -235,7 +235,8 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
                 "env_options": dict(policy.env_options), "algo": policy.algo,
                 "deterministic": deterministic, "return": float(returns[i]),
                 "is_success": bool(reached[i] if has_target else success[i]),
-                "terminated": bool(terminated_any[i])}
+                "terminated": bool(terminated_any[i]),
+                scoring.HOLD_SUBSTEPS: int(batch.n_substeps)}
         out.append(Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
                               model.controls, model.outputs, meta,
                               complete=not terminated_any[i]))

@@ -48,9 +48,12 @@ class CostTerm:
             raise ParameterError(f"the weight of cost term {self.name!r} must be finite and "
                                  f">= 0, got {self.weight}")
 
-    def evaluate(self, traj: Trajectory, p: np.ndarray, c: np.ndarray | None = None) -> float:
+    def evaluate(self, traj: Trajectory, p: np.ndarray, c: np.ndarray | None = None,
+                 integral: float | None = None) -> float:
         """The unweighted value of the term on ``traj`` (trapezoidal rule); ``p`` (np,) or
-        (len(traj), np) parameters, ``c`` the task instance (None: an empty instance)."""
+        (len(traj), np) parameters, ``c`` the task instance (None: an empty instance);
+        ``integral`` the integrand's integral computed otherwise (it replaces the trapezoid;
+        :func:`brachium.tasks.metrics.held_integrals`)."""
         if c is None:
             fn = self.integrand if self.integrand is not None else self.terminal
             c = np.zeros(0 if fn is None else fn.size1_in(fn.n_in() - 1))
@@ -59,7 +62,9 @@ class CostTerm:
         n = len(t)
         p = np.asarray(p, dtype=float)
         p_cols = np.tile(p, (n, 1)).T if p.ndim == 1 else p.T
-        if self.integrand is not None and n > 1:
+        if self.integrand is not None and integral is not None:
+            total += float(integral)
+        elif self.integrand is not None and n > 1:
             values = np.asarray(self.integrand.map(n)(t, traj.x.T, traj.u.T, p_cols,
                                                       np.tile(c, (n, 1)).T)).ravel()
             total += float(np.trapezoid(values, t))

@@ -9,9 +9,17 @@ Every figure is computed from the Trajectory's samples with the trapezoidal rule
 every source (:data:`DEFINITIONS` gives each key's meaning and unit). The task's objective is
 re-evaluated with :meth:`brachium.tasks.costs.CostTerm.evaluate`; it differs from the
 optimiser's reported objective (its own quadrature, e.g. Simpson) by the quadrature error only.
-For a rollout whose excitations are held over each control interval, the trapezoidal effort
-differs from the exact integral of the held signal by at most half the sum of the squared jumps
-times the interval.
+
+One exception, the objective's running terms of a rollout whose controls are **held** over
+each sample interval (a feedback policy's, recorded with ``metadata[HOLD_SUBSTEPS]``, the RK4
+substeps per interval it was simulated with): they are integrated along the model from each
+recorded state with the held control, by the same RK4 stages as the simulation
+(:func:`held_integrals`). A held excitation jumps at every interval, and terms that depend on
+the excitation through the activation rate (the reach's jerk) peak at the jump and decay within
+the interval, which the trapezoid over the samples overstates (about 2.4× for the jerk of a
+policy on 0.2 s reaches). The other figures (effort among them) stay trapezoidal: for held
+excitations the trapezoidal effort differs from the exact integral by at most half the sum of
+the squared jumps times the interval.
 
 Target tasks have one notion of success, the optimiser's final-state one: **held at the end**
 (``success``): inside the target band (within ``target.tolerance`` and slower than
@@ -37,6 +45,9 @@ from brachium.trajectory import Trajectory
 #: how long [s] a target band must be held without a break to count as ``reached`` (the
 #: environments' dwell: 10 control steps of their default 10 ms)
 DWELL_S = 0.1
+#: the metadata key of a rollout whose controls are held over each sample interval: the RK4
+#: substeps per interval it was simulated with (:func:`held_integrals`)
+HOLD_SUBSTEPS = "hold_substeps"
 #: the RMS hand tracking error [m] below which a tracking task succeeds
 TRACKING_TOLERANCE_M = 0.01
 
@@ -156,15 +167,44 @@ def check_compatible(task: Task, traj: Trajectory) -> None:
                              f"{len(traj)}")
 
 
+def held_integrals(task: Task, traj: Trajectory, p: np.ndarray, c: np.ndarray,
+                   substeps: int) -> dict[str, float]:
+    """The running cost terms' integrals (unweighted) of a trajectory whose control is held
+    over each sample interval: per interval, ``substeps`` RK4 substeps of the model and the
+    integrands together (:func:`brachium.models.integrators.rk4_interval`) from the recorded
+    state with the recorded control, summed. ``p`` (np,) or (N, np) parameters (an interval
+    takes its start's)."""
+    import casadi as ca
+
+    from brachium.models.integrators import rk4_interval
+
+    running = [term for term in task.terms if term.integrand is not None]
+    n = len(traj.t)
+    if not running or n < 2:
+        return {}
+    step = rk4_interval(task.model.dynamics, [t.integrand for t in running], substeps,
+                        extra=ca.SX.sym("c", len(c)))
+    p = np.asarray(p, dtype=float)
+    p_cols = np.tile(p, (n - 1, 1)).T if p.ndim == 1 else p[:-1].T
+    t = traj.t
+    _, q = step.map(n - 1)(traj.x[:-1].T, traj.u[:-1].T, p_cols, t[:-1], np.diff(t),
+                           np.tile(c, (n - 1, 1)).T)
+    totals = np.asarray(q).reshape(len(running), n - 1).sum(axis=1)
+    return {term.name: float(v) for term, v in zip(running, totals, strict=True)}
+
+
 def objective(task: Task, traj: Trajectory, c: np.ndarray | None = None) -> dict[str, float]:
     """``objective`` and ``cost_<term>`` for every cost term of the task (plus the final
-    time for a free-time task, as in the OCP)."""
+    time for a free-time task, as in the OCP); the running terms of a rollout with held
+    controls (``metadata[HOLD_SUBSTEPS]``) by :func:`held_integrals`."""
     c = instance_of(task, traj, c)
     p = evaluation_parameters(task, traj.t, traj.x, c)
+    substeps = traj.metadata.get(HOLD_SUBSTEPS)
+    held = held_integrals(task, traj, p, c, int(substeps)) if substeps else {}
     out: dict[str, float] = {}
     total = 0.0
     for term in task.terms:
-        value = term.evaluate(traj, p, c)
+        value = term.evaluate(traj, p, c, integral=held.get(term.name))
         out[f"cost_{term.name}"] = value
         total += term.weight * value
     if task.free_time:
@@ -405,8 +445,9 @@ def trajectory_metrics(task: Task, traj: Trajectory, c: np.ndarray | None = None
     return {k: float(v) for k, v in out.items()}
 
 
-__all__ = ["CONSTRAINT_TOLERANCE", "DEFINITIONS", "DWELL_S", "SCALES", "TRACKING_TOLERANCE_M",
-           "bound_scale", "check_compatible", "constraint_violations", "evaluation_parameters",
-           "final_error", "in_target_band", "instance_of", "instance_task", "longest_dwell",
-           "muscle_figures", "objective", "ratio", "reference_scales", "target_distance",
-           "target_figures", "task_metrics", "tracking_errors", "trajectory_metrics"]
+__all__ = ["CONSTRAINT_TOLERANCE", "DEFINITIONS", "DWELL_S", "HOLD_SUBSTEPS", "SCALES",
+           "TRACKING_TOLERANCE_M", "bound_scale", "check_compatible", "constraint_violations",
+           "evaluation_parameters", "final_error", "held_integrals", "in_target_band",
+           "instance_of", "instance_task", "longest_dwell", "muscle_figures", "objective",
+           "ratio", "reference_scales", "target_distance", "target_figures", "task_metrics",
+           "tracking_errors", "trajectory_metrics"]
