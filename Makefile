@@ -36,11 +36,13 @@ browser:
 demo: $(STAMP)
 	$(BIN)/optimise-trajectory --out runs/demo
 
+# the tests run on every core (pytest-xdist: -n auto); each test starts its own servers and
+# writes only into its own temporary directory, so they can run side by side
 test: $(STAMP) browser
-	$(BIN)/python -m pytest -m "not slow" -q
+	$(BIN)/python -m pytest -m "not slow" -q -n auto
 
 test-all: $(STAMP) browser
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n auto
 
 lint: $(STAMP)
 	$(BIN)/ruff check .
