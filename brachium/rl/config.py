@@ -19,11 +19,12 @@ from brachium.errors import (
     check_choice,
     check_int,
     check_positive,
+    check_range,
     unknown_option,
 )
 from brachium.models.model import Model
 from brachium.models.stepping import safe_rk4_substeps
-from brachium.rl.rewards import REWARDS
+from brachium.rl.rewards import FULL_HORIZON, REWARDS, SHAPING_WEIGHT
 from brachium.tasks import family
 
 ACTION_MODES = ("continuous", "increment", "levels")
@@ -52,7 +53,8 @@ class EnvConfig:
     Attributes:
         family: task family name.
         action_mode: ``continuous``, ``increment`` or ``levels``.
-        reward: ``task``, ``noorani2025`` or ``ko2018`` (:data:`brachium.rl.rewards.REWARDS`).
+        reward: ``task``, ``ocp``, ``noorani2025`` or ``ko2018``
+            (:data:`brachium.rl.rewards.REWARDS`).
         control_dt: control interval [s].
         substep_dt: RK4 step inside one control interval [s]; None: the fewest substeps within
             the model's measured safe step (:func:`brachium.models.stepping.safe_rk4_substeps`:
@@ -64,6 +66,10 @@ class EnvConfig:
         action_map: how a ``continuous`` action becomes an excitation (:data:`ACTION_MAPS`).
         info_level: what ``info`` holds (:data:`INFO_LEVELS`); None: the interface's default
             (``terms`` for the single environment, ``episode`` for the VecEnv).
+        discount: the agent's discount γ per control step, used by the ``ocp`` reward's
+            potential-based shaping (which leaves the optimum unchanged only with the agent's
+            own γ).
+        shaping_weight: the weight of the ``ocp`` reward's shaping potential (0: none).
     """
 
     family: str
@@ -76,12 +82,15 @@ class EnvConfig:
     terminate_on_success: bool = True
     action_map: str = "linear"
     info_level: str | None = None
+    discount: float = 0.99
+    shaping_weight: float = SHAPING_WEIGHT
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
                 control_dt: float = 0.01, substep_dt: float | None = None,
-                terminate_on_success: bool = True, action_map: str = "linear",
-                info_level: str | None = None, **options: Any) -> EnvConfig:
+                terminate_on_success: bool | None = None, action_map: str = "linear",
+                info_level: str | None = None, discount: float = 0.99,
+                shaping_weight: float = SHAPING_WEIGHT, **options: Any) -> EnvConfig:
     """Validate options into an :class:`EnvConfig` (clear errors naming the option).
 
     Args:
@@ -91,9 +100,13 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
         control_dt: control interval [s].
         substep_dt: RK4 step [s] (a whole fraction of ``control_dt``, at most
             :data:`MAX_SUBSTEPS` of them), or None.
-        terminate_on_success: end the episode on success (a bool).
+        terminate_on_success: end the episode on success (a bool); None: False for the
+            rewards of :data:`brachium.rl.rewards.FULL_HORIZON` (``ocp``: the OCP's task is to
+            be at the target at the final time), True for the others.
         action_map: see :data:`ACTION_MAPS` (``continuous`` actions only).
         info_level: see :data:`INFO_LEVELS`, or None.
+        discount: the agent's γ for the ``ocp`` reward's shaping, in (0, 1].
+        shaping_weight: the ``ocp`` reward's shaping weight, >= 0.
         **options: the family builder's options (instance options among them are fixed).
     """
     fam = family(family_name)
@@ -105,10 +118,16 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
     if action_map != "linear" and action_mode != "continuous":
         raise ParameterError(f"action_map={action_map!r} maps continuous actions; "
                              f"action_mode={action_mode!r} has its own excitations")
+    if terminate_on_success is None:
+        terminate_on_success = reward not in FULL_HORIZON
     if not isinstance(terminate_on_success, bool | np.bool_):
         raise ParameterError(f"terminate_on_success must be True or False, got "
                              f"{terminate_on_success!r}")
     control_dt = check_positive("control_dt", control_dt, "s")
+    discount = check_range("discount", discount, 0.0, 1.0)
+    if discount == 0.0:
+        raise ParameterError("discount must lie in (0, 1], got 0")
+    shaping_weight = check_range("shaping_weight", shaping_weight, 0.0, 1e6)
     if substep_dt is not None:
         substep_dt = check_positive("substep_dt", substep_dt, "s")
         n_sub = control_dt / substep_dt
@@ -129,11 +148,12 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
             raise unknown_option(f"option of the {family_name} environment", key,
                                  [*accepted, "action_mode", "reward", "control_dt",
                                   "substep_dt", "terminate_on_success", "action_map",
-                                  "info_level"])
+                                  "info_level", "discount", "shaping_weight"])
     fixed = {k: options.pop(k) for k in list(options) if k in fam.instance_options}
     return EnvConfig(family_name, action_mode, reward, control_dt, substep_dt,
                      tuple(sorted(fixed.items())), tuple(sorted(options.items())),
-                     bool(terminate_on_success), action_map, info_level)
+                     bool(terminate_on_success), action_map, info_level, float(discount),
+                     float(shaping_weight))
 
 
 def substeps_of(config: EnvConfig, model: Model) -> int:

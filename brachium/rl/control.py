@@ -139,6 +139,15 @@ class ControlStep:
                 out[col] = ca.fmin(1.0, ca.fmax(0.0, u[col] + delta))
         return ca.vertcat(*out)
 
+    def terminal_cost(self, x: Any, p: Any, c: Any) -> Any:
+        """The task's weighted terminal costs (``weight × E(x, p, c)`` of every term with a
+        terminal part, e.g. the final rest) at the state ``x``."""
+        total = 0
+        for term in self.task.terms:
+            if term.terminal is not None:
+                total = total + term.weight * term.terminal(x, p, c)
+        return total
+
     def valid_action(self, a: Any) -> Any:
         """1 if the action ``a`` is valid: finite (``continuous``), or integers in
         ``[0, LEVELS - 1]`` (``levels``) or ``[0, 2 n_muscles]`` (``increment``)."""
@@ -211,15 +220,20 @@ class ControlStep:
                             + [coords[j] > task.upper[i] for j, i in enumerate(m.coordinates)])
         target = task.target
         distance, in_band, success, dwell_next, succeeded_next = None, 0, 0, 0, succeeded
+        previous_distance, speed = None, ca.DM.zeros(0, 1)
         if target is not None:
             lo, hi = target.instance_slice
             if target.kind == "state":
                 value = ca.vertcat(*[x_next[m.state_index(n)] for n in target.names])
                 speed = ca.vertcat(*[x_next[m.state_index(n)] for n in target.speed_names])
+                before = ca.vertcat(*[x[m.state_index(n)] for n in target.names])
             else:
                 value = ca.vertcat(*[y[self.outputs.index(n)] for n in target.names])
                 speed = ca.vertcat(*[y[self.outputs.index(n)] for n in target.speed_names])
+                y_before = m.output_function(x, u, p)
+                before = ca.vertcat(*[y_before[m.output_index(n)] for n in target.names])
             distance = ca.sqrt(ca.sumsqr(value - c[lo:hi]))
+            previous_distance = ca.sqrt(ca.sumsqr(before - c[lo:hi]))
             in_band = ca.logic_and(distance <= target.tolerance,
                                    ca.sumsqr(speed) < target.speed_tolerance**2)
             dwell_next = ca.if_else(in_band, dwell + 1, 0)
@@ -241,7 +255,14 @@ class ControlStep:
             timeout=ca.logic_and(time_up, ca.logic_not(succeeded_next)), tracking=tracking,
             coordinates=coords, joint_reference=joint_ref,
             speeds=ca.vertcat(*[x_next[i] for i in m.speeds]),
-            levels=LEVELS * ca.vertcat(*[u_next[i] for i in self.muscles]))
+            levels=LEVELS * ca.vertcat(*[u_next[i] for i in self.muscles]),
+            # what the ``ocp`` reward adds (expressions the other rewards leave unused, so
+            # their compiled step does not contain them)
+            previous_distance=previous_distance, target_speed=ca.sqrt(ca.sumsqr(speed)),
+            tolerance=float(target.tolerance) if target is not None else 1.0,
+            speed_tolerance=float(target.speed_tolerance) if target is not None else 1.0,
+            time_up=time_up, terminal_cost=self.terminal_cost(x_next, p, c),
+            discount=cfg.discount, shaping_weight=cfg.shaping_weight)
         reward = REWARDS[cfg.reward](outcome)
         terminated = ca.logic_or(out_of_range, success) if cfg.terminate_on_success \
             else out_of_range

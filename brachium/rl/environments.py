@@ -44,9 +44,16 @@ _REWARDS = """
     | reward | per step | success | failure |
     |---|---|---|---|
     | ``task`` (default) | −running cost − distance / scale × dt | +1 | −1 |
+    | ``ocp`` | −running cost + γΦ(s') − Φ(s); end: −E − 0.1 E_T + 1 in band | – | −1 − E − ... |
     | ``noorani2025`` (elbow) | −0.1 e² − 0.1 ω² + 1 in the band | +50 | −10 (or time-out) |
     | ``ko2018`` | exp(−10 Σ(q − q_ref)²) − 10⁻⁴ Σ level² + exp(−50 e²) | – | −1 |
 
+    ``ocp`` (:func:`brachium.rl.rewards.ocp_reward`) is the OCP's problem as a return, whose
+    optimum is the OCP's: E the task's terminal costs, E_T = (d / tolerance)² + (speed /
+    speed tolerance)² the stand-in for the final-state constraint (both also paid where a
+    failure ends the episode), Φ = −w d / scale the potential of the shaping (weight
+    ``shaping_weight``, discount ``discount``), which changes no optimum; its episodes run the
+    whole horizon unless ``terminate_on_success=True``.
     The running cost is the task's own (its terms' weights × integrals over the interval); the
     distance scale is 1 rad for a joint target, 0.1 m for a hand target; e is the target or
     hand-tracking error.
@@ -70,7 +77,9 @@ _ARGUMENTS = """
     | ``reward`` | ``"task"`` | see Rewards |
     | ``control_dt`` | 0.01 | control interval [s] |
     | ``substep_dt`` | None | RK4 step [s]; None: the model's safe step (1 ms, rigid tendons) |
-    | ``terminate_on_success`` | True | end the episode on success |
+    | ``terminate_on_success`` | None | end the episode on success (None: not for ``ocp``) |
+    | ``discount`` | 0.99 | the agent's γ, for the ``ocp`` reward's shaping |
+    | ``shaping_weight`` | 1.0 | the ``ocp`` reward's potential weight w [1/rad or 1/(0.1 m)] |
     | ``info_level`` | ``"terms"`` | ``"terms"`` or ``"episode"``, see Rewards |
     | ``backend`` | ``"auto"`` | compile backend of the step function |
 

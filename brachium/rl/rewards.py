@@ -10,6 +10,14 @@ step evaluates for every row at once:
   integrand over the interval), minus ``DISTANCE_WEIGHT`` × the normalised distance to the
   target × ``control_dt``, plus ``SUCCESS_BONUS`` on success, minus ``FAILURE_PENALTY`` on a
   failure (out of the joint range, a non-finite state);
+- :func:`ocp_reward` (``ocp``): the OCP's own problem as a return whose optimum is the
+  OCP's: minus the task's running cost (the objective's integrand over the interval, the same
+  terms and weights), minus the task's terminal costs and ``TERMINAL_WEIGHT`` × the normalised
+  final-state error (standing for the OCP's final-state constraint) at the end of the horizon
+  or where the episode fails, plus ``HOLD_BONUS`` if the final state is in the target band,
+  minus ``FAILURE_PENALTY`` on a failure, plus potential-based shaping
+  F = γ Φ(s') − Φ(s) with Φ = −``shaping_weight`` × distance / scale (Ng, Harada & Russell
+  1999: it leaves the optimal policies unchanged; Φ = 0 once the episode ends);
 - :func:`noorani2025_reward` (``noorani2025``, Noorani et al. 2025, the elbow reach):
   −0.1 e² − 0.1 |ω|² + 1 in the band, +50 on success, −10 on a failure or a time-out;
 - :func:`ko2018_reward` (``ko2018``, Ko et al. 2018's released code):
@@ -30,6 +38,15 @@ import casadi as ca
 DISTANCE_WEIGHT = 1.0  # per second, on the distance normalised by the distance scale
 SUCCESS_BONUS = 1.0
 FAILURE_PENALTY = 1.0
+#: the ``ocp`` reward's weight on the final-state error E_T = (distance / tolerance)² +
+#: (speed / speed tolerance)², the stand-in for the OCP's final-state constraint: an error
+#: at the edge of the band (E_T = 1 or 2) costs a few times the optimal objective
+#: (0.02–0.04 on the elbow reach)
+TERMINAL_WEIGHT = 0.1
+#: the ``ocp`` reward's bonus for a final state inside the target band (held at the end)
+HOLD_BONUS = 1.0
+#: default weight of the ``ocp`` reward's potential Φ = −weight × distance / scale
+SHAPING_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -52,6 +69,14 @@ class StepOutcome:
             themselves where the task has none [rad].
         speeds: the model's coordinate speeds [rad/s].
         levels: the muscle excitations × the number of ``levels``.
+        previous_distance: the distance to the target before the step (None without one).
+        target_speed: the norm of the target's speed [rad/s or m/s] after the step.
+        tolerance: the target band's distance tolerance [rad or m].
+        speed_tolerance: the target band's speed tolerance [rad/s or m/s].
+        time_up: the step ends the task's horizon (0/1).
+        terminal_cost: the task's weighted terminal costs at the new state.
+        discount: the agent's discount γ (per control step) of the potential shaping.
+        shaping_weight: the weight of the potential Φ = −weight × distance / scale.
     """
 
     control_dt: float
@@ -67,6 +92,14 @@ class StepOutcome:
     joint_reference: Any
     speeds: Any
     levels: Any
+    previous_distance: Any | None = None
+    target_speed: Any = 0.0
+    tolerance: float = 1.0
+    speed_tolerance: float = 1.0
+    time_up: Any = 0
+    terminal_cost: Any = 0.0
+    discount: float = 0.99
+    shaping_weight: float = SHAPING_WEIGHT
 
 
 def task_reward(s: StepOutcome) -> Any:
@@ -76,6 +109,43 @@ def task_reward(s: StepOutcome) -> Any:
         r = r - DISTANCE_WEIGHT * s.distance / s.distance_scale * s.control_dt
         r = r + SUCCESS_BONUS * s.success
     return r - FAILURE_PENALTY * s.failed
+
+
+def potential(s: StepOutcome, distance: Any) -> Any:
+    """The shaping potential Φ = −``shaping_weight`` × ``distance`` / scale of the ``ocp``
+    reward."""
+    return -s.shaping_weight * distance / s.distance_scale
+
+
+def shaping(s: StepOutcome) -> Any:
+    """Potential-based shaping F = γ Φ(s') − Φ(s) (Ng, Harada & Russell 1999), with
+    Φ(s') = 0 where the step ends the episode (the horizon or a failure), so that an
+    episode's discounted sum of F is −Φ(s_0), whatever the actions."""
+    end = ca.logic_or(s.time_up, s.failed)
+    return s.discount * ca.if_else(end, 0, potential(s, s.distance)) \
+        - potential(s, s.previous_distance)
+
+
+def final_state_error(s: StepOutcome) -> Any:
+    """E_T = (distance / tolerance)² + (speed / speed tolerance)² of the state after the
+    step: the ``ocp`` reward's stand-in for the OCP's final-state constraint."""
+    return (s.distance / s.tolerance)**2 + (s.target_speed / s.speed_tolerance)**2
+
+
+def ocp_reward(s: StepOutcome) -> Any:
+    """The ``ocp`` reward: the OCP's objective as a return (see the module docstring).
+
+    Its undiscounted sum over a full-horizon episode without shaping is −J − w_T E_T +
+    HOLD_BONUS × held, with J the OCP's objective (running and terminal costs) evaluated on the
+    episode: on the OCP's own solution (E_T = 0, held) it is −J* + HOLD_BONUS. Tasks without a
+    target (the circle) get the running and terminal costs only."""
+    r = -s.running_cost
+    end = ca.logic_or(s.time_up, s.failed)
+    final = s.terminal_cost
+    if s.distance is not None:
+        final = final + TERMINAL_WEIGHT * final_state_error(s) - HOLD_BONUS * s.in_band
+        r = r + shaping(s)
+    return r - ca.if_else(end, final, 0) - FAILURE_PENALTY * s.failed
 
 
 def noorani2025_reward(s: StepOutcome) -> Any:
@@ -100,8 +170,14 @@ def ko2018_reward(s: StepOutcome) -> Any:
 
 #: the ``reward`` option's names and their functions
 REWARDS: dict[str, Callable[[StepOutcome], Any]] = {
-    "task": task_reward, "noorani2025": noorani2025_reward, "ko2018": ko2018_reward}
+    "task": task_reward, "ocp": ocp_reward, "noorani2025": noorani2025_reward,
+    "ko2018": ko2018_reward}
+#: the rewards whose episodes run the whole horizon by default (no termination on success:
+#: the OCP's task is to be at the target at the final time)
+FULL_HORIZON = ("ocp",)
 
 
-__all__ = ["DISTANCE_WEIGHT", "FAILURE_PENALTY", "REWARDS", "SUCCESS_BONUS", "StepOutcome",
-           "ko2018_reward", "noorani2025_reward", "task_reward"]
+__all__ = ["DISTANCE_WEIGHT", "FAILURE_PENALTY", "FULL_HORIZON", "HOLD_BONUS", "REWARDS",
+           "SHAPING_WEIGHT", "SUCCESS_BONUS", "TERMINAL_WEIGHT", "StepOutcome",
+           "final_state_error", "ko2018_reward", "noorani2025_reward", "ocp_reward",
+           "potential", "shaping", "task_reward"]

@@ -111,7 +111,9 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
     file's ``env_kwargs`` updated by ``env_options``; the task built from them as the
     environment builds it, so an instance option out of range is refused here), timesteps,
     rows, the seed (0 <= seed < 2**32), the algorithm against the action mode and, with
-    ``imitation``, against behaviour cloning. Raises a one-line BrachiumError on bad input."""
+    ``imitation``, against behaviour cloning; with the ``ocp`` reward the shaping's
+    ``discount`` is the agent's ``gamma`` unless given. Raises a one-line BrachiumError on
+    bad input."""
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.agents import algorithm, check_action_mode, hyperparameters
 
@@ -128,6 +130,8 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
                        low=1, high=4096)
     seed = check_int("seed", seed, low=0, high=MAX_SEED)
     options = {**dict(params.pop("env_kwargs", None) or {}), **env_options}
+    if options.get("reward") == "ocp" and "discount" not in options and "gamma" in params:
+        options["discount"] = params["gamma"]  # the shaping is invariant with the agent's γ
     config = check_env_options(env_id, options)
     check_action_mode(algo, config.action_mode)
     if imitation and algo not in ("ppo", "sac"):
