@@ -152,6 +152,36 @@ def real_list(count: int | Sequence[int] | None = None, low: float | None = None
     return parse
 
 
+def integer_list(low: int, high: int) -> Callable[[str], tuple[int, ...]]:
+    """A ``type=`` for a list of distinct integers in ``[low, high]``: ``0-4`` (a range, both
+    ends included), ``0,2,7`` or a mix (``0-2,9``); empty items, a range whose end is below
+    its start and repeated values are refused."""
+
+    def parse(text: str) -> tuple[int, ...]:
+        values: list[int] = []
+        for k, item in enumerate(text.split(","), start=1):
+            item = item.strip()
+            first, dash, last = item.partition("-")
+            try:
+                ends = [int(first), int(last)] if dash else [int(item)]
+            except ValueError:
+                raise argparse.ArgumentTypeError(
+                    f"must be integers or ranges like 0-4, separated by commas, got {text!r} "
+                    f"(item {k}: {item!r})") from None
+            for value in ends:
+                _check(value, str(value), low, high, False, False, "")
+            if ends[-1] < ends[0]:
+                raise argparse.ArgumentTypeError(
+                    f"must have ranges from low to high, got {item!r} in {text!r}")
+            values.extend(range(ends[0], ends[-1] + 1))
+        if len(set(values)) != len(values):
+            raise argparse.ArgumentTypeError(f"must not repeat a value, got {text!r}")
+        return tuple(values)
+
+    parse.__name__ = "list"
+    return parse
+
+
 def key_values(items: Sequence[str] | None, option: str,
                parse: Callable[[str], object] = str) -> dict[str, object]:
     """``["KEY=VALUE", ...]`` (from a repeatable option) as a dict, each value through

@@ -8,6 +8,14 @@ behaviour-clones the policy on them before training; everything (every ``--hp`` 
 ``--option`` value, the seed, the algorithm against the action mode and the teacher, ``--out``)
 is validated before the first solve. Without the ``rl`` extra the command says how to install
 it.
+
+``--seeds 0-4`` trains one run per seed, ``OUT/seed-<K>``, each an ordinary training run
+(``evaluate`` and ``compare`` take it; a rerun resumes each where it stopped and skips the
+finished ones), ``--executor local:N`` or ``dask://HOST:PORT`` (the executors of ``sweep``,
+:mod:`brachium.compare.executors`) running several at a time. ``OUT`` itself is a run
+directory of the command ``train-seeds`` whose ``summary.json`` lists the seeds and their state.
+Exit status with ``--seeds``: 0 all done, 1 a seed failed (its error printed), 2 bad input,
+130/143 interrupted.
 """
 
 from __future__ import annotations
@@ -18,11 +26,13 @@ from pathlib import Path
 from typing import Any
 
 from brachium import interrupts
-from brachium.cli.args import integer, key_values, naming
+from brachium.cli.args import integer, integer_list, key_values, naming
 from brachium.errors import BrachiumError, ParameterError, require_extra
 from brachium.rl import ENVIRONMENTS  # importable without the rl extra
 
 ALGO_NAMES = ("ppo", "sac", "dqn", "ddqn", "apg")
+#: the command of a directory of seeds (``--seeds``) in its ``summary.json``
+SEEDS_COMMAND = "train-seeds"
 
 
 def add_parser(sub: Any) -> argparse.ArgumentParser:
@@ -46,6 +56,12 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
                         help="rows of the batched VecEnv (default: the hyperparameters')")
     parser.add_argument("--seed", type=integer(0, 2**32 - 1), default=0,
                         help="seed of agent and envs, 0 <= seed < 2**32 (0)")
+    parser.add_argument("--seeds", type=integer_list(0, 2**32 - 1), default=None,
+                        metavar="LIST", help="train one run per seed into OUT/seed-<K>, e.g. "
+                        "0-4 or 0,3,7 (instead of --seed)")
+    parser.add_argument("--executor", default=None,
+                        help="with --seeds: local:N (N runs at a time) or dask://HOST:PORT "
+                             "(default: one after the other in this process)")
     parser.add_argument("--hp", action="extend", nargs="+", default=[], metavar="KEY=VALUE",
                         help="override a hyperparameter (repeatable), e.g. learning_rate=1e-3 "
                              "or 'policy_kwargs={net_arch: [32, 32]}'")
@@ -104,8 +120,86 @@ def _interrupted_message(error: KeyboardInterrupt, out: Path, existed: bool) -> 
     return "brachium train: interrupted before any result was written"
 
 
+def seed_directory(out: Path, seed: int) -> Path:
+    """The run directory of ``seed`` in a directory of seeds."""
+    return Path(out) / f"seed-{seed}"
+
+
+def run_train_seeds(args: argparse.Namespace) -> int:
+    """``brachium train --seeds``: one training run per seed (see the module docstring)."""
+    from brachium.compare.executors import Runner, parse_executor
+    from brachium.runs import check_output_directory, run_directory
+
+    out = Path(args.out)
+    try:
+        require_extra("stable_baselines3", "rl", feature="brachium train")
+        require_extra("torch", "rl", feature="brachium train")
+        from brachium.rl.training import COMMAND, plan, train
+
+        if args.algo == "apg" or args.teacher_ocp:
+            raise ParameterError("--seeds is implemented for the SB3 agents without "
+                                 "--teacher-ocp (ppo, sac, dqn, ddqn)")
+        if args.seed != 0:
+            raise ParameterError("give --seed or --seeds, not both")
+        kwargs = train_options(args)
+        kwargs["progress"] = False
+        settings = {k: v for k, v in kwargs.items() if k not in ("out", "progress", "seed")}
+        for seed in args.seeds:
+            plan(args.env, seed=seed, **settings)
+            check_output_directory(seed_directory(out, seed), mode="update", command=COMMAND)
+        executor = parse_executor(args.executor) if args.executor is not None else None
+        run = run_directory(out, command=SEEDS_COMMAND, argv=getattr(args, "argv", ()),
+                            mode="update")
+    except BrachiumError as error:
+        print(f"brachium train: error: {' '.join(str(error).split())}", file=sys.stderr)
+        return 2
+    seeds = list(args.seeds)
+    state: dict[str, str] = {}
+    with run:
+        run.summary(env_id=args.env, algo=args.algo, seeds=seeds,
+                    executor=None if executor is None else str(executor))
+        jobs = {seed: {**kwargs, "seed": seed, "out": seed_directory(out, seed)}
+                for seed in seeds}
+        if executor is None:
+            for seed in seeds:
+                state[str(seed)] = _one_seed(train, args.env, jobs[seed])
+        else:
+            with Runner(executor) as runner:
+                futures = {seed: runner.executor.submit(_one_seed, train, args.env, jobs[seed])
+                           for seed in seeds}
+                for seed in seeds:
+                    state[str(seed)] = futures[seed].result()
+        failed = {k: v for k, v in state.items() if v != "complete"}
+        for seed, message in failed.items():
+            print(f"brachium train: seed {seed}: {message}", file=sys.stderr)
+        run.summary(complete=not failed, runs={k: str(seed_directory(out, int(k)))
+                                               for k in state}, state=state)
+    for seed in seeds:
+        if state.get(str(seed)) == "complete":
+            print(seed_directory(out, seed) / "model.zip")
+    if run.exit_code:
+        return run.exit_code
+    return 1 if any(v != "complete" for v in state.values()) else 0
+
+
+def _one_seed(train: Any, env_id: str, job: dict[str, Any]) -> str:
+    """Train one seed's run (in this process or an executor's worker): ``complete``, or the
+    error's message (a bad run must not stop the other seeds)."""
+    try:
+        train(env_id, **job)
+    except BrachiumError as error:
+        return f"error: {' '.join(str(error).split())}"
+    return "complete"
+
+
 def run_train(args: argparse.Namespace) -> int:
     """Run ``brachium train`` (see the module docstring for the exit status)."""
+    if getattr(args, "seeds", None) is not None:
+        return run_train_seeds(args)
+    if getattr(args, "executor", None) is not None:
+        print("brachium train: error: --executor runs the seeds of --seeds; give --seeds",
+              file=sys.stderr)
+        return 2
     demonstrations = getattr(args, "demonstrations", None)
     out = Path(args.out)
     existed = out.exists()
@@ -150,4 +244,5 @@ def run_train(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["add_parser", "add_train_arguments", "env_options", "run_train", "train_options"]
+__all__ = ["SEEDS_COMMAND", "add_parser", "add_train_arguments", "env_options", "run_train",
+           "run_train_seeds", "seed_directory", "train_options"]

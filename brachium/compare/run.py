@@ -85,6 +85,24 @@ def _key(task: Task) -> dict[str, Any]:
                      "periodic": list(task.periodic)})
 
 
+def stored_optima(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
+                  *folders: Path | None, scheme: str | None = None) -> list[Trajectory | None]:
+    """The stored converged optimum of each instance (``options[i]`` of ``tasks[i]``) found
+    under ``folders`` (a ``compare`` directory, its ``ocp/``, or one solution's folder), or
+    None: the same instance options, the same task (:func:`_key`) and, unless ``scheme`` is
+    None, the same transcription (its ``repr``)."""
+    stored = _stored_solutions(*folders)
+    found: list[Trajectory | None] = [None] * len(tasks)
+    for i, (task, opts) in enumerate(zip(tasks, options, strict=True)):
+        meta = _key(task)
+        for folder, info in stored:
+            if info.get("status") == "ok" and (scheme is None or info.get("scheme") == scheme) \
+                    and info.get("task") == meta and _same(info.get("options", {}), opts):
+                found[i] = Trajectory.load(folder / "trajectory")
+                break
+    return found
+
+
 def solution_summary(solution: Any) -> dict[str, Any]:
     """The figures of an :class:`~brachium.ocp.Solution` without its arrays."""
     fields = ("success", "status", "iterations", "solve_time_s", "build_time_s", "objective",
@@ -108,17 +126,9 @@ def solve_instances(tasks: Sequence[Task], options: Sequence[Mapping[str, Any]],
     from brachium.ocp.solution import SolverOptions
 
     transcription = ocp.transcription(scheme, nodes)
-    stored = _stored_solutions(run.path / "ocp", ocp_dir)
-    trajectories: list[Trajectory | None] = [None] * len(tasks)
-    statuses = [""] * len(tasks)
-    for i, (task, opts) in enumerate(zip(tasks, options, strict=True)):
-        meta = _key(task)
-        for folder, info in stored:
-            if info.get("status") == "ok" and info.get("scheme") == repr(transcription) and \
-                    info.get("task") == meta and _same(info.get("options", {}), opts):
-                trajectories[i] = Trajectory.load(folder / "trajectory")
-                statuses[i] = info.get("status", "ok")
-                break
+    trajectories = stored_optima(tasks, options, run.path / "ocp", ocp_dir,
+                                 scheme=repr(transcription))
+    statuses = ["ok" if t is not None else "" for t in trajectories]
     solved = 0
     todo = [i for i, t in enumerate(trajectories) if t is None]
     settings = SolverOptions(max_iter=max_iter)
@@ -335,4 +345,4 @@ def compare(task_family: str, policy_run_dir: str | Path | None = None,
 
 
 __all__ = ["COMMAND", "COMPARE_TASKS", "SETTINGS_FILE", "Policies", "check_settings", "compare",
-           "policy_runs", "solution_summary", "solve_instances"]
+           "policy_runs", "solution_summary", "solve_instances", "stored_optima"]

@@ -250,12 +250,50 @@ def trajectory_metrics(task: Task, traj: Trajectory) -> dict[str, float]:
             **scoring.trajectory_metrics(task, traj)}
 
 
+def draw_instances(policy: TrainedPolicy, episodes: int, seed: int) -> list[dict[str, Any]]:
+    """``episodes`` instance-option dicts drawn with ``seed`` from the policy's task family
+    (the environment's fixed options kept): the instances of :func:`evaluate` and, drawn the
+    same way, of ``brachium compare --seed``."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.config import make_config
+    from brachium.tasks import family
+
+    fam_name, defaults = ENVIRONMENTS[policy.env_id]
+    fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
+    rng = np.random.default_rng(seed)
+    fam = family(fam_name)
+    return [fam.sample(rng, policy.task.model, fixed) for _ in range(episodes)]
+
+
+def _score(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]], run: Any,
+           prefix: str, seed: int, reference_effort: Sequence[float | None] | None = None
+           ) -> dict[str, Any]:
+    """Roll ``policy`` out on ``instances``, save the trajectories under ``prefix`` in the
+    run directory ``run`` and return the metrics (:func:`evaluate`'s ``metrics.json``); with
+    ``reference_effort`` (the OCP's effort of each instance, None where unknown) each episode
+    also gets ``effort_ratio`` = effort / the OCP's."""
+    trajectories = rollout(policy, instances, deterministic=True)
+    per_episode = []
+    for i, traj in enumerate(trajectories):
+        run.save_trajectory(traj, f"{prefix}trajectories/episode_{i:04d}")
+        row = trajectory_metrics(policy.task, traj)
+        if reference_effort is not None and reference_effort[i] is not None:
+            row["effort_ratio"] = row["effort"] / float(reference_effort[i])
+        per_episode.append(row)
+    stats = describe_each(per_episode, seed=seed)
+    return {"env_id": policy.env_id, "algo": policy.algo, "episodes": len(instances),
+            "seed": seed, "success_rate": stats.get("success", {}).get("mean", 0.0),
+            "reached_rate": stats.get("reached", {}).get("mean"),
+            "metrics": stats, "episodes_detail": per_episode, "instances": list(instances),
+            "trajectories": trajectories}
+
+
 def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
              out: str | Path, argv: Sequence[str] = ()) -> dict[str, Any]:
     """Deterministic rollouts of the run's policy on ``episodes`` instances drawn with
-    ``seed`` (the family's distribution, the env's fixed options kept), written to the run
-    directory ``out`` (:func:`brachium.runs.run_directory`, replaced as a whole):
-    ``trajectories/episode_<i>`` (Trajectory.save), ``metrics.json`` (per metric
+    ``seed`` (:func:`draw_instances`: the family's distribution, the env's fixed options
+    kept), written to the run directory ``out`` (:func:`brachium.runs.run_directory`, replaced
+    as a whole): ``trajectories/episode_<i>`` (Trajectory.save), ``metrics.json`` (per metric
     :func:`brachium.statistics.describe`: mean, spread, percentiles, IQM with its 95 %
     bootstrap interval; success rate = held at the end, reached rate; per-episode values),
     ``figures/`` (joint angles, excitations, hand paths) and ``summary.json``. Returns the
@@ -270,42 +308,137 @@ def evaluate(run_dir: str | Path, *, episodes: int = 100, seed: int = 0,
             damaged file (:func:`load_policy`).
         Interrupted: SIGINT or SIGTERM arrived (what was written is kept beside ``out``).
     """
-    from brachium.rl import ENVIRONMENTS
-    from brachium.rl.config import make_config
     from brachium.runs import check_output_directory, run_directory
-    from brachium.tasks import family
 
     episodes = check_int("episodes", episodes, 1, 100_000)
     seed = check_int("seed", seed, 0, 2**32 - 1)
     check_output_directory(out, command="evaluate")
     policy = load_policy(run_dir)
     run = run_directory(out, command="evaluate", argv=argv, reraise=True)
-    fam_name, defaults = ENVIRONMENTS[policy.env_id]
-    fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
-    rng = np.random.default_rng(seed)
-    fam = family(fam_name)
-    instances = [fam.sample(rng, policy.task.model, fixed) for _ in range(episodes)]
+    instances = draw_instances(policy, episodes, seed)
     metrics: dict[str, Any] = {}
     with run:
         run.summary(run_dir=str(run_dir), env_id=policy.env_id, algo=policy.algo,
                     episodes=episodes, seed=seed)
-        trajectories = rollout(policy, instances, deterministic=True)
-        per_episode = []
-        for i, traj in enumerate(trajectories):
-            run.save_trajectory(traj, f"trajectories/episode_{i:04d}")
-            per_episode.append(trajectory_metrics(policy.task, traj))
-        stats = describe_each(per_episode, seed=seed)
-        metrics = {"run_dir": str(run_dir), "env_id": policy.env_id, "algo": policy.algo,
-                   "episodes": episodes, "seed": seed,
-                   "success_rate": stats.get("success", {}).get("mean", 0.0),
-                   "reached_rate": stats.get("reached", {}).get("mean"),
-                   "metrics": stats, "episodes_detail": per_episode, "instances": instances}
+        metrics = _score(policy, instances, run, "", seed)
+        trajectories = metrics.pop("trajectories")
+        metrics = {"run_dir": str(run_dir), **metrics}
         run.write_json("metrics.json", metrics)
         rollout_figures(policy.task, trajectories, run.file("figures"),
                         metadata=run.png_metadata)
         run.summary(complete=True, success_rate=metrics["success_rate"],
                     reached_rate=metrics["reached_rate"])
     return metrics
+
+
+#: the per-run figures that :func:`evaluate_runs` aggregates across runs (seeds): the rate of
+#: held at the end, of reached, and the median of each episode metric named
+ACROSS_RUNS = ("success_rate", "reached_rate", "effort", "effort_ratio",
+               "final_angle_error_deg", "final_hand_error_m", "rms_tracking_error_m", "return")
+
+
+def run_directories(paths: Sequence[str | Path]) -> list[Path]:
+    """The training runs named by ``paths``: a run directory itself (it has ``config.json``),
+    or a directory of seeds (``brachium train --seeds``: its ``seed-<K>`` runs, by K).
+
+    Raises:
+        RunNotFoundError: a path is neither (named), or a run is named twice.
+    """
+    found: list[Path] = []
+    for path in map(Path, paths):
+        if (path / "config.json").exists():
+            found.append(path)
+            continue
+        seeds = sorted((p for p in path.glob("seed-*") if (p / "config.json").exists()),
+                       key=lambda p: int(p.name.split("-", 1)[1])
+                       if p.name.split("-", 1)[1].isdigit() else -1)
+        if not seeds:
+            raise RunNotFoundError(f"{path} holds no finished training run (no config.json) "
+                                   "and no directory of seeds (seed-<K>/config.json)")
+        found.extend(seeds)
+    resolved = [p.resolve() for p in found]
+    if len(set(resolved)) != len(resolved):
+        raise RunNotFoundError(f"a run is named twice among {[str(p) for p in paths]}")
+    return found
+
+
+def _labels(runs: Sequence[Path]) -> list[str]:
+    """A unique label of each run: its directory name, with its parent's where names repeat."""
+    names = [p.name for p in runs]
+    return [f"{p.parent.name}/{p.name}" if names.count(p.name) > 1 else p.name for p in runs]
+
+
+def evaluate_runs(run_dirs: Sequence[str | Path], *, episodes: int = 100, seed: int = 0,
+                  out: str | Path, argv: Sequence[str] = (),
+                  reference_effort: Sequence[float | None] | None = None) -> dict[str, Any]:
+    """:func:`evaluate` of several runs (the seeds of one learner; a directory of seeds
+    counts as its runs, :func:`run_directories`) on the **same** ``episodes`` instances,
+    with the figures of each run and their aggregate across runs.
+
+    ``out`` (replaced as a whole) holds ``runs/<label>/metrics.json`` and ``.../trajectories/``
+    per run, and ``metrics.json``: ``runs`` (label, run directory, training seed and the
+    :data:`ACROSS_RUNS` figures of each: rates, and per-episode medians), and ``across_runs``:
+    :func:`brachium.statistics.describe` of each figure over the runs (mean, IQM with its 95 %
+    percentile-bootstrap interval, Agarwal et al. 2021). ``reference_effort`` (the OCP's
+    effort on each instance, from stored OCP solutions of the same instances, None where
+    unknown) adds ``effort_ratio``; a run is an interval's sample, so five seeds give a wide
+    interval, as they should.
+
+    Raises:
+        ParameterError: bad ``episodes`` or ``seed``, runs of different environments or
+            fixed options (they would not see the same instances), a ``reference_effort``
+            of another length.
+        OutputDirectoryError, RunNotFoundError, RunFileError: as :func:`evaluate`.
+    """
+    from brachium.runs import check_output_directory, run_directory
+
+    episodes = check_int("episodes", episodes, 1, 100_000)
+    seed = check_int("seed", seed, 0, 2**32 - 1)
+    check_output_directory(out, command="evaluate")
+    runs = run_directories(run_dirs)
+    policies = [load_policy(r) for r in runs]
+    instances = draw_instances(policies[0], episodes, seed)
+    for r, policy in zip(runs[1:], policies[1:], strict=True):
+        if policy.env_id != policies[0].env_id or \
+                draw_instances(policy, episodes, seed) != instances:
+            raise ParameterError(f"{r} was trained on {policy.env_id} with options "
+                                 f"{policy.env_options}, which draw other instances than "
+                                 f"{runs[0]} ({policies[0].env_id}, "
+                                 f"{policies[0].env_options})")
+    if reference_effort is not None and len(reference_effort) != episodes:
+        raise ParameterError(f"reference_effort has {len(reference_effort)} values for "
+                             f"{episodes} episodes")
+    labels = _labels(runs)
+    run = run_directory(out, command="evaluate", argv=argv, reraise=True)
+    result: dict[str, Any] = {}
+    with run:
+        run.summary(run_dirs=[str(r) for r in runs], episodes=episodes, seed=seed)
+        rows = []
+        for label, r, policy in zip(labels, runs, policies, strict=True):
+            metrics = _score(policy, instances, run, f"runs/{label}/", seed, reference_effort)
+            metrics.pop("trajectories")
+            run.write_json(f"runs/{label}/metrics.json", {"run_dir": str(r), **metrics})
+            row: dict[str, Any] = {"label": label, "run_dir": str(r),
+                                   "training_seed": policy.config.get("seed")}
+            for key in ACROSS_RUNS:
+                if key.endswith("_rate"):
+                    row[key] = metrics[key]
+                elif key in metrics["metrics"]:
+                    row[key] = metrics["metrics"][key]["median"]
+            rows.append(row)
+        figures = [{k: v for k, v in row.items() if k in ACROSS_RUNS and v is not None}
+                   for row in rows]
+        result = {"env_id": policies[0].env_id, "episodes": episodes, "seed": seed,
+                  "instances": instances, "runs": rows,
+                  "across_runs": describe_each(figures, seed=seed),
+                  "note": "per run: success_rate (held at the end) and reached_rate over the "
+                          "episodes, medians over the episodes of the other figures; "
+                          "across_runs: their statistics over the runs"}
+        run.write_json("metrics.json", result)
+        across = result["across_runs"]
+        run.summary(complete=True, runs=len(runs),
+                    success_rate_iqm=across.get("success_rate", {}).get("iqm"))
+    return result
 
 
 def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: Path, *,
@@ -361,5 +494,6 @@ def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: P
     return written
 
 
-__all__ = ["RunNotFoundError", "TrainedPolicy", "evaluate", "load_policy", "rollout",
-           "rollout_figures", "trajectory_metrics"]
+__all__ = ["ACROSS_RUNS", "RunNotFoundError", "TrainedPolicy", "draw_instances", "evaluate",
+           "evaluate_runs", "load_policy", "rollout", "rollout_figures", "run_directories",
+           "trajectory_metrics"]
