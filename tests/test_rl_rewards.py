@@ -33,14 +33,16 @@ def test_the_return_of_the_replayed_optimum_is_minus_the_ocp_objective():
         _, reward, terminated, truncated, _ = env.step(2 * sol.trajectory.u[k] - 1)
         total += reward
         done = terminated or truncated
-    assert truncated and not terminated  # the whole horizon: no termination on success
+    # the whole horizon (no termination on success), ended as a termination at T
+    assert terminated and not truncated
     assert any(t.terminal is not None for t in task.terms)  # the final rest is in J*
     assert total == pytest.approx(-sol.objective + HOLD_BONUS, abs=1e-3 * sol.objective)
 
 
 def test_final_state_terms_of_an_episode_that_misses_the_target():
     """With zero excitation the elbow stays far from the target: the return is minus the
-    running cost, the terminal cost and TERMINAL_WEIGHT × E_T of the final state, no bonus."""
+    running cost and ln(1 + the terminal cost + TERMINAL_WEIGHT × E_T) of the final state, no
+    bonus."""
     env = gym.make("brachium/ElbowReach-v0", reward="ocp", shaping_weight=0.0, **REACH)
     env.reset(seed=0)
     batch = env.unwrapped.batch
@@ -49,7 +51,7 @@ def test_final_state_terms_of_an_episode_that_misses_the_target():
         _, reward, terminated, truncated, info = env.step(-np.ones(2))
         total += reward
         running += info["running_cost"]
-    assert truncated and not terminated
+    assert terminated and not truncated
     x = batch.x[0]
     m = batch.model
     error = (x[m.state_index("theta_elbow")] - math.radians(110)) / math.radians(5)
@@ -57,7 +59,7 @@ def test_final_state_terms_of_an_episode_that_misses_the_target():
     terminal = sum(t.weight * float(t.terminal(x, batch.p0, batch.c[0]))
                    for t in batch.task.terms if t.terminal is not None)
     assert abs(error) > 1  # outside the band
-    expected = -running - terminal - TERMINAL_WEIGHT * (error**2 + speed**2)
+    expected = -running - math.log1p(terminal + TERMINAL_WEIGHT * (error**2 + speed**2))
     assert total == pytest.approx(expected, rel=1e-9)
 
 
@@ -103,13 +105,13 @@ def test_a_failure_pays_the_final_state_terms_where_it_ends():
         _, reward, terminated, truncated, info = env.step(np.array([1.0, -1.0]))
         if terminated or truncated:
             break
-    assert terminated, "full biceps should leave the joint range"
+    assert terminated and env.unwrapped.batch.k[0] < 100, "full biceps leaves the range"
     x, m = batch.x[0], batch.model
     e = (x[m.state_index("theta_elbow")] - math.radians(110)) / math.radians(5)
     s = x[m.state_index("omega_elbow")] / 1.57
     terminal = sum(t.weight * float(t.terminal(x, batch.p0, batch.c[0]))
                    for t in batch.task.terms if t.terminal is not None)
-    expected = -info["running_cost"] - terminal - TERMINAL_WEIGHT * (e**2 + s**2) \
+    expected = -info["running_cost"] - math.log1p(terminal + TERMINAL_WEIGHT * (e**2 + s**2)) \
         - FAILURE_PENALTY
     assert reward == pytest.approx(expected, rel=1e-9)
 

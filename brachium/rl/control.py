@@ -31,7 +31,7 @@ from typing import Any
 import casadi as ca
 
 from brachium.rl.config import DWELL_STEPS, INCREMENT, LEVELS, EnvConfig
-from brachium.rl.rewards import REWARDS, StepOutcome
+from brachium.rl.rewards import FULL_HORIZON, REWARDS, StepOutcome
 from brachium.rl.step import references, step_function
 from brachium.tasks import Task
 
@@ -266,6 +266,8 @@ class ControlStep:
         reward = REWARDS[cfg.reward](outcome)
         terminated = ca.logic_or(out_of_range, success) if cfg.terminate_on_success \
             else out_of_range
+        if cfg.reward in FULL_HORIZON:  # the finite horizon's end is its terminal state
+            terminated = ca.logic_or(terminated, time_up)
         truncated = ca.logic_and(time_up, ca.logic_not(terminated))
         rms = ca.sqrt(sq_err / ca.fmax(k_next, 1))
         is_success = succeeded_next if target is not None else \

@@ -214,7 +214,10 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
             length[i] = k + 1
             success[i] = bool(batch.dwell[i] >= DWELL_STEPS) if has_target else \
                 bool(infos[i].get("is_success", False))
-            terminated_any[i] = bool(terminated[i])
+            # a termination before the horizon is a failure (no success ends a rollout); at
+            # the horizon (a full-horizon reward terminates there) only a state out of range
+            terminated_any[i] = bool(terminated[i]) and (k + 1 < batch.n_steps
+                                                         or _out_of_range(task, batch.x[i]))
         alive &= ~(terminated | truncated)
         if not alive.any():
             break
@@ -240,6 +243,15 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
                               model.controls, model.outputs, meta,
                               complete=not terminated_any[i]))
     return out
+
+
+def _out_of_range(task: Task, x: np.ndarray) -> bool:
+    """Whether the state ``x`` has left the joint range or is not finite (the environments'
+    failure)."""
+    q = np.array([x[i] for i in task.model.coordinates])
+    lower = np.array([task.lower[i] for i in task.model.coordinates])
+    upper = np.array([task.upper[i] for i in task.model.coordinates])
+    return bool(not np.isfinite(x).all() or (q < lower).any() or (q > upper).any())
 
 
 def trajectory_metrics(task: Task, traj: Trajectory) -> dict[str, float]:

@@ -135,17 +135,24 @@ def final_state_error(s: StepOutcome) -> Any:
 def ocp_reward(s: StepOutcome) -> Any:
     """The ``ocp`` reward: the OCP's objective as a return (see the module docstring).
 
-    Its undiscounted sum over a full-horizon episode without shaping is −J − w_T E_T +
-    HOLD_BONUS × held, with J the OCP's objective (running and terminal costs) evaluated on the
-    episode: on the OCP's own solution (E_T = 0, held) it is −J* + HOLD_BONUS. Tasks without a
-    target (the circle) get the running and terminal costs only."""
+    Its undiscounted sum over a full-horizon episode without shaping is −L − ln(1 + E +
+    w_T E_T) + HOLD_BONUS × held, with L the OCP's running cost and E its terminal cost
+    evaluated on the episode. The end terms enter through ln(1 + ·), whose slope is 1 where
+    they vanish: the OCP's optimum meets its final constraints and ends at rest (E* ≈ 5e-7 on
+    the elbow reach, E_T = 0), so the first-order optimality conditions there are the OCP's
+    and the return of its solution is −J* + HOLD_BONUS to within E*², while a poor final
+    state (the final-rest term θ''(T)² is 10²–10³ for an exploring policy) costs a bounded
+    amount instead of swamping every other reward. Tasks without a target (the circle) get the
+    running and terminal costs only."""
     r = -s.running_cost
     end = ca.logic_or(s.time_up, s.failed)
     final = s.terminal_cost
+    bonus = 0
     if s.distance is not None:
-        final = final + TERMINAL_WEIGHT * final_state_error(s) - HOLD_BONUS * s.in_band
+        final = final + TERMINAL_WEIGHT * final_state_error(s)
+        bonus = HOLD_BONUS * s.in_band
         r = r + shaping(s)
-    return r - ca.if_else(end, final, 0) - FAILURE_PENALTY * s.failed
+    return r - ca.if_else(end, ca.log1p(final) - bonus, 0) - FAILURE_PENALTY * s.failed
 
 
 def noorani2025_reward(s: StepOutcome) -> Any:
@@ -173,7 +180,9 @@ REWARDS: dict[str, Callable[[StepOutcome], Any]] = {
     "task": task_reward, "ocp": ocp_reward, "noorani2025": noorani2025_reward,
     "ko2018": ko2018_reward}
 #: the rewards whose episodes run the whole horizon by default (no termination on success:
-#: the OCP's task is to be at the target at the final time)
+#: the OCP's task is to be at the target at the final time), and end there as a termination
+#: (the finite-horizon problem ends at T; the time is observed), not a time-limit truncation
+#: that an agent would bootstrap across
 FULL_HORIZON = ("ocp",)
 
 
