@@ -41,7 +41,7 @@ def test_the_return_of_the_replayed_optimum_is_minus_the_ocp_objective():
 
 def test_final_state_terms_of_an_episode_that_misses_the_target():
     """With zero excitation the elbow stays far from the target: the return is minus the
-    running cost and ln(1 + the terminal cost + TERMINAL_WEIGHT × E_T) of the final state, no
+    running cost, ln(1 + the terminal cost) and TERMINAL_WEIGHT × E_T of the final state, no
     bonus."""
     env = gym.make("brachium/ElbowReach-v0", reward="ocp", shaping_weight=0.0, **REACH)
     env.reset(seed=0)
@@ -59,7 +59,7 @@ def test_final_state_terms_of_an_episode_that_misses_the_target():
     terminal = sum(t.weight * float(t.terminal(x, batch.p0, batch.c[0]))
                    for t in batch.task.terms if t.terminal is not None)
     assert abs(error) > 1  # outside the band
-    expected = -running - math.log1p(terminal + TERMINAL_WEIGHT * (error**2 + speed**2))
+    expected = -running - math.log1p(terminal) - TERMINAL_WEIGHT * (error**2 + speed**2)
     assert total == pytest.approx(expected, rel=1e-9)
 
 
@@ -111,7 +111,7 @@ def test_a_failure_pays_the_final_state_terms_where_it_ends():
     s = x[m.state_index("omega_elbow")] / 1.57
     terminal = sum(t.weight * float(t.terminal(x, batch.p0, batch.c[0]))
                    for t in batch.task.terms if t.terminal is not None)
-    expected = -info["running_cost"] - math.log1p(terminal + TERMINAL_WEIGHT * (e**2 + s**2)) \
+    expected = -info["running_cost"] - math.log1p(terminal) - TERMINAL_WEIGHT * (e**2 + s**2) \
         - FAILURE_PENALTY
     assert reward == pytest.approx(expected, rel=1e-9)
 

@@ -24,7 +24,7 @@ from brachium.errors import (
 )
 from brachium.models.model import Model
 from brachium.models.stepping import safe_rk4_substeps
-from brachium.rl.rewards import FULL_HORIZON, REWARDS, SHAPING_WEIGHT
+from brachium.rl.rewards import FULL_HORIZON, REWARDS, SHAPING_WEIGHT, TERMINAL_WEIGHT
 from brachium.tasks import family
 
 ACTION_MODES = ("continuous", "increment", "levels")
@@ -70,6 +70,7 @@ class EnvConfig:
             potential-based shaping (which leaves the optimum unchanged only with the agent's
             own γ).
         shaping_weight: the weight of the ``ocp`` reward's shaping potential (0: none).
+        terminal_weight: the weight of the ``ocp`` reward's final-state error.
     """
 
     family: str
@@ -84,13 +85,15 @@ class EnvConfig:
     info_level: str | None = None
     discount: float = 0.99
     shaping_weight: float = SHAPING_WEIGHT
+    terminal_weight: float = TERMINAL_WEIGHT
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
                 control_dt: float = 0.01, substep_dt: float | None = None,
                 terminate_on_success: bool | None = None, action_map: str = "linear",
                 info_level: str | None = None, discount: float = 0.99,
-                shaping_weight: float = SHAPING_WEIGHT, **options: Any) -> EnvConfig:
+                shaping_weight: float = SHAPING_WEIGHT,
+                terminal_weight: float = TERMINAL_WEIGHT, **options: Any) -> EnvConfig:
     """Validate options into an :class:`EnvConfig` (clear errors naming the option).
 
     Args:
@@ -107,6 +110,7 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
         info_level: see :data:`INFO_LEVELS`, or None.
         discount: the agent's γ for the ``ocp`` reward's shaping, in (0, 1].
         shaping_weight: the ``ocp`` reward's shaping weight, >= 0.
+        terminal_weight: the ``ocp`` reward's final-state weight, >= 0.
         **options: the family builder's options (instance options among them are fixed).
     """
     fam = family(family_name)
@@ -128,6 +132,7 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
     if discount == 0.0:
         raise ParameterError("discount must lie in (0, 1], got 0")
     shaping_weight = check_range("shaping_weight", shaping_weight, 0.0, 1e6)
+    terminal_weight = check_range("terminal_weight", terminal_weight, 0.0, 1e6)
     if substep_dt is not None:
         substep_dt = check_positive("substep_dt", substep_dt, "s")
         n_sub = control_dt / substep_dt
@@ -148,12 +153,13 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
             raise unknown_option(f"option of the {family_name} environment", key,
                                  [*accepted, "action_mode", "reward", "control_dt",
                                   "substep_dt", "terminate_on_success", "action_map",
-                                  "info_level", "discount", "shaping_weight"])
+                                  "info_level", "discount", "shaping_weight",
+                                  "terminal_weight"])
     fixed = {k: options.pop(k) for k in list(options) if k in fam.instance_options}
     return EnvConfig(family_name, action_mode, reward, control_dt, substep_dt,
                      tuple(sorted(fixed.items())), tuple(sorted(options.items())),
                      bool(terminate_on_success), action_map, info_level, float(discount),
-                     float(shaping_weight))
+                     float(shaping_weight), float(terminal_weight))
 
 
 def substeps_of(config: EnvConfig, model: Model) -> int:

@@ -262,7 +262,8 @@ class ControlStep:
             tolerance=float(target.tolerance) if target is not None else 1.0,
             speed_tolerance=float(target.speed_tolerance) if target is not None else 1.0,
             time_up=time_up, terminal_cost=self.terminal_cost(x_next, p, c),
-            discount=cfg.discount, shaping_weight=cfg.shaping_weight)
+            discount=cfg.discount, shaping_weight=cfg.shaping_weight,
+            terminal_weight=cfg.terminal_weight)
         reward = REWARDS[cfg.reward](outcome)
         terminated = ca.logic_or(out_of_range, success) if cfg.terminate_on_success \
             else out_of_range

@@ -38,11 +38,10 @@ import casadi as ca
 DISTANCE_WEIGHT = 1.0  # per second, on the distance normalised by the distance scale
 SUCCESS_BONUS = 1.0
 FAILURE_PENALTY = 1.0
-#: the ``ocp`` reward's weight on the final-state error E_T = (distance / tolerance)² +
-#: (speed / speed tolerance)², the stand-in for the OCP's final-state constraint: an error
-#: at the edge of the band (E_T = 1 or 2) costs a few times the optimal objective
-#: (0.02–0.04 on the elbow reach)
-TERMINAL_WEIGHT = 0.1
+#: default weight of the ``ocp`` reward's final-state error E_T = (distance / tolerance)² +
+#: (speed / speed tolerance)², the stand-in for the OCP's final-state constraint: with 1 a
+#: final state 1 rad from the target costs 131, one at the edge of the band 1–2
+TERMINAL_WEIGHT = 1.0
 #: the ``ocp`` reward's bonus for a final state inside the target band (held at the end)
 HOLD_BONUS = 1.0
 #: default weight of the ``ocp`` reward's potential Φ = −weight × distance / scale
@@ -77,6 +76,7 @@ class StepOutcome:
         terminal_cost: the task's weighted terminal costs at the new state.
         discount: the agent's discount γ (per control step) of the potential shaping.
         shaping_weight: the weight of the potential Φ = −weight × distance / scale.
+        terminal_weight: the weight w_T of the final-state error E_T.
     """
 
     control_dt: float
@@ -100,6 +100,7 @@ class StepOutcome:
     terminal_cost: Any = 0.0
     discount: float = 0.99
     shaping_weight: float = SHAPING_WEIGHT
+    terminal_weight: float = TERMINAL_WEIGHT
 
 
 def task_reward(s: StepOutcome) -> Any:
@@ -135,24 +136,23 @@ def final_state_error(s: StepOutcome) -> Any:
 def ocp_reward(s: StepOutcome) -> Any:
     """The ``ocp`` reward: the OCP's objective as a return (see the module docstring).
 
-    Its undiscounted sum over a full-horizon episode without shaping is −L − ln(1 + E +
-    w_T E_T) + HOLD_BONUS × held, with L the OCP's running cost and E its terminal cost
-    evaluated on the episode. The end terms enter through ln(1 + ·), whose slope is 1 where
-    they vanish: the OCP's optimum meets its final constraints and ends at rest (E* ≈ 5e-7 on
-    the elbow reach, E_T = 0), so the first-order optimality conditions there are the OCP's
-    and the return of its solution is −J* + HOLD_BONUS to within E*², while a poor final
-    state (the final-rest term θ''(T)² is 10²–10³ for an exploring policy) costs a bounded
-    amount instead of swamping every other reward. Tasks without a target (the circle) get the
-    running and terminal costs only."""
+    Its undiscounted sum over a full-horizon episode without shaping is −L − ln(1 + E) −
+    w_T E_T + HOLD_BONUS × held, with L the OCP's running cost and E its terminal cost
+    evaluated on the episode. The terminal cost enters through ln(1 + E), whose slope is 1
+    where it vanishes: the OCP's optimum ends at rest (E* ≈ 5e-7 on the elbow reach), so the
+    first-order optimality conditions there are the OCP's and the return of its solution is
+    −J* + HOLD_BONUS to within E*², while the final-rest term θ''(T)² of an exploring policy
+    (10²–10³) costs a bounded amount instead of swamping every other reward. The final-state
+    error E_T (0 at the optimum) enters linearly with the weight w_T (``terminal_weight``):
+    the OCP's constraint is hard, the larger w_T the closer the penalty. Tasks without a
+    target (the circle) get the running and terminal costs only."""
     r = -s.running_cost
     end = ca.logic_or(s.time_up, s.failed)
-    final = s.terminal_cost
-    bonus = 0
+    final = ca.log1p(s.terminal_cost)
     if s.distance is not None:
-        final = final + TERMINAL_WEIGHT * final_state_error(s)
-        bonus = HOLD_BONUS * s.in_band
+        final = final + s.terminal_weight * final_state_error(s) - HOLD_BONUS * s.in_band
         r = r + shaping(s)
-    return r - ca.if_else(end, ca.log1p(final) - bonus, 0) - FAILURE_PENALTY * s.failed
+    return r - ca.if_else(end, final, 0) - FAILURE_PENALTY * s.failed
 
 
 def noorani2025_reward(s: StepOutcome) -> Any:
