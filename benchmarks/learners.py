@@ -12,7 +12,11 @@
    every seed on the same 100 unseen instances; held at the end, reached and the median effort
    ratio to the OCP per seed, with IQM and 95 % bootstrap intervals across seeds.
 
-Prints one ``learners`` record per label: per-seed figures and wall times (from each run's
+``python benchmarks/learners.py start``: the return of a fresh Gaussian policy (actions
+N(0, σ²) per muscle, σ = exp(log_std) for the log-stds −0.5 and −1.5) under each action map, 64
+episodes on random instances with ``reward=ocp``: what the map costs before any learning.
+
+``run`` prints one ``learners`` record per label: per-seed figures and wall times (from each run's
 ``config.json``), the statistics across seeds, the load average before and after. Torch uses
 one thread per process.
 """
@@ -93,6 +97,33 @@ def run(args: argparse.Namespace) -> None:
          episodes=EPISODES, out=str(out))
 
 
+def start(episodes: int = 64) -> None:
+    """The ``start`` records (see the module docstring)."""
+    import numpy as np
+
+    from brachium.rl.batch import Batch
+    from brachium.rl.config import make_config
+
+    for action_map in ("linear", "sigmoid"):
+        config = make_config("reach", reward="ocp", action_map=action_map, duration=1.0)
+        for log_std in (-0.5, -1.5):
+            batch = Batch(config, episodes)
+            rows = np.arange(episodes)
+            batch.reset_rows(rows, [np.random.default_rng(i) for i in rows], [None] * episodes)
+            rng = np.random.default_rng(0)
+            returns, alive, excitation = np.zeros(episodes), np.ones(episodes, bool), []
+            for _ in range(batch.n_steps):
+                batch.advance(np.clip(np.exp(log_std) * rng.standard_normal((episodes, 2)),
+                                      -1, 1))
+                returns += batch.reward * alive
+                excitation.append(float(batch.u[alive].mean()))
+                alive &= ~(batch.terminated | batch.truncated)
+            emit(benchmark="learners_start", action_map=action_map, log_std=log_std,
+                 episodes=episodes, mean_return=float(returns.mean()),
+                 median_return=float(np.median(returns)),
+                 mean_excitation=float(np.mean(excitation)))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -106,9 +137,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--executor")
     p.add_argument("--hp", nargs="*", default=[])
     p.add_argument("--option", nargs="*", default=[])
+    sub.add_parser("start")
     args = parser.parse_args(argv)
     emit(**machine_info(git=os.popen("git rev-parse --short HEAD").read().strip()))
-    run(args)
+    if args.command == "start":
+        start()
+    else:
+        run(args)
     return 0
 
 
