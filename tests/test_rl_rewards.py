@@ -124,3 +124,18 @@ def test_ocp_reward_options():
         make_config("reach", reward="ocp", discount=1.5)
     with pytest.raises(ParameterError, match="shaping_weight must lie in"):
         make_config("reach", reward="ocp", shaping_weight=-1)
+
+
+@pytest.mark.parametrize("action_map", ["linear", "sigmoid"])
+def test_demonstration_actions_invert_the_action_map(action_map):
+    """The behaviour-cloning action of an excitation gives that excitation back through the
+    environment's own map (inside the map's range)."""
+    from brachium.rl.imitation import continuous_action
+
+    env = gym.make("brachium/ElbowReach-v0", action_map=action_map, **REACH)
+    env.reset(seed=0)
+    u = np.array([0.013, 0.6])
+    env.step(continuous_action(u, action_map))
+    m = env.unwrapped.batch.model
+    np.testing.assert_allclose(env.unwrapped.batch.u[0, list(m.muscle_controls)], u,
+                               rtol=1e-9)

@@ -51,16 +51,29 @@ def control_grid_excitations(traj: Trajectory, dt: float, n_steps: int) -> np.nd
     return np.column_stack([np.interp(mid, t, traj.u[:, j]) for j in range(traj.u.shape[1])])
 
 
+def continuous_action(u: np.ndarray, action_map: str) -> np.ndarray:
+    """The ``continuous`` action that gives the excitations ``u`` under ``action_map``
+    (:data:`brachium.rl.config.ACTION_MAPS`): ``linear`` 2u − 1; ``sigmoid`` the inverse of
+    1 / (1 + exp(−5 (a − 0.5))), a = 0.5 + ln(u / (1 − u)) / 5; clipped to [−1, 1] (the
+    sigmoid's excitations lie in [0.055 %, 92.4 %])."""
+    u = np.asarray(u, dtype=float)
+    if action_map == "sigmoid":
+        v = np.clip(u, 1e-12, 1 - 1e-12)
+        return np.clip(0.5 + np.log(v / (1 - v)) / 5.0, -1.0, 1.0)
+    return np.clip(2.0 * u - 1.0, -1.0, 1.0)
+
+
 def demonstration_pairs(env_id: str, trajectories: Sequence[Trajectory], **env_options: Any
                         ) -> tuple[np.ndarray, np.ndarray]:
     """Replay each demonstration through ``env_id`` and collect (observation, action) pairs.
 
     Each episode starts at the demonstration's own initial state ``x[0]`` with its task
     instance (read from its metadata), and runs ``terminate_on_success=False`` for the
-    demonstration's length (at most the episode). Actions: ``continuous`` ``2u - 1`` per
-    muscle; ``levels`` the nearest level ``round(LEVELS u)`` (the replay then follows the
-    quantised excitations); ``increment`` has no action that reproduces an arbitrary
-    excitation and is refused. Returns ``obs`` (n, n_obs) float32 and ``actions`` (n, n_act).
+    demonstration's length (at most the episode). Actions: ``continuous``
+    :func:`continuous_action` per muscle; ``levels`` the nearest level ``round(LEVELS u)``
+    (the replay then follows the quantised excitations); ``increment`` has no action that
+    reproduces an arbitrary excitation and is refused. Returns ``obs`` (n, n_obs) float32
+    and ``actions`` (n, n_act).
     """
     from brachium.errors import unknown_option
     from brachium.rl import ENVIRONMENTS
@@ -92,7 +105,7 @@ def demonstration_pairs(env_id: str, trajectories: Sequence[Trajectory], **env_o
         for k in range(len(u)):
             obs_all.append(batch.observe(np.array([0]))[0])
             if config.action_mode == "continuous":
-                action = np.clip(2.0 * u[k] - 1.0, -1.0, 1.0)
+                action = continuous_action(u[k], config.action_map)
             else:
                 action = np.clip(np.rint(u[k] * LEVELS), 0, LEVELS - 1).astype(np.int64)
             act_all.append(action)
@@ -171,4 +184,5 @@ def behaviour_clone(model: Any, obs: np.ndarray, actions: np.ndarray, epochs: in
             "loss_end": loss_end, "action_mse_start": mse_start, "action_mse_end": action_mse()}
 
 
-__all__ = ["behaviour_clone", "control_grid_excitations", "demonstration_pairs"]
+__all__ = ["behaviour_clone", "continuous_action", "control_grid_excitations",
+           "demonstration_pairs"]
