@@ -24,6 +24,7 @@ one thread per process.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import sys
@@ -41,7 +42,8 @@ def _cli(argv: list[str]) -> None:
     from brachium.cli import main
 
     print("+ brachium " + " ".join(argv), file=sys.stderr, flush=True)
-    code = main(argv)
+    with contextlib.redirect_stdout(sys.stderr):  # stdout carries only the JSON lines
+        code = main(argv)
     if code != 0:
         raise SystemExit(f"brachium {argv[0]} exited with {code}")
 

@@ -155,7 +155,7 @@ def test_hyperparameters_from_the_packaged_files_with_overrides():
         parse_value))
     assert over["learning_rate"] == 1e-3 and over["normalize"] is False
     assert over["policy_kwargs"]["net_arch"] == [32, 32]
-    assert over["policy_kwargs"]["log_std_init"] == -0.5  # merged, not replaced
+    assert over["policy_kwargs"]["log_std_init"] == -1.5  # merged, not replaced
     with pytest.raises(BrachiumError, match="Did you mean 'learning_rate'"):
         hyperparameters(ELBOW, "ppo", {"learning_rat": 1.0})
     assert schedule("lin_1e-3")(0.25) == pytest.approx(2.5e-4) and schedule(0.1) == 0.1

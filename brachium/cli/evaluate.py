@@ -50,7 +50,9 @@ def run_evaluate(args: argparse.Namespace) -> int:
         require_extra("stable_baselines3", "rl", feature="brachium evaluate")
         require_extra("torch", "rl", feature="brachium evaluate")
         from brachium.rl.evaluation import evaluate, run_directories
+        from brachium.runs import check_output_directory
 
+        check_output_directory(args.out, command="evaluate")  # --out first, as every command
         runs = args.run_dir
         if len(runs) > 1 or args.ocp is not None or not (Path(runs[0]) / "config.json").exists():
             runs = run_directories(runs)

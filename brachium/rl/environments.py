@@ -44,7 +44,7 @@ _REWARDS = """
     | reward | per step | success | failure |
     |---|---|---|---|
     | ``task`` (default) | −running cost − distance / scale × dt | +1 | −1 |
-    | ``ocp`` | −running cost + γΦ(s') − Φ(s); end: −E − 0.1 E_T + 1 in band | – | −1 − E − ... |
+    | ``ocp`` | −running cost + γΦ(s') − Φ(s); end: −ln(1+E) − 5 E_T + 1 in band | – | −1, end |
     | ``noorani2025`` (elbow) | −0.1 e² − 0.1 ω² + 1 in the band | +50 | −10 (or time-out) |
     | ``ko2018`` | exp(−10 Σ(q − q_ref)²) − 10⁻⁴ Σ level² + exp(−50 e²) | – | −1 |
 

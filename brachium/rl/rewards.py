@@ -39,9 +39,10 @@ DISTANCE_WEIGHT = 1.0  # per second, on the distance normalised by the distance 
 SUCCESS_BONUS = 1.0
 FAILURE_PENALTY = 1.0
 #: default weight of the ``ocp`` reward's final-state error E_T = (distance / tolerance)² +
-#: (speed / speed tolerance)², the stand-in for the OCP's final-state constraint: with 1 a
-#: final state 1 rad from the target costs 131, one at the edge of the band 1–2
-TERMINAL_WEIGHT = 1.0
+#: (speed / speed tolerance)², the stand-in for the OCP's final-state constraint: with 5 a
+#: final state 1 rad from the target costs 657, one at the edge of the band 5–10 (PPO on
+#: ElbowReach-v0 held 99 % at the end with 5, 88 % with 1: docs/rl.md)
+TERMINAL_WEIGHT = 5.0
 #: the ``ocp`` reward's bonus for a final state inside the target band (held at the end)
 HOLD_BONUS = 1.0
 #: default weight of the ``ocp`` reward's potential Φ = −weight × distance / scale

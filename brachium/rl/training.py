@@ -130,6 +130,9 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
                        low=1, high=4096)
     seed = check_int("seed", seed, low=0, high=MAX_SEED)
     options = {**dict(params.pop("env_kwargs", None) or {}), **env_options}
+    if options.get("action_mode", "continuous") != "continuous" and \
+            "action_map" not in env_options:  # the file's map is for continuous actions
+        options.pop("action_map", None)
     if options.get("reward") == "ocp" and "discount" not in options and "gamma" in params:
         options["discount"] = params["gamma"]  # the shaping is invariant with the agent's γ
     config = check_env_options(env_id, options)

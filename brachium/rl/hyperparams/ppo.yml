@@ -22,8 +22,17 @@ default:
   bc_lr: !!float 1e-3
   bc_batch_size: 256
 
+# ElbowReach-v0 (physiological passive preset, jerk and final-rest costs): the OCP's own
+# problem as the reward (reward=ocp, full-horizon episodes, final-state weight 5), MyoSuite's
+# sigmoid action map and a smaller initial exploration noise (log-std -1.5). Found by hand
+# (docs/rl.md, "Learners on the optimiser's task", 2026-12-18, benchmarks/learners.py): 5 seeds
+# held at the end 98-100 % on 100 unseen instances (IQM 99.7 %), median effort 2.1-4.3x the
+# OCP's (IQM 2.75); the previous settings (task reward, linear map, ending on success) held
+# 4-6 % (3 seeds) on this model. action_map applies to continuous actions only.
 brachium/ElbowReach-v0:
   n_timesteps: !!float 3e5
+  env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 
 brachium/ArmReach-v0:
   n_timesteps: !!float 1e6
