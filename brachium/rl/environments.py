@@ -80,6 +80,7 @@ _ARGUMENTS = """
     | ``terminate_on_success`` | None | end the episode on success (None: not for ``ocp``) |
     | ``discount`` | 0.99 | the agent's γ, for the ``ocp`` reward's shaping |
     | ``shaping_weight`` | 1.0 | the ``ocp`` reward's potential weight w [1/rad or 1/(0.1 m)] |
+    | ``terminal_weight`` | 5.0 | the ``ocp`` reward's weight w_T of the final-state error |
     | ``info_level`` | ``"terms"`` | ``"terms"`` or ``"episode"``, see Rewards |
     | ``backend`` | ``"auto"`` | compile backend of the step function |
 
