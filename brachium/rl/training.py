@@ -111,9 +111,10 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
     file's ``env_kwargs`` updated by ``env_options``; the task built from them as the
     environment builds it, so an instance option out of range is refused here), timesteps,
     rows, the seed (0 <= seed < 2**32), the algorithm against the action mode and, with
-    ``imitation``, against behaviour cloning; with ``init_from`` (an apg run directory, see
-    :func:`_init_from`) the algorithm, the run's environment and options, and the actor's
-    layout. Raises a one-line BrachiumError on bad input."""
+    ``imitation``, against behaviour cloning; with the ``ocp`` reward the shaping's
+    ``discount`` is the agent's ``gamma`` unless given; with ``init_from`` (an apg run
+    directory, see :func:`_init_from`) the algorithm, the run's environment and options, and
+    the actor's layout. Raises a one-line BrachiumError on bad input."""
     from brachium.rl import ENVIRONMENTS
     from brachium.rl.agents import algorithm, check_action_mode, hyperparameters
 
@@ -130,6 +131,11 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
                        low=1, high=4096)
     seed = check_int("seed", seed, low=0, high=MAX_SEED)
     options = {**dict(params.pop("env_kwargs", None) or {}), **env_options}
+    if options.get("action_mode", "continuous") != "continuous" and \
+            "action_map" not in env_options:  # the file's map is for continuous actions
+        options.pop("action_map", None)
+    if options.get("reward") == "ocp" and "discount" not in options and "gamma" in params:
+        options["discount"] = params["gamma"]  # the shaping is invariant with the agent's γ
     config = check_env_options(env_id, options)
     check_action_mode(algo, config.action_mode)
     if imitation and algo not in ("ppo", "sac"):
