@@ -224,7 +224,7 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
     threads = th.get_num_threads()
     run = train(ELBOW, algo="ppo", out=tmp_path / "ppo", seed=0, timesteps=128, n_envs=2,
                 hp={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "learning_rate": 1e-10},
-                init_from=source, progress=False, **SHORT)
+                init_from=source, progress=False, action_map="linear", **SHORT)
     config = json.loads((run / "config.json").read_text())
     assert config["init_from"] == str(source.resolve())
     assert config["torch_threads"] == 1 and th.get_num_threads() == threads  # restored
@@ -237,9 +237,10 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
         assert a.u.shape == b.u.shape and np.ptp(b.u) > 1e-3  # excitations that vary
         np.testing.assert_allclose(a.u, b.u, atol=1e-5)
     for bad, match in (({"algo": "sac"}, "only ppo"),
-                       ({"duration": 0.3}, "environment options"),
+                       ({"duration": 0.3}, "task_options"),
+                       ({"action_map": "sigmoid"}, "action_map 'linear' there, 'sigmoid' here"),
                        ({"init_from": run}, "not a run of --algo apg")):
-        kwargs = {"algo": "ppo", "init_from": source, **SHORT, **bad}
+        kwargs = {"algo": "ppo", "init_from": source, **SHORT, "action_map": "linear", **bad}
         with pytest.raises(brachium.errors.ParameterError, match=match):
             train(ELBOW, out=tmp_path / "bad", timesteps=128, progress=False, **kwargs)
         assert not (tmp_path / "bad").exists()

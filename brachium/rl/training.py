@@ -153,22 +153,38 @@ def plan(env_id: str, *, algo: str, timesteps: int | None = None, n_envs: int | 
     return run
 
 
+#: the fields of an environment configuration that give a policy's observations and actions
+#: their meaning (the task, its instances, the control interval and the action map); the
+#: reward's fields may differ between an --init-from source and its fine-tuning run
+POLICY_FIELDS = ("family", "action_mode", "control_dt", "substep_dt", "fixed", "task_options",
+                 "action_map")
+
+
 def _init_from(run: dict[str, Any], source: Path) -> dict[str, Any]:
     """``run`` started from the policy of the apg run ``source``
     (:mod:`brachium.rl.apg.export`): the algorithm must be one that fine-tunes it, the
     environment and its options the source's (the observations must mean the same), the
     actor's ``net_arch`` the source's layers, and observations are not normalised (the source
-    acts on raw ones). The run records ``init_from`` (the absolute path)."""
+    acts on raw ones). The environment options may differ in the reward only
+    (:data:`POLICY_FIELDS`). The run records ``init_from`` (the absolute path)."""
     from brachium.rl.apg.export import FINE_TUNERS, actor_arch, apg_parameters
 
     if run["algo"] not in FINE_TUNERS:
         raise ParameterError(f"--init-from: only {', '.join(FINE_TUNERS)} can start from an "
                              f"apg policy, not {run['algo']!r}")
     arch, _, config = apg_parameters(source)
-    for key, what in (("env_id", "environment"), ("env_options", "environment options")):
-        if config.get(key) != run[key]:
-            raise ParameterError(f"--init-from {source}: its {what} {config.get(key)!r} differ "
-                                 f"from this run's {run[key]!r}; train on the same ones")
+    if config.get("env_id") != run["env_id"]:
+        raise ParameterError(f"--init-from {source}: trained on {config.get('env_id')}, not "
+                             f"{run['env_id']}; train on the same environment")
+    ours = check_env_options(run["env_id"], run["env_options"])
+    theirs = check_env_options(run["env_id"], config.get("env_options") or {})
+    differ = [f for f in POLICY_FIELDS if getattr(ours, f) != getattr(theirs, f)]
+    if differ:
+        said = "; ".join(f"{f} {getattr(theirs, f)!r} there, {getattr(ours, f)!r} here"
+                         for f in differ)
+        raise ParameterError(f"--init-from {source}: the environment options that give the "
+                             f"policy's observations and actions their meaning differ ({said});"
+                             " give the source's values with --option")
     params = dict(run["hyperparameters"])
     params["policy_kwargs"] = actor_arch(arch, params.get("policy_kwargs"))
     normalize = params.get("normalize", False)
