@@ -1,7 +1,8 @@
 """The ``brachium`` and ``optimise-trajectory`` commands.
 
 One module per subcommand (:mod:`.simulate`, :mod:`.natural_frequencies`, :mod:`.optimise`,
-:mod:`.stiffness`, :mod:`.train`, :mod:`.evaluate`, :mod:`.compare`, :mod:`.sweep`), each with
+:mod:`.stiffness`, :mod:`.train`, :mod:`.evaluate`, :mod:`.compare`, :mod:`.sweep`,
+:mod:`.robustness`), each with
 ``add_parser(subparsers)`` (``add_arguments(parser)`` for optimise) and ``run(args) -> exit
 status``; :mod:`.args` holds the parser class and the number and list types. Run directories
 are written by :mod:`brachium.runs` and signals handled by :mod:`brachium.interrupts`, both
@@ -30,6 +31,7 @@ def build_parser() -> ArgumentParser:
         evaluate,
         natural_frequencies,
         optimise,
+        robustness,
         simulate,
         stiffness,
         sweep,
@@ -54,6 +56,7 @@ def build_parser() -> ArgumentParser:
     evaluate.add_parser(sub)
     compare.add_parser(sub)
     sweep.add_parser(sub)
+    robustness.add_parser(sub)
     tune.add_parser(sub)
     return parser
 

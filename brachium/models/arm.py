@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 
@@ -20,7 +21,7 @@ from brachium.models.geometry import (
 )
 from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
-from brachium.models.muscle import MuscleParameters
+from brachium.models.muscle import MuscleParameters, scaled_muscles
 from brachium.models.musculature import add_muscles, moment_arms
 from brachium.models.passive import PassivePreset, joint_torque, passive_preset
 from brachium.models.skeleton import (
@@ -91,6 +92,9 @@ def arm(
     shoulder_moment_arms: tuple[float, float] = SHOULDER_MOMENT_ARMS_HOLZBAUR_AT_0,
     geometry: str = "seed",
     passive: str | PassivePreset = "seed",
+    f_max_scale: float = 1.0,
+    tendon_slack_scale: float = 1.0,
+    segment_mass_scale: float = 1.0,
 ) -> Model:
     """The planar two-link arm of seed 1 (Tables I–II, eqs. 1–8).
 
@@ -119,6 +123,9 @@ def arm(
             into joint torques ``-k (θ - θ_r) - b ω``: Wiegner & Watts' elbow stiffness and
             neutral angle, a viscous shoulder, :mod:`brachium.models.passive`); outputs
             ``tau_passive_shoulder``, ``tau_passive_elbow`` [N m].
+        f_max_scale, tendon_slack_scale: factors on every muscle's maximum isometric force
+            and tendon slack length (1: the tables' values; a mismatched plant otherwise).
+        segment_mass_scale: factor on both segments' masses and inertias (same geometry).
 
     States ``theta_shoulder``, ``theta_elbow`` [rad], ``omega_shoulder``, ``omega_elbow``
     [rad/s], then the muscle states. Parameters: ``gravity``, ``hand_force_x/y`` [N], the
@@ -126,6 +133,11 @@ def arm(
     elbow, and ``exo_delay_on``.
     """
     seg: Segments = PRESETS[check_choice("arm preset", preset, PRESETS)]
+    if check_positive("segment_mass_scale", segment_mass_scale) != 1.0:
+        seg = dataclasses.replace(seg, m1=seg.m1 * segment_mass_scale,
+                                  i1=seg.i1 * segment_mass_scale,
+                                  m2=seg.m2 * segment_mass_scale,
+                                  i2=seg.i2 * segment_mass_scale)
     check_positive("body_mass", body_mass, "kg")
     r_ad = check_positive("shoulder_moment_arms[0] (AD)", shoulder_moment_arms[0], "m")
     r_pd = check_positive("shoulder_moment_arms[1] (PD)", shoulder_moment_arms[1], "m")
@@ -154,6 +166,7 @@ def arm(
     if muscles:
         lengths = arm_lengths(th1, th2, (r_ad, r_pd))
         params = ARM_MUSCLES if geometry == "seed" else calibrated_muscles((r_ad, r_pd))
+        params = scaled_muscles(params, f_max_scale, tendon_slack_scale)
         mtus = [MuscleTendonUnit(m, family, tendon, passive=pre.fibre_passive) for m in params]
         arms = [moment_arms(length, q) for length in lengths]  # 1 × 2 each
         velocities = [-(r @ qd) for r in arms]

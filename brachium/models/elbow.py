@@ -14,7 +14,7 @@ from brachium.models.curves import CurveFamily, curve_family
 from brachium.models.geometry import law_of_cosines_length
 from brachium.models.model import Model, ModelBuilder, recorded
 from brachium.models.mtu import MuscleTendonUnit
-from brachium.models.muscle import MuscleParameters
+from brachium.models.muscle import MuscleParameters, scaled_muscles
 from brachium.models.musculature import add_muscles, moment_arms
 from brachium.models.passive import PassivePreset, joint_torque, passive_preset
 from brachium.models.skeleton import TABLE_II
@@ -59,9 +59,12 @@ def elbow(
     forearm_mass: float = TABLE_II.m2,
     forearm_com: float = TABLE_II.r2,
     forearm_inertia: float = TABLE_II.i2,
+    forearm_length: float = TABLE_II.l2,
     body_mass: float = 70.0,
     geometry: str = "seed",
     passive: str | PassivePreset = "seed",
+    f_max_scale: float = 1.0,
+    tendon_slack_scale: float = 1.0,
 ) -> Model:
     """The elbow of seed 2: law-of-cosines muscle paths, moment arm ``-dL/dθ``.
 
@@ -78,6 +81,7 @@ def elbow(
         forearm_mass, forearm_com, forearm_inertia: forearm mass [kg], COM distance from the
             elbow [m] and inertia about its COM [kg m²]; seed 2 gives none, so seed 1 Table II's
             forearm is used.
+        forearm_length: elbow to hand [m] (Table II's forearm), the lever of the hand force.
         body_mass: [kg] dividing the metabolic power.
         geometry: ``seed`` (Table I's optimal fibre and tendon slack lengths) or
             ``calibrated`` (both calibrated so the fibres work in a physiological range over
@@ -86,14 +90,19 @@ def elbow(
             as written) or ``physiological`` (the passive fibre force lumped into a joint
             torque ``-k (θ - θ_r) - b ω`` with Wiegner & Watts' stiffness and neutral angle,
             :mod:`brachium.models.passive`); output ``tau_passive_elbow`` [N m].
+        f_max_scale, tendon_slack_scale: factors on every muscle's maximum isometric force
+            and tendon slack length (1: the tables' values; a mismatched plant otherwise).
 
     States ``theta_elbow`` [rad] (flexion, 0 = extended), ``omega_elbow`` [rad/s], then the
-    muscle states.
+    muscle states. Parameters ``hand_force_x``, ``hand_force_y`` [N] (default 0): a force on
+    the hand, x forward and y up with the upper arm hanging down, which acts on the elbow as
+    ``τ = Jᵀ F`` with the hand at ``forearm_length (sin θ, −cos θ)`` from the elbow (output
+    ``tau_hand_elbow`` [N m]).
     """
     for name, value in (("d_biceps", d_biceps), ("d_triceps", d_triceps),
                         ("upper_arm_length", upper_arm_length), ("forearm_mass", forearm_mass),
                         ("forearm_com", forearm_com), ("forearm_inertia", forearm_inertia),
-                        ("body_mass", body_mass)):
+                        ("forearm_length", forearm_length), ("body_mass", body_mass)):
         check_positive(name, value)
     check_geometry(geometry)
     preset = passive_preset(passive)
@@ -105,6 +114,8 @@ def elbow(
     g = b.parameter("gravity", gravity)
     delay_on = b.parameter("exo_delay_on", 0.0)
     tau_exo = exoskeleton_torque(b, "elbow", th, delay_on)
+    force = ca.vertcat(b.parameter("hand_force_x", 0.0), b.parameter("hand_force_y", 0.0))
+    tau_hand = forearm_length * (ca.cos(th) * force[0] + ca.sin(th) * force[1])
     lengths = [
         law_of_cosines_length(upper_arm_length, d_biceps, th, flexor=True),
         law_of_cosines_length(upper_arm_length, d_triceps, th, flexor=False),
@@ -115,6 +126,7 @@ def elbow(
     initial = [float(ca.substitute(length, th, th0)) for length in lengths]
     params = ELBOW_MUSCLES if geometry == "seed" else \
         calibrated_muscles(upper_arm_length, d_biceps, d_triceps)
+    params = scaled_muscles(params, f_max_scale, tendon_slack_scale)
     mtus = [MuscleTendonUnit(m, family, tendon, passive=preset.fibre_passive) for m in params]
     muscle_states = add_muscles(b, mtus, lengths, velocities, initial, activation_dynamics,
                                 body_mass)
@@ -125,11 +137,11 @@ def elbow(
     tau_passive = joint_torque(preset.elbow, th, w)
     b.set_rhs("theta_elbow", w)
     b.set_rhs("omega_elbow",
-              (tau_muscle + tau_exo + tau_gravity + tau_limit + tau_passive) / inertia)
+              (tau_muscle + tau_exo + tau_hand + tau_gravity + tau_limit + tau_passive) / inertia)
     for mtu, r in zip(mtus, arms, strict=True):
         b.output(f"moment_arm_{mtu.muscle.name}", r)
     b.outputs({
-        "tau_muscle_elbow": tau_muscle, "tau_exo_elbow": tau_exo,
+        "tau_muscle_elbow": tau_muscle, "tau_exo_elbow": tau_exo, "tau_hand_elbow": tau_hand,
         "tau_gravity_elbow": tau_gravity, "tau_limit_elbow": tau_limit,
         "tau_passive_elbow": tau_passive,
         "energy": 0.5 * inertia * w**2 - forearm_mass * g * forearm_com * ca.cos(th),

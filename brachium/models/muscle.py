@@ -36,3 +36,20 @@ class MuscleParameters:
         check_positive(f"{self.name}.l_slack", self.l_slack, "m")
         check_positive(f"{self.name}.v_max", self.v_max, "m/s")
         check_positive(f"{self.name}.k_tendon", self.k_tendon, "N/m")
+
+
+def scaled_muscles(muscles: tuple[MuscleParameters, ...], f_max_scale: float = 1.0,
+                   tendon_slack_scale: float = 1.0) -> tuple[MuscleParameters, ...]:
+    """``muscles`` with every maximum isometric force times ``f_max_scale`` and every tendon
+    slack length times ``tendon_slack_scale`` (both > 0): a plant that differs from the
+    nominal model (the robustness suite's model mismatch)."""
+    import dataclasses
+
+    from brachium.errors import check_positive
+
+    check_positive("f_max_scale", f_max_scale)
+    check_positive("tendon_slack_scale", tendon_slack_scale)
+    if f_max_scale == 1.0 and tendon_slack_scale == 1.0:
+        return tuple(muscles)
+    return tuple(dataclasses.replace(m, f_max=m.f_max * f_max_scale,
+                                     l_slack=m.l_slack * tendon_slack_scale) for m in muscles)

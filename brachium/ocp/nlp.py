@@ -165,8 +165,12 @@ NLP_CFLAGS = ("-Og", "-shared", "-fPIC")
 _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_hess_l")
 
 
-def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any]) -> Path | None:
-    """The cached shared library of the NLP ``min f(w) s.t. g(w)``'s functions, or None.
+def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], *,
+                         p: ca.MX | None = None, plugin: str = "ipopt") -> Path | None:
+    """The cached shared library of the NLP ``min f(w, p) s.t. g(w, p)``'s functions, or None.
+
+    ``p``: the NLP's parameters (none by default); ``plugin``: the nlpsol plugin whose
+    functions are generated (``ipopt``; ``sqpmethod`` adds ``nlp_jac_fg``).
 
     The cache key is the serialized MX function ``w -> (f, g)`` (with the flags, the compiler
     and CasADi's version), so a hit costs a serialization (a few ms) and no code generation;
@@ -183,19 +187,26 @@ def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any]) 
         warnings.warn("compiled NLP requested but no C compiler found ($CC, cc, gcc, clang); "
                       "using CasADi's virtual machine", RuntimeWarning, stacklevel=3)
         return None
-    key = ca.Function("brachium_nlp", [w], [f, g]).serialize()
+    if p is None and plugin == "ipopt":  # the key of the libraries built before parameters
+        key = ca.Function("brachium_nlp", [w], [f, g]).serialize()
+    else:
+        key = plugin + ca.Function("brachium_nlp", [w, p], [f, g]).serialize()
+    p = ca.MX(0, 1) if p is None else p
 
     def source() -> str:
-        solver = ca.nlpsol("nlp", "ipopt", {"x": w, "f": f, "g": g}, dict(opts))
+        solver = ca.nlpsol("nlp", plugin, {"x": w, "p": p, "f": f, "g": g}, dict(opts))
         cg = ca.CodeGenerator("brachium_nlp", {"with_header": False})
         cg.add(solver.oracle())
-        for name in _NLP_FUNCTIONS:
+        for name in (*_NLP_FUNCTIONS, "nlp_jac_fg"):
             if solver.has_function(name):
                 cg.add(solver.get_function(name))
         return cg.dump()
 
+    required = ("nlp", "nlp_f", "nlp_g", "nlp_jac_g", "nlp_hess_l") if plugin == "ipopt" \
+        else ("nlp", "nlp_hess_l")
+
     def check(lib: Any) -> None:
-        for name in ("nlp", "nlp_f", "nlp_g", "nlp_jac_g", "nlp_hess_l"):
+        for name in required:
             getattr(lib, name)
 
     built = compile_cache.build_or_fall_back(

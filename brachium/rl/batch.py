@@ -138,7 +138,8 @@ class Batch:
                 raise ParameterError(f"reset option {key} must be a finite number (or pair of "
                                      f"numbers), got {value!r}")
         try:
-            self.family.build(self.model, **dict(self.config.task_options),
+            task_options = {k: v for k, v in self.config.task_options if k != "model"}
+            self.family.build(self.model, **task_options,
                               **{**dict(self.config.fixed), **options})
         except (ParameterError, TypeError, ValueError) as exc:
             given = ", ".join(f"{k}={v!r}" for k, v in options.items())

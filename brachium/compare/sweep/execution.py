@@ -18,7 +18,7 @@ from brachium import atomic, interrupts
 from brachium.compare.executors import ExecutorSpec, Runner
 from brachium.compare.progress import bar as progress_bar
 from brachium.compare.sweep.design import SweepPoint
-from brachium.compare.sweep.worker import PointJob, solve_point
+from brachium.compare.sweep.worker import solve_point
 from brachium.errors import BrachiumError, Interrupted
 from brachium.runs import RunDirectory
 
@@ -71,15 +71,18 @@ def _stop_if_signalled() -> None:
         raise Interrupted(signum)
 
 
-def execute(run: RunDirectory, jobs: dict[str, PointJob], spec: ExecutorSpec, total: int,
-            progress: bool, before_first: Callable[[], object] = lambda: None
+def execute(run: RunDirectory, jobs: dict[str, Any], spec: ExecutorSpec, total: int,
+            progress: bool, before_first: Callable[[], object] = lambda: None,
+            worker: Callable[[Any], dict[str, Any]] = solve_point
             ) -> tuple[int, int, KeyboardInterrupt | None]:
     """Run ``jobs`` (by point key) on the executor ``spec``, storing each as it finishes;
     ``total`` points on the grid (for the bar); ``before_first`` is called once, before the
     first point is stored (the sweep's state file: a sweep that never stores a point, e.g.
     its scheduler unreachable, leaves none). Returns (computed, failed, the interrupt or
     None). A point whose solver was stopped by a signal counts as an interrupt, not a
-    result."""
+    result. ``worker`` runs one job (default: a sweep point, :func:`solve_point`; the
+    robustness suite passes its own): a picklable function of a job with a ``point``
+    (``row()``) returning ``{"record", "trajectory", "interrupted"}``."""
     attempts = dict.fromkeys(jobs, 0)
     pending = dict(jobs)
     computed = failed = 0
@@ -88,7 +91,7 @@ def execute(run: RunDirectory, jobs: dict[str, PointJob], spec: ExecutorSpec, to
     runner = Runner(spec)
     try:
         while pending:
-            futures = {runner.executor.submit(solve_point, job): key
+            futures = {runner.executor.submit(worker, job): key
                        for key, job in pending.items()}
             broken = False
             for future in cf.as_completed(futures):

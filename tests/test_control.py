@@ -1,0 +1,153 @@
+"""The control layer: the closed-loop runner reproduces an open-loop optimum on the nominal
+plant, perturbations change what they must, and MPC holds the target where open-loop replay
+does not."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from brachium.control import (
+    OpenLoop,
+    closed_loop,
+    grid_optimum,
+    hand_pulse,
+    instance_tasks,
+    mismatch,
+    observation_noise,
+)
+from brachium.control.mpc import MPC, MPCOptions
+from brachium.errors import BrachiumError, ParameterError
+from brachium.tasks.metrics import trajectory_metrics
+
+OPTIONS = {"duration": 0.3}
+INSTANCE = {"initial_deg": 60.0, "target_deg": 100.0}
+
+
+@pytest.fixture(scope="module")
+def optimum():
+    """The reach's optimum on the 10 ms control grid (the environment's integrator)."""
+    (task,) = instance_tasks("reach", [INSTANCE], OPTIONS)
+    solution = grid_optimum(task, 0.01)
+    assert solution.success
+    return task, solution
+
+
+@pytest.fixture(scope="module")
+def replay(optimum):
+    _, solution = optimum
+    return OpenLoop(trajectories=[solution.trajectory])
+
+
+def test_open_loop_replay_reproduces_the_optimum(optimum, replay):
+    """Multiple shooting with the environment's substeps is the plant's integrator: the
+    replay's states are the optimum's to its dynamic consistency and every metric agrees."""
+    task, solution = optimum
+    result = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS)
+    traj = result.trajectories[0]
+    assert traj.complete and len(traj.t) == 31
+    error = np.max(np.abs(traj.x - solution.trajectory.x))
+    assert error < max(solution.dynamic_consistency_error, 1e-6)
+    own = trajectory_metrics(task, solution.trajectory)
+    got = result.metrics[0]
+    assert got["success"] == own["success"] == 1.0
+    assert got["objective"] == pytest.approx(own["objective"], rel=1e-6)
+    assert got["effort"] == pytest.approx(own["effort"], rel=1e-6)
+
+
+def test_a_hand_pulse_pushes_the_forearm_and_spoils_the_open_loop_reach(optimum, replay):
+    """A force up (+y) on the hand flexes the elbow (τ = l F_y sin θ > 0): during the pulse
+    the forearm runs ahead of the nominal, and the replay misses the target; a zero force
+    changes nothing."""
+    nominal = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS).trajectories[0]
+    pushed = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS,
+                         perturbation=hand_pulse(25.0, 90.0, 0.1))
+    traj = pushed.trajectories[0]
+    k = 20  # the end of the pulse (0.1 s + 100 ms)
+    assert traj["theta_elbow"][k] > nominal["theta_elbow"][k] + math.radians(2)
+    lever = 0.2525 * np.sin(traj["theta_elbow"][10:20])
+    assert traj["tau_hand_elbow"][10:20] == pytest.approx(25.0 * lever, rel=1e-12)
+    assert traj["tau_hand_elbow"][20] == 0.0
+    assert pushed.metrics[0]["success"] == 0.0
+    assert pushed.metrics[0]["final_angle_error_deg"] > 5.0
+    zero = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS,
+                       perturbation=hand_pulse(0.0, 90.0, 0.1)).trajectories[0]
+    assert np.array_equal(zero.x, nominal.x)
+
+
+def test_noise_is_seeded_and_mismatch_changes_the_plant(replay):
+    """Noise reaches only what the controller sees (open loop ignores it: same states); a
+    weaker plant (f_max −20 %) starts from its own rest and misses the target."""
+    nominal = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS)
+    noisy = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS,
+                        perturbation=observation_noise(0.05, seed=1))
+    assert np.array_equal(noisy.trajectories[0].x, nominal.trajectories[0].x)
+    weak = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS,
+                       perturbation=mismatch(f_max_scale=0.8))
+    assert not np.allclose(weak.trajectories[0].x[0], nominal.trajectories[0].x[0])
+    assert weak.metrics[0]["final_angle_error_deg"] > 1.0
+    with pytest.raises(ParameterError, match=r"f_max_scale must lie in \[0.8, 1.2\]"):
+        mismatch(f_max_scale=1.5)
+    with pytest.raises(ParameterError, match=r"pulse force must lie in \[0.5, 25\] N"):
+        hand_pulse(40.0, 0.0, 0.1)
+
+
+@pytest.fixture(scope="module")
+def mpc_nominal():
+    mpc = MPC(MPCOptions(solver="rti", substeps=2))
+    return mpc, closed_loop(mpc, "reach", [INSTANCE], task_options=OPTIONS)
+
+
+def test_mpc_on_the_nominal_plant_reaches_the_open_loop_optimum(optimum, mpc_nominal):
+    """Real-time iterations with a horizon shrinking to the task's end: the target held at
+    the end, the objective within 1 % of the open-loop optimum (issue target: 5 %)."""
+    task, solution = optimum
+    mpc, result = mpc_nominal
+    own = trajectory_metrics(task, solution.trajectory)
+    got = result.metrics[0]
+    assert got["success"] == 1.0
+    assert got["final_angle_error_deg"] < 0.1
+    assert got["objective"] == pytest.approx(own["objective"], rel=0.01)
+    assert len(mpc.solve_times) == 30 and len(result.step_times_s) == 30
+
+
+@pytest.mark.slow
+def test_mpc_holds_the_target_through_a_pulse():
+    """A 5 N upward pulse mid-reach spoils the replay; MPC (Ipopt, warm) recovers and holds
+    the target."""
+    options = {"duration": 0.4}
+    (task,) = instance_tasks("reach", [INSTANCE], options)
+    replay = OpenLoop(lambda t: grid_optimum(t, 0.01).trajectory)
+    pulse = hand_pulse(5.0, 90.0, 0.1)
+    open_loop = closed_loop(replay, "reach", [INSTANCE], task_options=options,
+                            perturbation=pulse)
+    mpc = MPC(MPCOptions(solver="ipopt", substeps=2))
+    result = closed_loop(mpc, "reach", [INSTANCE], task_options=options, perturbation=pulse)
+    assert open_loop.metrics[0]["success"] == 0.0
+    assert result.metrics[0]["success"] == 1.0
+    assert result.metrics[0]["final_angle_error_deg"] < 0.1
+
+
+def test_mpc_with_ipopt_and_a_receding_horizon(optimum):
+    """Ipopt warm-started at every step on a 0.1 s horizon (10 nodes, a terminal cost to the
+    nominal optimum's state until the horizon reaches the end): within 5 %."""
+    task, solution = optimum
+    mpc = MPC(MPCOptions(horizon_s=0.1, solver="ipopt", substeps=2))
+    result = closed_loop(mpc, "reach", [INSTANCE], task_options=OPTIONS)
+    own = trajectory_metrics(task, solution.trajectory)
+    assert result.metrics[0]["success"] == 1.0
+    assert result.metrics[0]["objective"] == pytest.approx(own["objective"], rel=0.05)
+
+
+def test_mpc_options_are_checked(optimum):
+    task, _ = optimum
+    with pytest.raises(ParameterError, match=r"--horizon 0\.5 s is longer than the task"):
+        MPC(MPCOptions(horizon_s=0.5)).reset([task], 0.01)
+    with pytest.raises(ParameterError, match="--mpc-nodes must be"):
+        MPCOptions(nodes=0)
+    with pytest.raises(ParameterError, match="--mpc-nodes 7"):
+        MPC(MPCOptions(nodes=7)).reset([task], 0.01)
+    with pytest.raises(BrachiumError, match="--mpc-solver 'snopt'; accepted: ipopt, rti"):
+        MPCOptions(solver="snopt")

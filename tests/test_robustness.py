@@ -1,0 +1,72 @@
+"""``brachium robustness`` end to end on a tiny case (2 instances, 2 levels) and its resume."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from brachium.cli import main
+
+ARGS = ["robustness", "--task", "reach", "--controller", "open-loop,mpc", "--perturbation",
+        "pulse,noise", "--levels", "2", "--instances", "2", "--duration", "0.2",
+        "--pulse-time", "0.05", "--seed", "3", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def suite(tmp_path_factory):
+    out = tmp_path_factory.mktemp("robustness") / "run"
+    assert main([*ARGS, "--out", str(out)]) == 0
+    return out
+
+
+def test_the_suite_writes_its_table_timing_and_report(suite):
+    with (suite / "results.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 2 * 2 * 2 * 2
+    assert list(rows[0]) == ["controller", "perturbation", "level", "magnitude", "instance",
+                             "success", "reached", "final_error", "peak_error",
+                             "recovery_time_s", "effort", "objective"]
+    pulse = {float(r["magnitude"]) for r in rows if r["perturbation"] == "pulse"}
+    assert pulse == pytest.approx({0.5, 25.0})
+    # open loop ignores what it observes: its two noise levels are the same runs
+    ol = [r for r in rows if r["controller"] == "open-loop" and r["perturbation"] == "noise"]
+    by_level = {lv: sorted(float(r["objective"]) for r in ol if r["level"] == lv)
+                for lv in ("0", "1")}
+    assert by_level["0"] == by_level["1"]
+    # a 25 N pulse moves the open-loop reach further from its optimum than 0.5 N does
+    peak = {lv: max(float(r["peak_error"]) for r in rows if r["controller"] == "open-loop"
+                    and r["perturbation"] == "pulse" and r["level"] == lv) for lv in "01"}
+    assert peak["1"] > 10 * peak["0"]
+    timing = json.loads((suite / "timing.json").read_text())
+    assert set(timing) == {"open-loop", "mpc"}
+    assert 0 < timing["mpc"]["median_s"] <= timing["mpc"]["p95_s"] <= timing["mpc"]["max_s"]
+    assert (suite / "report.md").read_text().count("figures/") == 2
+    assert (suite / "report.html").exists()
+
+
+def test_a_rerun_resumes_with_nothing_to_do(suite, capsys):
+    before = (suite / "results.csv").read_text()
+    assert main([*ARGS, "--out", str(suite)]) == 0
+    assert "0 jobs computed, 8 reused" in capsys.readouterr().out
+    assert (suite / "results.csv").read_text() == before
+
+
+@pytest.mark.parametrize(("option", "value", "message"), [
+    ("--perturbation", "pulse,wind", "unknown --perturbation 'wind'"),
+    ("--controller", "open-loop,nowhere", "--controller 'nowhere'"),
+    ("--levels", "0", "--levels must be"),
+    ("--task", "hop", "unknown --task 'hop'"),
+    ("--horizon", "0.5", "--horizon 0.5 s is longer than the task"),
+])
+def test_bad_options_exit_2_before_any_work(tmp_path, capsys, option, value, message):
+    args = [a for a in ARGS]
+    if option in args:
+        i = args.index(option)
+        args[i + 1] = value
+    else:
+        args += [option, value]
+    assert main([*args, "--out", str(tmp_path / "x")]) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
