@@ -118,7 +118,6 @@ def test_mpc_holds_the_target_through_a_pulse():
     """A 5 N upward pulse mid-reach spoils the replay; MPC (Ipopt, warm) recovers and holds
     the target."""
     options = {"duration": 0.4}
-    (task,) = instance_tasks("reach", [INSTANCE], options)
     replay = OpenLoop(lambda t: grid_optimum(t, 0.01).trajectory)
     pulse = hand_pulse(5.0, 90.0, 0.1)
     open_loop = closed_loop(replay, "reach", [INSTANCE], task_options=options,

@@ -29,7 +29,7 @@ def test_the_suite_writes_its_table_timing_and_report(suite):
                              "success", "reached", "final_error", "peak_error",
                              "recovery_time_s", "effort", "objective"]
     pulse = {float(r["magnitude"]) for r in rows if r["perturbation"] == "pulse"}
-    assert pulse == pytest.approx({0.5, 25.0})
+    assert sorted(pulse) == pytest.approx([0.5, 25.0])
     # open loop ignores what it observes: its two noise levels are the same runs
     ol = [r for r in rows if r["controller"] == "open-loop" and r["perturbation"] == "noise"]
     by_level = {lv: sorted(float(r["objective"]) for r in ol if r["level"] == lv)
@@ -40,7 +40,7 @@ def test_the_suite_writes_its_table_timing_and_report(suite):
                     and r["perturbation"] == "pulse" and r["level"] == lv) for lv in "01"}
     assert peak["1"] > 10 * peak["0"]
     timing = json.loads((suite / "timing.json").read_text())
-    assert set(timing) == {"open-loop", "mpc"}
+    assert set(timing) - {"run_id"} == {"open-loop", "mpc"}
     assert 0 < timing["mpc"]["median_s"] <= timing["mpc"]["p95_s"] <= timing["mpc"]["max_s"]
     assert (suite / "report.md").read_text().count("figures/") == 2
     assert (suite / "report.html").exists()

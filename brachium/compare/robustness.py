@@ -327,6 +327,12 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                              "has one already")
     target = check_output_directory(out, mode="update", command=COMMAND)
     names = check_controllers(controllers, task)
+    for name in names:  # a policy brings its episode's duration unless one is given
+        if name not in BUILTIN_CONTROLLERS and "duration" not in task_options:
+            own = control.PolicyController(name).env_options.get("duration")
+            if own is not None:
+                task_options["duration"] = float(own)
+                base = family.build(**task_options)
     rng = np.random.default_rng(seed)
     drawn = [family.sample(rng, base.model, {}) for _ in range(instances)]
     grid = {kind: magnitudes(kind, levels) for kind in kinds}
@@ -363,7 +369,8 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                                                     worker=run_job)
         stored = load_points(target)
         records = [r for r in stored.values()]
-        rows = [row for r in records if r.get("status") == "ok" for row in r["rows"]]
+        rows = [_numbers(row) for r in records if r.get("status") == "ok"
+                for row in r["rows"]]
         timing = timing_of(records, control_dt)
         write_results(run, rows, timing)
         run.summary(jobs=total, stored=len(records), computed=computed, failed=failed)
@@ -373,6 +380,12 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
         run.summary(complete=True)
     return RobustnessResult(Path(out), rows, timing, computed, total - len(jobs), failed,
                             time.perf_counter() - started, settings)
+
+
+def _numbers(row: Mapping[str, Any]) -> dict[str, Any]:
+    """A stored row with its missing numbers (JSON null: NaN on writing) as NaN."""
+    return {k: (math.nan if v is None and k not in ("controller", "perturbation") else v)
+            for k, v in row.items()}
 
 
 def _slug(text: str) -> str:

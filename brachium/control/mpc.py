@@ -237,8 +237,8 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
         hess_lag = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [hessian],
                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         solver = _nlpsol("mpc", "sqpmethod", w, P, cost, g, {
-            **common, "hess_lag": hess_lag, "qpsol": options.qp_solver, "qpsol_options": qp, "max_iter": 1,
-            "max_iter_ls": 0, "print_header": False, "print_iteration": False,
+            **common, "hess_lag": hess_lag, "qpsol": options.qp_solver, "qpsol_options": qp,
+            "max_iter": 1, "max_iter_ls": 0, "print_header": False, "print_iteration": False,
             "print_status": False, "convexify_strategy": CONVEXIFY,
             "hessian_approximation": "exact", "calc_lam_p": False}, options.compiled)
     return _Problem(nodes, interval, solver, first, nx, nu, int(P.shape[0]), x_scale,
@@ -252,9 +252,13 @@ def _nlpsol(name: str, plugin: str, w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX,
     if compiled:
         from brachium.ocp.nlp import compiled_nlp_library
 
-        library = compiled_nlp_library(w, f, g, opts, p=p, plugin=plugin)
-        if library is not None:
-            return ca.nlpsol(name, plugin, str(library), opts)
+        extra = opts["hess_lag"].serialize() if "hess_lag" in opts else ""
+        library = compiled_nlp_library(w, f, g, opts, p=p, plugin=plugin, key_extra=extra)
+        if library is not None:  # the library holds the given Hessian as its nlp_hess_l
+            return ca.nlpsol(name, plugin, str(library),
+                             {k: v for k, v in opts.items() if k != "hess_lag"})
+    if "hess_lag" in opts:  # an MX graph; its SX expansion evaluates several times faster
+        opts = {**opts, "hess_lag": opts["hess_lag"].expand()}
     return ca.nlpsol(name, plugin, {"x": w, "p": p, "f": f, "g": g}, opts)
 
 
@@ -344,11 +348,15 @@ class MPC:
             window |= times >= T - task.hold[0] - 1e-9
             held.update(task.hold[1])
         window[0] = False
+        window[1:][h == 0] = False  # past T the nodes repeat the one at T (length-0 intervals)
         for name, value in held.items():
             i = model.state_index(name)
             lb[window, i] = ub[window, i] = value
         lbu = np.tile(model.u_lb, (n, 1))
         ubu = np.tile(model.u_ub, (n, 1))
+        # the excitations of intervals past the task's end (length 0) act on nothing: fixed
+        # at the lower bound, so that the QP has no free variable without curvature
+        lbu[h == 0] = ubu[h == 0] = model.u_lb
         return (np.concatenate([(lb / problem.x_scale).ravel(), lbu.ravel()]),
                 np.concatenate([(ub / problem.x_scale).ravel(), ubu.ravel()]))
 

@@ -166,11 +166,14 @@ _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_
 
 
 def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], *,
-                         p: ca.MX | None = None, plugin: str = "ipopt") -> Path | None:
+                         p: ca.MX | None = None, plugin: str = "ipopt",
+                         key_extra: str = "") -> Path | None:
     """The cached shared library of the NLP ``min f(w, p) s.t. g(w, p)``'s functions, or None.
 
     ``p``: the NLP's parameters (none by default); ``plugin``: the nlpsol plugin whose
-    functions are generated (``ipopt``; ``sqpmethod`` adds ``nlp_jac_fg``).
+    functions are generated (``ipopt``; ``sqpmethod`` adds ``nlp_jac_fg``); ``key_extra``:
+    text added to the cache key for options that change the generated functions (a given
+    ``hess_lag``).
 
     The cache key is the serialized MX function ``w -> (f, g)`` (with the flags, the compiler
     and CasADi's version), so a hit costs a serialization (a few ms) and no code generation;
@@ -190,7 +193,7 @@ def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], 
     if p is None and plugin == "ipopt":  # the key of the libraries built before parameters
         key = ca.Function("brachium_nlp", [w], [f, g]).serialize()
     else:
-        key = plugin + ca.Function("brachium_nlp", [w, p], [f, g]).serialize()
+        key = plugin + key_extra + ca.Function("brachium_nlp", [w, p], [f, g]).serialize()
     p = ca.MX(0, 1) if p is None else p
 
     def source() -> str:
