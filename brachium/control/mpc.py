@@ -51,6 +51,8 @@ SOLVERS = ("ipopt", "rti")
 QP_SOLVERS = ("qrqp", "osqp")
 #: how the exact Hessian of a real-time iteration is made convex (sqpmethod's option)
 CONVEXIFY = "regularize"
+#: 1: the exact Hessian of the Lagrangian; 0: the cost's only (the dynamics' curvature dropped)
+HESSIAN_CONSTRAINT_CURVATURE = 1.0
 
 
 @dataclass(frozen=True)
@@ -233,7 +235,7 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
         # own is nearly dense for this NLP, which makes the QP slow and the regularisation
         # (a Gershgorin bound over dense rows) so large that the steps vanish
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
-        hessian = ca.hessian(lam_f * cost + ca.dot(lam_g, g), w)[0]
+        hessian = ca.hessian(lam_f * cost + HESSIAN_CONSTRAINT_CURVATURE * ca.dot(lam_g, g), w)[0]
         hess_lag = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [hessian],
                                ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
         solver = _nlpsol("mpc", "sqpmethod", w, P, cost, g, {
@@ -437,6 +439,25 @@ class MPC:
                         problem.nodes - 1)
         return problem.pack(Xs, U[index])
 
+    def _shifted_duals(self, problem: _Problem, row: dict[str, Any], t0: float
+                       ) -> tuple[np.ndarray, np.ndarray]:
+        """The previous multipliers shifted by the whole intervals elapsed (the dynamics'
+        by interval, the bounds' by node and interval; the last ones repeated)."""
+        k = int(round((t0 - row["t_solved"]) / problem.interval_s))
+        if k <= 0:
+            return row["lam_g"], row["lam_x"]
+
+        def shift(values: np.ndarray, rows: int, cols: int) -> np.ndarray:
+            block = values.reshape(rows, cols)
+            moved = np.vstack([block[k:], np.repeat(block[-1:], min(k, rows), axis=0)])
+            return moved[:rows].ravel()
+
+        n, nx, nu = problem.nodes, problem.nx, problem.nu
+        lam_x = row["lam_x"]
+        lam_x = np.concatenate([shift(lam_x[: nx * (n + 1)], n + 1, nx),
+                                shift(lam_x[nx * (n + 1):], n, nu)])
+        return shift(row["lam_g"], n, nx), lam_x
+
     def act(self, t: np.ndarray, x: np.ndarray, obs: np.ndarray) -> np.ndarray:
         """Solve every row's problem from its measured state (one SQP step with ``rti``)
         and return the first interval's excitations as actions."""
@@ -447,9 +468,10 @@ class MPC:
             P, h = self._parameters(problem, task, t0, row["u_prev"], self._x_ref(row, t0))
             lbx, ubx = self._bounds(problem, task, x[i], t0, h)
             w0 = np.clip(self._shifted(problem, row, t0), lbx, ubx)
+            lam_g0, lam_x0 = self._shifted_duals(problem, row, t0)
             start = time.perf_counter()
             sol = problem.solver(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=0, ubg=0,
-                                 lam_g0=row["lam_g"], lam_x0=row["lam_x"])
+                                 lam_g0=lam_g0, lam_x0=lam_x0)
             self.solve_times.append(time.perf_counter() - start)
             self.statuses.append(_status(problem.solver))
             w = np.asarray(sol["x"]).ravel()
