@@ -4,8 +4,9 @@ Run: ``python benchmarks/mpc.py`` (a few minutes the first time: the compiled NL
 into the disk cache; ``--cases reach`` for the elbow only). Every case is a closed-loop run
 (:func:`brachium.control.closed_loop`) of the MPC on the nominal plant at a 10 ms control
 interval, with a horizon that shrinks to the task's end (one node per control interval), a
-real-time iteration per step (``sqpmethod``, one SQP step, ``qrqp``) on the NLP compiled to C,
-and 2 RK4 substeps per interval in the prediction (the plant takes the environments' 10).
+real-time iteration per step (``sqpmethod``, one SQP step, ``osqp``; ``--qp-solver qrqp``)
+on the NLP compiled to C, and 2 RK4 substeps per interval in the prediction (the plant takes
+the environments' 10).
 Lines:
 
 - ``machine``: CPU, cores, load average at the start;
@@ -38,7 +39,7 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--cases", default="reach,point-to-point")
     parser.add_argument("--solver", default="rti")
-    parser.add_argument("--qp-solver", default="qrqp")
+    parser.add_argument("--qp-solver", default="osqp")
     parser.add_argument("--substeps", type=int, default=2)
     parser.add_argument("--interpreted", action="store_true",
                         help="CasADi's virtual machine instead of compiled C")

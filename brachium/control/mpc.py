@@ -20,8 +20,10 @@ Solvers (``MPCOptions.solver``):
   shifted by one control interval (primal and dual, ``warm_start_init_point``);
 - ``rti``: a real-time iteration (Diehl et al. 2005; acados' SQP_RTI): one full SQP step per
   control interval from the shifted previous solution, CasADi's ``sqpmethod`` with
-  ``max_iter`` 1, no line search, the exact Hessian regularised to be convex and the QP
-  solved by ``qrqp`` (CasADi's active-set solver) or ``osqp``.
+  ``max_iter`` 1, no line search, the exact Hessian (with its block-banded sparsity)
+  regularised to be convex and the QP solved by ``osqp`` (default) or ``qrqp`` (CasADi's
+  active-set solver; on the 0.5 s elbow reach its steps leave the nominal objective 16 %
+  above the optimum and some take seconds, docs/compare.md).
 
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
 whole task from the start state) and its time is the reset's, not a step's. Every step's solve
@@ -80,7 +82,7 @@ class MPCOptions:
     horizon_s: float | None = None
     nodes: int | None = None
     solver: str = "rti"
-    qp_solver: str = "qrqp"
+    qp_solver: str = "osqp"
     max_iter: int = 100
     tol: float = 1e-6
     terminal_weight: float = 1000.0
