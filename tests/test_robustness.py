@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+from pathlib import Path
 
 import pytest
 
@@ -70,3 +72,25 @@ def test_bad_options_exit_2_before_any_work(tmp_path, capsys, option, value, mes
     assert main([*args, "--out", str(tmp_path / "x")]) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / "x").exists()
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    pytest.importorskip("distributed")
+    from brachium.compare.cluster import subprocess_cluster
+
+    repo = str(Path(__file__).resolve().parents[1])
+    path = os.pathsep.join([repo, os.environ.get("PYTHONPATH", "")])
+    with subprocess_cluster(2, env={"PYTHONPATH": path}) as running:
+        yield running
+
+
+def test_a_dask_cluster_gives_the_process_pool_table(cluster, tmp_path):
+    """The same command on a Dask cluster started on 127.0.0.1: the same table."""
+    args = [a if a != "open-loop,mpc" else "open-loop" for a in ARGS]
+    assert main([*args, "--out", str(tmp_path / "pool")]) == 0
+    assert main([*args, "--executor", cluster.executor, "--out", str(tmp_path / "dask")]) == 0
+    pool = (tmp_path / "pool" / "results.csv").read_text()
+    dask = (tmp_path / "dask" / "results.csv").read_text()
+    assert len(pool.splitlines()) == 1 + 2 * 2 * 2
+    assert dask == pool
