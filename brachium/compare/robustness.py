@@ -191,9 +191,12 @@ def run_job(job: RobustnessJob) -> dict[str, Any]:
         window = traj.t >= onset - 1e-12
         final = m.get("final_angle_error_deg", m.get("final_hand_error_m",
                                                      m.get("rms_tracking_error_m", math.nan)))
+        peak = float(np.max(distance[window])) if window.any() else 0.0
+        if task.target is not None and task.target.kind == "state":
+            peak = math.degrees(peak)  # the unit of final_angle_error_deg
         rows.append({**job.point.row(), "instance": i, "success": m.get("success", math.nan),
                      "reached": m.get("reached", math.nan), "final_error": final,
-                     "peak_error": float(np.max(distance[window])) if window.any() else 0.0,
+                     "peak_error": peak,
                      "recovery_time_s": recovery(traj.t[: len(distance)], distance, tolerance,
                                                  pert.end_s),
                      "effort": m.get("effort", math.nan), "objective": m["objective"]})
@@ -463,7 +466,10 @@ def write_report(run: RunDirectory, rows: Sequence[Mapping[str, Any]],
                   f"{settings['levels']} levels per perturbation family, controllers "
                   f"{', '.join(controllers)}. Success is held at the end (the scoring path's "
                   "`success`); peak error and recovery are measured from the nominal "
-                  "open-loop optimum of the same instance.")
+                  "open-loop optimum of the same instance. Final and peak error are in deg "
+                  "for a joint target (reach), in m for a hand target (point-to-point) and "
+                  "for tracking (circle: the RMS and the largest hand distance from the "
+                  "reference).")
     doc.heading("Control step time")
     doc.table(["controller", "median [ms]", "p95 [ms]", "max [ms]", "real-time factor"],
               [[name, 1e3 * t["median_s"], 1e3 * t["p95_s"], 1e3 * t["max_s"],
