@@ -12,6 +12,7 @@ import pytest
 from brachium.control import (
     OpenLoop,
     closed_loop,
+    exoskeleton,
     grid_optimum,
     hand_pulse,
     instance_tasks,
@@ -150,3 +151,15 @@ def test_mpc_options_are_checked(optimum):
         MPC(MPCOptions(nodes=7)).reset([task], 0.01)
     with pytest.raises(BrachiumError, match="--mpc-solver 'snopt'; accepted: ipopt, rti"):
         MPCOptions(solver="snopt")
+
+
+def test_an_unmodelled_exoskeleton_pulls_with_its_delay(replay):
+    """The exo perturbation adds τ = K (θ_target − θ(t − δ)) to the plant: at every sample
+    after the delay the output torque is that of the angle δ earlier, and the replay, which
+    does not know it, misses the target."""
+    result = closed_loop(replay, "reach", [INSTANCE], task_options=OPTIONS,
+                         perturbation=exoskeleton(5.0, 0.05))
+    traj = result.trajectories[0]
+    expected = 5.0 * (math.radians(INSTANCE["target_deg"]) - traj["theta_elbow"][:-5])
+    assert traj["tau_exo_elbow"][5:] == pytest.approx(expected, rel=1e-9, abs=1e-12)
+    assert result.metrics[0]["final_angle_error_deg"] > 5.0
