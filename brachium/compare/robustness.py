@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -46,9 +45,7 @@ from brachium.compare.executors import parse_executor, require_distributed
 from brachium.control.mpc import MPCOptions
 from brachium.control.perturbations import PULSE_DIRECTIONS_DEG, PULSE_FORCE_RANGE_N
 from brachium.errors import (
-    OutputDirectoryError,
     ParameterError,
-    RunFileError,
     check_choice,
     check_int,
 )
@@ -221,23 +218,12 @@ class RobustnessResult:
 
 
 def check_settings(out: Path, settings: Mapping[str, Any]) -> None:
-    """OutputDirectoryError when ``out`` holds a robustness run of other settings."""
-    path = out / SETTINGS_FILE
-    if not path.exists():
-        return
-    try:
-        previous = json.loads(path.read_text())["settings"]
-        if not isinstance(previous, dict):
-            raise TypeError("settings is not an object")
-    except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise RunFileError(f"{path}: damaged ({' '.join(str(exc).split())}); use another "
-                           "--out") from None
-    current = jsonable(dict(settings))
-    different = [k for k in current if previous.get(k) != current[k]]
-    if different:
-        raise OutputDirectoryError(f"--out {out} holds a robustness run with other settings "
-                                   f"({', '.join(different)}); use another --out or the same "
-                                   "settings")
+    """OutputDirectoryError when ``out`` holds a robustness run of other settings
+    (:func:`brachium.compare.sweep.run.check_stored_settings`)."""
+    from brachium.compare.sweep.run import check_stored_settings
+
+    check_stored_settings(out / SETTINGS_FILE, out, jsonable(dict(settings)),
+                          "a robustness run")
 
 
 def check_controllers(names: Sequence[str], family: str) -> list[str]:

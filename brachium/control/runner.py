@@ -104,6 +104,7 @@ def closed_loop(controller: Controller, family: str, instances: Sequence[Mapping
         The rollouts, their metrics and the controller's step times.
     """
     from brachium.rl.batch import Batch
+    from brachium.rl.evaluation import held_trajectory
 
     if not instances:
         raise ParameterError("closed_loop needs at least one instance")
@@ -185,22 +186,13 @@ def closed_loop(controller: Controller, family: str, instances: Sequence[Mapping
     X, U, F = np.array(xs), np.array(us), np.array(forces)
     trajectories, metrics = [], []
     for i in range(n):
-        m = int(length[i])
-        t = control_dt * np.arange(m + 1)
-        x = X[: m + 1, i]
-        u = np.vstack([U[:m, i], U[m - 1, i][None]])
         c = batch.c[i].copy()
-        p = scoring.evaluation_parameters(plant, t, x, c, periodic=False)
-        if force_index:
-            p[:, force_index] += np.vstack([F[:m, i], F[m - 1, i][None]])
-        y = np.asarray(model.output_function.map(m + 1)(x.T, u.T, p.T)).T
-        meta = {"model": model.name, "model_options": dict(model.options),
-                "task": dict(tasks[i].metadata), "instance": dict(instances[i]),
-                "instance_vector": c.tolist(), "source": "brachium.control",
-                "controller": controller.name, "perturbation": per_row[i].to_json(),
-                "control_dt": control_dt}
-        traj = Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
-                          model.controls, model.outputs, meta, complete=not left_range[i])
+        meta = {"task": dict(tasks[i].metadata), "instance": dict(instances[i]),
+                "source": "brachium.control", "controller": controller.name,
+                "perturbation": per_row[i].to_json(), "control_dt": control_dt}
+        traj = held_trajectory(plant, X[:, i], U[:, i], int(length[i]), c, control_dt,
+                               batch.n_substeps, meta, complete=not left_range[i],
+                               p_offset=(force_index, F[:, i]) if force_index else None)
         trajectories.append(traj)
         metrics.append(scoring.trajectory_metrics(tasks[i], traj, c))
     return ClosedLoop(trajectories, tasks, metrics, step_times, reset_time,

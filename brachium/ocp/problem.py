@@ -19,6 +19,7 @@ from brachium.ocp.nlp import NLP, bound_scale
 from brachium.ocp.solution import Solution, SolverOptions
 from brachium.ocp.transcriptions import Transcription
 from brachium.tasks import Task, task_metrics
+from brachium.tasks.metrics import HOLD_SUBSTEPS
 from brachium.trajectory import Trajectory
 
 HESSIANS = ("exact", "limited-memory")
@@ -225,6 +226,8 @@ def _trajectory(task: Task, scheme: Transcription, X: np.ndarray, U: np.ndarray,
             "task": dict(task.metadata), "scheme": repr(scheme), "status": status,
             "dynamics": dynamics,
             "source": "brachium.ocp.solve"}
+    if scheme.hold_substeps is not None:  # held controls: scored as they were integrated
+        meta[HOLD_SUBSTEPS] = int(scheme.hold_substeps)
     return Trajectory(t, X.T.copy(), u, y.reshape(len(t), len(model.outputs)), model.states,
                       model.controls, model.outputs, meta, complete=success)
 

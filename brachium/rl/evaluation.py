@@ -194,7 +194,7 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     rows = np.arange(n)
     batch.reset_rows(rows, [np.random.default_rng(0) for _ in rows],
                      [dict(o) for o in instances])
-    model, task = batch.model, batch.task
+    task = batch.task
     xs, us = [batch.x.copy()], []
     returns = np.zeros(n)
     alive = np.ones(n, dtype=bool)
@@ -222,28 +222,45 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
         if not alive.any():
             break
     X, U = np.array(xs), np.array(us)  # (k+1, n, nx), (k, n, nu)
-    dt = config.control_dt
     out = []
     for i in range(n):
-        m = int(length[i])
-        t = dt * np.arange(m + 1)
-        x = X[: m + 1, i]
-        u = np.vstack([U[:m, i], U[m - 1, i][None]])
-        c = batch.c[i].copy()
-        p = scoring.evaluation_parameters(task, t, x, c, periodic=False)
-        y = np.asarray(model.output_function.map(m + 1)(x.T, u.T, p.T)).T
-        meta = {"model": model.name, "model_options": dict(model.options),
-                "task": dict(task.metadata), "instance": dict(batch.instances[i]),
-                "instance_vector": c.tolist(), "source": "brachium.rl", "env_id": policy.env_id,
-                "env_options": dict(policy.env_options), "algo": policy.algo,
-                "deterministic": deterministic, "return": float(returns[i]),
+        meta = {"instance": dict(batch.instances[i]), "source": "brachium.rl",
+                "env_id": policy.env_id, "env_options": dict(policy.env_options),
+                "algo": policy.algo, "deterministic": deterministic,
+                "return": float(returns[i]),
                 "is_success": bool(reached[i] if has_target else success[i]),
-                "terminated": bool(terminated_any[i]),
-                scoring.HOLD_SUBSTEPS: int(batch.n_substeps)}
-        out.append(Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
-                              model.controls, model.outputs, meta,
-                              complete=not terminated_any[i]))
+                "terminated": bool(terminated_any[i])}
+        out.append(held_trajectory(task, X[:, i], U[:, i], int(length[i]), batch.c[i].copy(),
+                                   config.control_dt, batch.n_substeps, meta,
+                                   complete=not terminated_any[i]))
     return out
+
+
+def held_trajectory(task: Task, x: np.ndarray, u: np.ndarray, steps: int, c: np.ndarray,
+                    control_dt: float, substeps: int, metadata: Mapping[str, Any], *,
+                    complete: bool, p_offset: tuple[list[int], np.ndarray] | None = None
+                    ) -> Trajectory:
+    """One row of a closed-loop rollout as a Trajectory: its first ``steps`` control
+    intervals of ``control_dt`` [s], states ``x`` (≥ steps + 1, nx) and held controls ``u``
+    (≥ steps, nu), the outputs at the task's parameters for instance ``c`` (plus
+    ``p_offset = (indices, values per step)``, e.g. a hand-force pulse), and ``metadata``
+    with the model, task, instance vector and ``HOLD_SUBSTEPS`` (``substeps``, so that the
+    scoring path integrates the running costs as the simulation did) added."""
+    model = task.model
+    m = int(steps)
+    t = control_dt * np.arange(m + 1)
+    x = np.asarray(x)[: m + 1]
+    u = np.vstack([u[:m], u[m - 1][None]])
+    p = scoring.evaluation_parameters(task, t, x, c, periodic=False)
+    if p_offset is not None and len(p_offset[0]):
+        index, values = p_offset
+        p[:, index] += np.vstack([values[:m], values[m - 1][None]])
+    y = np.asarray(model.output_function.map(m + 1)(x.T, u.T, p.T)).T
+    meta = {"model": model.name, "model_options": dict(model.options),
+            "task": dict(task.metadata), "instance_vector": np.asarray(c).tolist(),
+            **dict(metadata), scoring.HOLD_SUBSTEPS: int(substeps)}
+    return Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
+                      model.controls, model.outputs, meta, complete=complete)
 
 
 def _out_of_range(task: Task, x: np.ndarray) -> bool:
@@ -508,5 +525,5 @@ def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: P
 
 
 __all__ = ["ACROSS_RUNS", "RunNotFoundError", "TrainedPolicy", "draw_instances", "evaluate",
-           "evaluate_runs", "load_policy", "rollout", "rollout_figures", "run_directories",
-           "trajectory_metrics"]
+           "evaluate_runs", "held_trajectory", "load_policy", "rollout", "rollout_figures",
+           "run_directories", "trajectory_metrics"]

@@ -65,7 +65,14 @@ class SweepSettings:
 def check_settings(out: Path, settings: SweepSettings) -> None:
     """OutputDirectoryError naming ``--out`` when ``out`` holds a sweep of other settings;
     RunFileError naming its sweep.json when that cannot be read."""
-    path = out / SETTINGS_FILE
+    check_stored_settings(out / SETTINGS_FILE, out, settings.to_json(), "a sweep")
+
+
+def check_stored_settings(path: Path, out: Path, current: dict[str, Any], what: str) -> None:
+    """OutputDirectoryError naming ``--out`` when the settings stored in ``path`` (its
+    ``settings`` object) differ from ``current`` (JSON values), each differing key with both
+    values; RunFileError naming ``path`` when it cannot be read; nothing when there is none.
+    ``what`` names the run (``a sweep``)."""
     if not path.exists():
         return
     try:
@@ -75,11 +82,10 @@ def check_settings(out: Path, settings: SweepSettings) -> None:
     except (OSError, ValueError, KeyError, TypeError) as exc:
         raise RunFileError(f"{path}: damaged ({' '.join(str(exc).split())}); the stored "
                            "points cannot be matched to settings: use another --out") from None
-    current = settings.to_json()
     different = [k for k in current if previous.get(k) != current[k]]
     if different:
         raise OutputDirectoryError(
-            f"--out {out} holds a sweep with other settings ({', '.join(different)}: "
+            f"--out {out} holds {what} with other settings ({', '.join(different)}: "
             f"{[previous.get(k) for k in different]} there, {[current[k] for k in different]}"
             " now); use another --out or the same settings")
 

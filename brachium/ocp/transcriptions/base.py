@@ -104,6 +104,14 @@ class Transcription(ABC):
         samples. Default: none."""
         return MX(0, 1)
 
+    @property
+    def hold_substeps(self) -> int | None:
+        """The RK4 substeps per interval when the scheme holds each control over its interval
+        and integrates by RK4 (the scoring path then integrates the running costs the same
+        way, :func:`brachium.tasks.metrics.held_integrals`); None (default): the controls are
+        interpolated."""
+        return None
+
     def control_interpolant(self, U: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """The scheme's own control interpolant (nu, len(tau)) at normalised times ``tau``,
         from the control samples U (nu, len(tau_u)). Default: piecewise linear."""

@@ -28,6 +28,11 @@ class MultipleShooting(Transcription):
         super().__init__(intervals)
         self.substeps = check_int("substeps", substeps, 1, 1000)
 
+    @property
+    def hold_substeps(self) -> int:
+        """Controls held over each interval, integrated with ``substeps`` RK4 steps."""
+        return self.substeps
+
     def grid(self) -> Grid:
         n = self.intervals
         tau = np.linspace(0.0, 1.0, n + 1)
