@@ -73,13 +73,19 @@ import shutil
 import socket
 import sys
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from types import TracebackType
 from typing import Any
 
 from brachium import atomic, interrupts, locks, manifest
-from brachium.errors import Interrupted, OutputDirectoryError, ParameterError, check_choice
+from brachium.errors import (
+    Interrupted,
+    OutputDirectoryError,
+    ParameterError,
+    RunFileError,
+    check_choice,
+)
 from brachium.trajectory import Trajectory
 
 MODES = ("replace", "update")
@@ -539,3 +545,28 @@ def run_directory(path: str | Path, *, command: str, argv: Sequence[str] = (),
     return RunDirectory(path, command=command, argv=argv, mode=mode, option=option,
                         reraise=reraise)
 
+
+def previous_config(out: Path, run: Mapping[str, Any],
+                    identity: Callable[[Mapping[str, Any]], dict[str, Any]]
+                    ) -> dict[str, Any] | None:
+    """The ``config.json`` of the run in ``out`` if it is ``run`` (the same ``identity``:
+    for a training run its environment, algorithm, seed and settings); None if ``out`` holds
+    none yet (:func:`check_output_directory` has refused anything but an empty directory or a
+    run of the command); OutputDirectoryError if it holds another run, RunFileError if its
+    config.json cannot be read."""
+    config_path = out / "config.json"
+    if not config_path.exists():
+        return None
+    try:
+        previous = json.loads(config_path.read_text())
+        if not isinstance(previous, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, ValueError) as exc:
+        raise RunFileError(f"{config_path}: damaged ({' '.join(str(exc).split())}); the run "
+                           "cannot be resumed: choose another --out") from None
+    if identity(previous) != identity(run):
+        differ = [k for k, v in identity(run).items() if previous.get(k) != v]
+        raise OutputDirectoryError(f"--out {out} holds another run (different "
+                                   f"{', '.join(differ)}); choose another directory to start "
+                                   "a new one, or repeat its arguments to resume it")
+    return previous

@@ -86,6 +86,47 @@ def _read_config(path: Path) -> dict[str, Any]:
     return config
 
 
+def is_apg_run(run_dir: str | Path) -> bool:
+    """Whether ``run_dir`` holds a run of the gradient-trained learner (its config.json says
+    ``apg``, :mod:`brachium.rl.apg`)."""
+    from brachium.rl.apg.training import ALGO
+
+    path = Path(run_dir) / "config.json"
+    if not path.exists():
+        return False
+    try:
+        return json.loads(path.read_text()).get("algo") == ALGO
+    except (OSError, ValueError):
+        return False
+
+
+def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
+    """The :class:`TrainedPolicy` of a finished apg run (its ``model`` an
+    :class:`~brachium.rl.apg.policy.MLPPolicy`); RunNotFoundError if it has no policy file."""
+    from brachium.rl import ENVIRONMENTS
+    from brachium.rl.apg.policy import Architecture, MLPPolicy
+    from brachium.rl.apg.training import ALGO, POLICY_FILE
+    from brachium.rl.config import make_config
+    from brachium.tasks import family
+
+    run_dir = Path(run_dir)
+    if not (run_dir / POLICY_FILE).exists():
+        raise RunNotFoundError(f"{run_dir} holds no finished training run ({POLICY_FILE}; "
+                               "interrupted: rerun the same brachium train command to "
+                               "resume it)")
+    config = json.loads((run_dir / "config.json").read_text())
+    with np.load(run_dir / POLICY_FILE) as data:
+        arch = Architecture(int(data["n_obs"]), tuple(int(h) for h in data["hidden"]),
+                            int(data["n_act"]))
+        theta = data["theta"].copy()
+    env_id, options = config["env_id"], dict(config.get("env_options", {}))
+    fam_name, defaults = ENVIRONMENTS[env_id]
+    env_config = make_config(fam_name, **{**defaults, **options})
+    task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
+    return TrainedPolicy(env_id, options, task, fam_name, MLPPolicy(arch, theta), None, ALGO,
+                         run_dir, config)
+
+
 def load_policy(run_dir: str | Path) -> TrainedPolicy:
     """The trained policy of a finished run directory (``model.zip``, ``config.json``,
     ``vecnormalize.pkl`` if it normalised observations), every file checked before use.
@@ -107,8 +148,6 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     from brachium.tasks import family
 
     run_dir = Path(run_dir)
-    from brachium.rl.apg.training import is_apg_run, load_apg_policy
-
     if is_apg_run(run_dir):  # analytic policy gradients: policy.npz, no SB3 model
         return load_apg_policy(run_dir)
     config_path, model_path = run_dir / "config.json", run_dir / "model.zip"
@@ -525,5 +564,5 @@ def rollout_figures(task: Task, trajectories: Sequence[Trajectory], directory: P
 
 
 __all__ = ["ACROSS_RUNS", "RunNotFoundError", "TrainedPolicy", "draw_instances", "evaluate",
-           "evaluate_runs", "held_trajectory", "load_policy", "rollout", "rollout_figures",
-           "run_directories", "trajectory_metrics"]
+           "evaluate_runs", "held_trajectory", "is_apg_run", "load_apg_policy", "load_policy",
+           "rollout", "rollout_figures", "run_directories", "trajectory_metrics"]

@@ -28,11 +28,10 @@ returns at once; into a directory holding a different run it refuses.
 
 from __future__ import annotations
 
-import json
 import pickle
 import sys
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,9 +41,7 @@ from brachium import interrupts
 from brachium.atomic import jsonable, package_version, write_file
 from brachium.errors import (
     Interrupted,
-    OutputDirectoryError,
     ParameterError,
-    RunFileError,
     check_int,
     require_extra,
     unknown_option,
@@ -281,12 +278,12 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
         return train_apg(env_id, out=out, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
                          demonstrations=demonstrations, progress=progress, callback=callback,
                          **env_options)
-    from brachium.runs import check_output_directory, run_directory
+    from brachium.runs import check_output_directory, previous_config, run_directory
 
     run = plan(env_id, algo=algo, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
                imitation=demonstrations is not None, init_from=init_from, **env_options)
     target = check_output_directory(out, mode="update", command=COMMAND)
-    previous = previous_run(target, run)
+    previous = previous_config(target, run, _identity)
     status = (previous or {}).get("status", {})
     if status.get("complete") and (target / "model.zip").exists():
         return target
@@ -436,32 +433,6 @@ def _evaluation(run: Mapping[str, Any], out: Path, attempt: int) -> EvaluationHi
                              deterministic=True, verbose=0)
 
 
-def previous_run(out: Path, run: Mapping[str, Any],
-                 identity: Callable[[Mapping[str, Any]], dict[str, Any]] | None = None
-                 ) -> dict[str, Any] | None:
-    """The config of the run in ``out`` if it is this run (the same ``identity``: env, algo,
-    seed, settings); None if ``out`` holds none yet (:func:`brachium.runs.check_output_directory`
-    has refused anything but an empty directory or a training run); OutputDirectoryError if it
-    holds another run, RunFileError if its config.json cannot be read."""
-    identity = identity or _identity
-    config_path = out / "config.json"
-    if not config_path.exists():
-        return None
-    try:
-        previous = json.loads(config_path.read_text())
-        if not isinstance(previous, dict):
-            raise ValueError("not a JSON object")
-    except (OSError, ValueError) as exc:
-        raise RunFileError(f"{config_path}: damaged ({' '.join(str(exc).split())}); the run "
-                           "cannot be resumed: choose another --out") from None
-    if identity(previous) != identity(run):
-        differ = [k for k, v in identity(run).items() if previous.get(k) != v]
-        raise OutputDirectoryError(f"--out {out} holds another run (different "
-                                   f"{', '.join(differ)}); choose another directory to start "
-                                   "a new one, or repeat its arguments to resume it")
-    return previous
-
-
 def _pretrain(model: Any, env_id: str, demonstrations: Sequence[Trajectory],
               options: Mapping[str, Any], hparams: Mapping[str, Any], seed: int
               ) -> dict[str, Any]:
@@ -506,4 +477,4 @@ def _finish(directory: Any, config: dict[str, Any], started: float, *,
 
 
 __all__ = ["COMMAND", "MAX_SEED", "TrainingInterrupted", "check_env_options", "latest_checkpoint",
-           "learning_curve_figure", "plan", "previous_run", "read_progress", "train"]
+           "learning_curve_figure", "plan", "read_progress", "train"]

@@ -33,7 +33,8 @@ FINE_TUNERS = ("ppo",)
 def apg_parameters(run_dir: str | Path) -> tuple[Architecture, np.ndarray, dict[str, Any]]:
     """The architecture, parameters and ``config.json`` of the finished apg run ``run_dir``
     (RunNotFoundError if it holds none; ParameterError if it is not an apg run)."""
-    from brachium.rl.apg.training import ALGO, is_apg_run, load_apg_policy
+    from brachium.rl.apg.training import ALGO
+    from brachium.rl.evaluation import is_apg_run, load_apg_policy
 
     if not is_apg_run(run_dir):
         raise ParameterError(f"--init-from {run_dir}: not a run of --algo {ALGO} "

@@ -22,7 +22,7 @@ The run directory is laid out like the SB3 agents' (:mod:`brachium.rl.training`)
 Ctrl-C saves a checkpoint of the last completed iteration, marks the run ``interrupted`` and
 re-raises; rerunning the same command resumes from it to the same parameters as an
 uninterrupted run (tested); a finished run is returned as is; a directory holding another run
-is refused. :func:`load_apg_policy` gives :func:`brachium.rl.evaluation.load_policy`'s
+is refused. :func:`brachium.rl.evaluation.load_policy` gives its
 :class:`~brachium.rl.evaluation.TrainedPolicy`, so ``brachium evaluate`` and ``brachium
 compare`` take the run unchanged.
 """
@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -51,7 +50,7 @@ from brachium.errors import (
     unknown_option,
 )
 from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
-from brachium.rl.apg.policy import Architecture, MLPPolicy, initial_parameters
+from brachium.rl.apg.policy import initial_parameters
 
 ALGO = "apg"
 #: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
@@ -131,9 +130,9 @@ def _previous(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
             raise OutputDirectoryError(f"--out {out} is not empty and holds no training run "
                                        "(no config.json); choose another directory")
         return None
-    from brachium.rl.training import previous_run
+    from brachium.runs import previous_config
 
-    return previous_run(out, run, identity=_identity)
+    return previous_config(out, run, _identity)
 
 
 def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
@@ -395,42 +394,5 @@ def _finish(out: Path, config: dict[str, Any], rows: list[dict[str, float]], sta
     write_json(out / "summary.json", summary)
 
 
-def is_apg_run(run_dir: str | Path) -> bool:
-    """Whether ``run_dir`` holds a run of this learner (its config.json says ``apg``)."""
-    path = Path(run_dir) / "config.json"
-    if not path.exists():
-        return False
-    try:
-        return json.loads(path.read_text()).get("algo") == ALGO
-    except (OSError, ValueError):
-        return False
-
-
-def load_apg_policy(run_dir: str | Path) -> Any:
-    """The :class:`brachium.rl.evaluation.TrainedPolicy` of a finished apg run (its
-    ``model`` an :class:`~brachium.rl.apg.policy.MLPPolicy`)."""
-    from brachium.rl import ENVIRONMENTS
-    from brachium.rl.config import make_config
-    from brachium.rl.evaluation import RunNotFoundError, TrainedPolicy
-    from brachium.tasks import family
-
-    run_dir = Path(run_dir)
-    if not (run_dir / POLICY_FILE).exists():
-        raise RunNotFoundError(f"{run_dir} holds no finished training run ({POLICY_FILE}; "
-                               "interrupted: rerun the same brachium train command to "
-                               "resume it)")
-    config = json.loads((run_dir / "config.json").read_text())
-    with np.load(run_dir / POLICY_FILE) as data:
-        arch = Architecture(int(data["n_obs"]), tuple(int(h) for h in data["hidden"]),
-                            int(data["n_act"]))
-        theta = data["theta"].copy()
-    env_id, options = config["env_id"], dict(config.get("env_options", {}))
-    fam_name, defaults = ENVIRONMENTS[env_id]
-    env_config = make_config(fam_name, **{**defaults, **options})
-    task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
-    return TrainedPolicy(env_id, options, task, fam_name, MLPPolicy(arch, theta), None, ALGO,
-                         run_dir, config)
-
-
 __all__ = ["ALGO", "KEYS", "POLICY_FILE", "closed_loop", "held", "hyperparameters",
-           "is_apg_run", "learning_rate", "load_apg_policy", "plan", "train_apg"]
+           "learning_rate", "plan", "train_apg"]
