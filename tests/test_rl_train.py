@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import signal
 
 import gymnasium as gym
 import numpy as np
@@ -355,3 +356,40 @@ def test_train_with_demonstrations_records_the_cloning(tmp_path, demonstrations)
     assert bc["action_mse_end"] < bc["action_mse_start"]
     with pytest.raises(NotImplementedError, match="increment"):
         demonstration_pairs(ELBOW, demonstrations, action_mode="increment")
+
+
+class SignalInNativeCode(BaseCallback):
+    """A SIGTERM recorded while native code runs, which that code turns into a RuntimeError
+    (as CasADi does), once ``at`` timesteps are reached."""
+
+    def __init__(self, at: int) -> None:
+        super().__init__()
+        self.at = at
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.at:
+            from brachium import interrupts
+
+            interrupts._state.received.append(signal.SIGTERM)
+            raise RuntimeError("Error in Function::call: interrupted by the user")
+        return True
+
+
+def test_a_signal_turned_into_another_error_still_saves_a_checkpoint(tmp_path):
+    """A recorded signal makes any exception out of the learning loop an interrupt: the
+    session saves its checkpoint (the command then says where), not only on
+    KeyboardInterrupt."""
+    from brachium import interrupts
+
+    hp = {**QUICK, "checkpoint_freq": 10_000, "n_steps": 32, "batch_size": 64, "n_epochs": 1}
+    out = tmp_path / "run"
+    try:
+        with pytest.raises((RuntimeError, KeyboardInterrupt)):
+            train(ELBOW, algo="ppo", out=out, timesteps=1000, n_envs=4, seed=1, hp=hp,
+                  progress=False, callback=SignalInNativeCode(300))
+    finally:
+        interrupts._state.received.clear()
+    steps, _ = latest_checkpoint(out)
+    assert 0 < steps <= 300  # saved by the interrupt, not by checkpoint_freq
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and not summary["complete"]

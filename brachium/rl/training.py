@@ -327,7 +327,11 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
                             callback=CallbackList([evaluation, saver, *extra]),
                             reset_num_timesteps=resumed is None, progress_bar=progress,
                             log_interval=1 if not off_policy else max(4 * rows, 10))
-        except KeyboardInterrupt:
+        except BaseException as error:
+            # a signal is the truth (brachium.interrupts): native code it lands in may turn it
+            # into another exception (CasADi raises RuntimeError), which is an interrupt too
+            if not isinstance(error, KeyboardInterrupt) and interrupts.received() is None:
+                raise
             with interrupts.shielded():  # a second signal must not tear the checkpoint
                 saved = saver.save_interrupted()
                 _finish(directory, config, started, interrupted=True, timesteps=saved)
