@@ -33,6 +33,7 @@ is complete.
 from __future__ import annotations
 
 import math
+import weakref
 from typing import Any
 
 import numpy as np
@@ -167,6 +168,10 @@ def check_compatible(task: Task, traj: Trajectory) -> None:
                              f"{len(traj)}")
 
 
+#: the interval functions of :func:`held_integrals`, per model (dropped with it)
+_HELD_STEPS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def held_integrals(task: Task, traj: Trajectory, p: np.ndarray, c: np.ndarray,
                    substeps: int) -> dict[str, float]:
     """The running cost terms' integrals (unweighted) of a trajectory whose control is held
@@ -182,12 +187,15 @@ def held_integrals(task: Task, traj: Trajectory, p: np.ndarray, c: np.ndarray,
     n = len(traj.t)
     if not running or n < 2:
         return {}
-    step = rk4_interval(task.model.dynamics, [t.integrand for t in running], substeps,
-                        extra=ca.SX.sym("c", len(c)))
+    key = (tuple(t.integrand for t in running), int(substeps), len(c), n - 1)
+    built = _HELD_STEPS.setdefault(task.model, {})
+    if key not in built:  # one function per model, terms, substeps and length, not per call
+        built[key] = rk4_interval(task.model.dynamics, list(key[0]), substeps,
+                                  extra=ca.SX.sym("c", len(c))).map(n - 1)
     p = np.asarray(p, dtype=float)
     p_cols = np.tile(p, (n - 1, 1)).T if p.ndim == 1 else p[:-1].T
     t = traj.t
-    _, q = step.map(n - 1)(traj.x[:-1].T, traj.u[:-1].T, p_cols, t[:-1], np.diff(t),
+    _, q = built[key](traj.x[:-1].T, traj.u[:-1].T, p_cols, t[:-1], np.diff(t),
                            np.tile(c, (n - 1, 1)).T)
     totals = np.asarray(q).reshape(len(running), n - 1).sum(axis=1)
     return {term.name: float(v) for term, v in zip(running, totals, strict=True)}
