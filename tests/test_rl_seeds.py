@@ -42,6 +42,16 @@ def seeds(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def three_seeds(seeds):
+    """``seeds`` with a third seed added by a rerun (what the first test checks; here so that a
+    test needing three runs does not depend on the order tests run in, e.g. under xdist)."""
+    args = _parse(add_train_arguments, [ELBOW, "--algo", "ppo", "--seeds", "0-2", *TINY,
+                                        "--out", str(seeds)])
+    assert run_train(args) == 0
+    return seeds
+
+
 def test_one_run_per_seed_through_the_executor_then_resumed(seeds, capsys):
     configs = [json.loads((seeds / f"seed-{k}" / "config.json").read_text()) for k in (0, 1)]
     assert [c["seed"] for c in configs] == [0, 1]
@@ -78,7 +88,9 @@ def test_bad_seed_lists_are_refused_before_any_work(tmp_path, capsys):
     assert not (tmp_path / "x").exists()
 
 
-def test_evaluate_runs_on_the_same_instances_with_statistics_across_runs(seeds, tmp_path):
+def test_evaluate_runs_on_the_same_instances_with_statistics_across_runs(three_seeds,
+                                                                        tmp_path):
+    seeds = three_seeds
     out = tmp_path / "eval"
     args = _parse(add_evaluate_arguments, [str(seeds), "--episodes", "3", "--seed", "5",
                                            "--out", str(out)])
