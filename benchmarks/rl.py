@@ -43,21 +43,25 @@ ENVS = {"elbow": "brachium/ElbowReach-v0", "arm": "brachium/ArmReach-v0",
         "circle": "brachium/ArmCircle-v0"}
 
 
-def _rate(step: Any, seconds: float, per_call: int, min_calls: int = 1) -> float:
+def _rate(step: Any, seconds: float, per_call: int, min_calls: int = 1) -> tuple[float, float]:
     """Steps per second of ``step()`` (``per_call`` steps each) over ``seconds`` and at least
-    ``min_calls`` calls (an episode's steps: every round then holds its share of resets)."""
-    n, t0 = 0, time.perf_counter()
+    ``min_calls`` calls (an episode's steps: every round then holds its share of resets): per
+    second of wall time and per second of this process's CPU time (``time.process_time``; on
+    a loaded machine the wall rate falls with the share of the core the process gets, the CPU
+    rate much less, so it is the closer estimate of a quiet machine's rate)."""
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while n < min_calls or time.perf_counter() - t0 < seconds:
         step()
         n += 1
-    return n * per_call / (time.perf_counter() - t0)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    return n * per_call / wall, n * per_call / max(cpu, 1e-9)
 
 
 def throughput(seconds: float = 1.0, repeats: int = 5, rows: int = 256,
                myosuite_python: str | None = None) -> None:
     """Steps per second of the elbow's and the arm's environments (:func:`env_throughput`),
     and with ``myosuite_python`` MyoSuite's elbow beside brachium's (:func:`myosuite_rate`)."""
-    myo: list[float] = []
+    myo: list[list[float]] = []
     if myosuite_python:
         myo += myosuite_rate(myosuite_python, seconds, max(1, repeats // 2))
     single = {"elbow": env_throughput(ENVS["elbow"], seconds, repeats, rows)}
@@ -65,13 +69,15 @@ def throughput(seconds: float = 1.0, repeats: int = 5, rows: int = 256,
         myo += myosuite_rate(myosuite_python, seconds, max(1, repeats - repeats // 2))
         emit(benchmark="env_throughput", env=MYOSUITE_ELBOW, n_envs=1,
              interface="gym.make env.step (MyoSuite, subprocess)",
-             steps_per_s=float(np.median(myo)), rounds=myo)
+             steps_per_s=float(np.median([r[0] for r in myo])), rounds=[r[0] for r in myo],
+             steps_per_cpu_s=float(np.median([r[1] for r in myo])))
     single["arm"] = env_throughput(ENVS["arm"], seconds, repeats, rows)
     if myosuite_python:
+        wall, per_cpu = (float(np.median([r[i] for r in myo])) for i in (0, 1))
         for name, target in (("elbow", 18.0), ("arm", 7.0)):  # issue 17's targets
             emit(benchmark="env_throughput_ratio", env=ENVS[name], n_envs=1,
-                 over=MYOSUITE_ELBOW, single_env_over_myosuite_elbow=single[name]
-                 / float(np.median(myo)), target=target)
+                 over=MYOSUITE_ELBOW, single_env_over_myosuite_elbow=single[name][0] / wall,
+                 single_env_over_myosuite_elbow_cpu=single[name][1] / per_cpu, target=target)
 
 
 #: MyoSuite's elbow pose task (MuJoCo, 6 muscles), beside brachium's elbow
@@ -95,19 +101,20 @@ def step():
 step()
 rates = []
 for _ in range(repeats):
-    n, t0 = 0, time.perf_counter()
+    n, t0, c0 = 0, time.perf_counter(), time.process_time()
     while time.perf_counter() - t0 < seconds:
         step()
         n += 1
-    rates.append(n / (time.perf_counter() - t0))
+    rates.append([n / (time.perf_counter() - t0), n / (time.process_time() - c0)])
 print(json.dumps(rates))
 """
 
 
-def myosuite_rate(python: str, seconds: float, repeats: int) -> list[float]:
+def myosuite_rate(python: str, seconds: float, repeats: int) -> list[list[float]]:
     """Single-env steps per second of MyoSuite's elbow (``gym.make``, its wrappers, reset when
     an episode ends, random actions drawn once with seed 0), ``repeats`` rounds of
-    ``seconds``, run by the interpreter ``python`` (which has MyoSuite installed)."""
+    ``seconds``, run by the interpreter ``python`` (which has MyoSuite installed): per round
+    [per wall second, per CPU second]."""
     import subprocess
 
     out = subprocess.run([python, "-c", _MYOSUITE_SCRIPT, str(seconds), str(repeats),
@@ -116,10 +123,11 @@ def myosuite_rate(python: str, seconds: float, repeats: int) -> list[float]:
     if out.returncode != 0:
         raise SystemExit(f"--myosuite-python {python}: the MyoSuite run failed:\n"
                          f"{out.stderr[-2000:]}")
-    return [float(v) for v in json.loads(out.stdout.strip().splitlines()[-1])]
+    return [[float(v) for v in r] for r in json.loads(out.stdout.strip().splitlines()[-1])]
 
 
-def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> float:
+def env_throughput(env_id: str, seconds: float, repeats: int, rows: int
+                   ) -> tuple[float, float]:
     """Steps per second of the single env (``gym.make``, with its wrappers, reset when an
     episode ends), of the batched VecEnv at N = ``rows`` (auto-resets inside), and of the
     compiled physics call alone on N rows (:func:`brachium.rl.step.step_function` on
@@ -127,7 +135,8 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> floa
     interleaved rounds of ``seconds`` [s] (the environments' rounds at least one episode long,
     or as many episodes as are drawn ahead at once where they are, so that each holds its share
     of resets); the medians of ``repeats`` rounds and of the
-    per-round ratios VecEnv / compiled physics call (returns the single env's median). Where
+    per-round ratios VecEnv / compiled physics call (returns the single env's medians per wall
+    and per CPU second). Where
     the batch has one compiled control step (``CompiledRows.evaluate``), also that kernel
     alone. Actions: random, drawn once from
     the action space with seed 0."""
@@ -168,12 +177,15 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> floa
     def compiled_step() -> None:
         physics.rows(*args)
 
+    one_row = env.unwrapped.batch.step_fn  # the single env's own kernel: one row, scalar code
     steps = [single_step, vec_step, compiled_step]
     rates: dict[str, list[float]] = {"single": [], "vec": [], "compiled": []}
+    cpu: dict[str, list[float]] = {"single": [], "vec": [], "compiled": []}
     evaluate = getattr(batch.step_fn, "evaluate", None)  # the whole control step's kernel
     if evaluate is not None:
-        steps.append(evaluate)
-        rates["control"] = []
+        steps += [evaluate, one_row.evaluate]
+        rates["control"], cpu["control"] = [], []
+        rates["control_one_row"], cpu["control_one_row"] = [], []
     for step in steps:  # warm-up
         step()
     resets = []
@@ -182,31 +194,46 @@ def env_throughput(env_id: str, seconds: float, repeats: int, rows: int) -> floa
     episode = batch.n_steps
     single_cycle = episode * getattr(sys.modules.get("brachium.rl.env"), "LOOKAHEAD", 1)
     vec_cycle = episode * getattr(batch, "LOOKAHEAD", 1)
+
+    def measure(name: str, step: Any, per_call: int, min_calls: int = 1) -> None:
+        wall, per_cpu = _rate(step, seconds, per_call, min_calls)
+        rates[name].append(wall)
+        cpu[name].append(per_cpu)
+
     for _ in range(repeats):
-        rates["single"].append(_rate(single_step, seconds, 1, single_cycle))
+        measure("single", single_step, 1, single_cycle)
         done, calls = count["done"], count["vec"]
-        rates["vec"].append(_rate(vec_step, seconds, rows, vec_cycle))
+        measure("vec", vec_step, rows, vec_cycle)
         resets.append((count["done"] - done) / (count["vec"] - calls))
-        rates["compiled"].append(_rate(compiled_step, seconds, rows))
+        measure("compiled", compiled_step, rows)
         if evaluate is not None:
-            rates["control"].append(_rate(evaluate, seconds, rows))
+            measure("control", evaluate, rows)
+            measure("control_one_row", one_row.evaluate, 1)
     ratios = [v / c for v, c in zip(rates["vec"], rates["compiled"], strict=True)]
-    emit(benchmark="env_throughput", env=env_id, n_envs=1, interface="gym.make env.step",
-         steps_per_s=float(np.median(rates["single"])), rounds=rates["single"],
-         substeps_per_step=batch.n_substeps)
-    emit(benchmark="env_throughput", env=env_id, n_envs=rows, interface="VecEnv.step",
-         steps_per_s=float(np.median(rates["vec"])), rounds=rates["vec"],
-         resets_per_step=float(np.median(resets)))
-    emit(benchmark="env_throughput", env=env_id, n_envs=rows,
-         interface="compiled physics call only", steps_per_s=float(np.median(rates["compiled"])),
-         rounds=rates["compiled"])
+    cpu_ratios = [v / c for v, c in zip(cpu["vec"], cpu["compiled"], strict=True)]
+
+    def emit_rate(name: str, **fields: Any) -> None:
+        emit(benchmark="env_throughput", env=env_id, **fields,
+             steps_per_s=float(np.median(rates[name])), rounds=rates[name],
+             steps_per_cpu_s=float(np.median(cpu[name])))
+
+    emit_rate("single", n_envs=1, interface="gym.make env.step",
+              substeps_per_step=batch.n_substeps)
+    emit_rate("vec", n_envs=rows, interface="VecEnv.step", resets_per_step=float(np.median(resets)))
+    emit_rate("compiled", n_envs=rows, interface="compiled physics call only")
     if evaluate is not None:
-        emit(benchmark="env_throughput", env=env_id, n_envs=rows,
-             interface="compiled control step only (physics, reward, observation)",
-             steps_per_s=float(np.median(rates["control"])), rounds=rates["control"])
+        emit_rate("control", n_envs=rows,
+                  interface="compiled control step only (physics, reward, observation)")
+        emit_rate("control_one_row", n_envs=1,
+                  interface="compiled control step only, one row (the single env's bound)")
+        single_share = [s / c for s, c in zip(cpu["single"], cpu["control_one_row"],
+                                              strict=True)]
+        emit(benchmark="env_throughput_ratio", env=env_id, n_envs=1,
+             single_env_over_its_compiled_step_cpu=float(np.median(single_share)))
     emit(benchmark="env_throughput_ratio", env=env_id, n_envs=rows,
-         vec_env_over_compiled_call=float(np.median(ratios)), rounds=ratios)
-    return float(np.median(rates["single"]))
+         vec_env_over_compiled_call=float(np.median(ratios)), rounds=ratios,
+         vec_env_over_compiled_call_cpu=float(np.median(cpu_ratios)))
+    return float(np.median(rates["single"])), float(np.median(cpu["single"]))
 
 
 def teachers(env_id: str, m: int, duration: float, cache: Path | None = None

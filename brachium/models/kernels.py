@@ -56,7 +56,7 @@ BACKENDS = ("auto", "c", "casadi")
 #: Compiler flags. ``-march=native`` is deliberately absent: the cache may live on a home
 #: directory shared by machines with different CPUs, and a library built for one would crash
 #: with SIGILL on another. The flags are part of the cache key.
-CFLAGS = ("-O2", "-shared", "-fPIC")
+CFLAGS = ("-O2", "-fno-math-errno", "-shared", "-fPIC")
 #: What the compiled models do when their library cannot be built (``backend="auto"``).
 VM_FALLBACK = "falling back to CasADi's virtual machine (backend='casadi')"
 #: Name of the generated C file; it prefixes the library's helper symbols.

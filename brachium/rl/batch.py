@@ -183,12 +183,20 @@ class Batch:
         call, so that rows finishing a few at a time do not each pay a call. The same
         instances and start states as :meth:`reset_rows`; :meth:`discard_lookahead` gives
         the draws back to the generators."""
-        if any(a and a[0][0] is not rngs[i] for i, a in enumerate(self._ahead)):
-            self.discard_lookahead()  # a row's generator was replaced: its draws are void
-        if any(not self._ahead[i] for i in rows.tolist()):
+        which = rows.tolist()
+        ahead_of = self._ahead
+
+        def stale(i: int) -> bool:  # row i's generator was replaced: its draws are void
+            return bool(ahead_of[i]) and ahead_of[i][0][0] is not rngs[i]
+
+        if any(stale(i) for i in which):
+            self.discard_lookahead()
+        if any(not ahead_of[i] for i in which):
+            if any(stale(i) for i in range(self.n)):  # every row, before any row draws
+                self.discard_lookahead()
             self._draw_ahead(rngs, ahead)
-        entries = [self._ahead[i].pop(0) for i in rows.tolist()]
-        for i, entry in zip(rows.tolist(), entries, strict=True):
+        entries = [ahead_of[i].pop(0) for i in which]
+        for i, entry in zip(which, entries, strict=True):
             self.instances[i] = entry[2]
         self._start_rows(rows, np.array([e[3] for e in entries]),
                          np.array([e[4] for e in entries]))
@@ -245,9 +253,15 @@ class Batch:
         call per run of consecutive rows, by the scalar code (bit for bit a single
         environment's)."""
         rows = np.sort(rows)
-        cuts = np.flatnonzero(np.diff(rows) > 1) + 1
-        for lo, hi in zip(rows[np.r_[0, cuts]].tolist(), (rows[np.r_[cuts - 1, -1]] + 1).tolist(),
-                          strict=True):
+        if not len(rows):
+            return
+        if rows[-1] - rows[0] == len(rows) - 1:  # one run (a single environment's row)
+            runs = [(int(rows[0]), int(rows[-1]) + 1)]
+        else:
+            cuts = np.flatnonzero(np.diff(rows) > 1) + 1
+            runs = list(zip(rows[np.r_[0, cuts]].tolist(),
+                            (rows[np.r_[cuts - 1, -1]] + 1).tolist(), strict=True))
+        for lo, hi in runs:
             self._oz[lo:hi] = self.z[lo:hi]
             self._oc[lo:hi] = self.c[lo:hi]
             self._observer.evaluate(lo, hi, scalar=True)
