@@ -21,6 +21,17 @@ is held for the success dwell; cached beside the run directory in ``teachers-M/`
 behaviour-clones the policy on their replay before training; the OCP time is reported
 separately.
 
+``python benchmarks/rl.py ddqn-target --seed 0 [--hp key=value ...] [--option key=value ...]
+[--max-episodes 4500] [--random] [--out DIR]``: double DQN (``brachium.rl.train``, the
+packaged ``ddqn.yml`` settings) on Noorani et al. 2025's task (``ElbowReach-v0``, reward
+``noorani2025``, target 110°, ``increment`` actions, episodes of up to 1000 steps), stopped at the
+first training episode after which 80 % of the last 100 training episodes succeeded (the
+paper's criterion; the same window as SB3's ``rollout/success_rate``) or after
+``--max-episodes``. One JSON line: the episode and transition at which the criterion was first
+met (None if never), the best 100-episode rate and its episode, the wall time and the load
+average before and after. ``--random``: the same run with ε = 1 throughout and no gradient step
+(the uniform random policy), the baseline of the criterion.
+
 Torch uses one thread per process (``torch.set_num_threads(1)``), the runs are meant for two
 cores shared with other work: wall times are upper bounds.
 """
@@ -292,6 +303,79 @@ def learn(args: argparse.Namespace) -> None:
          eval_curve_steps_success_walls=curve, out=str(out))
 
 
+def target_rate_callback(rate: float, window: int, max_episodes: int) -> Any:
+    """An SB3 callback that stops training at the first finished episode after which the
+    last ``window`` training episodes succeeded at least ``rate`` of the time, or after
+    ``max_episodes`` episodes; it records every episode's window rate (``curve``) and the
+    episode and transition at which the criterion was met (``reached``)."""
+    from collections import deque
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class TargetRate(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.window: deque[float] = deque(maxlen=window)
+            self.episodes = 0
+            self.curve: list[tuple[int, int, float]] = []
+            self.reached: dict[str, Any] | None = None
+            self.started = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            for done, info in zip(self.locals["dones"], self.locals["infos"], strict=True):
+                if not done:
+                    continue
+                self.episodes += 1
+                self.window.append(float(bool(info.get("is_success", False))))
+                if len(self.window) < window:
+                    continue
+                current = float(np.mean(self.window))
+                self.curve.append((self.episodes, int(self.num_timesteps), current))
+                if current >= rate and self.reached is None:
+                    self.reached = {"episode": self.episodes, "timesteps": self.num_timesteps,
+                                    "wall_s": time.perf_counter() - self.started}
+            return self.reached is None and self.episodes < max_episodes
+
+    return TargetRate()
+
+
+def ddqn_target(args: argparse.Namespace) -> None:
+    """Double DQN on Noorani et al. 2025's task until their criterion is met (module docs)."""
+    import os
+
+    import torch
+
+    torch.set_num_threads(1)
+    from brachium.cli.args import key_values
+    from brachium.rl import train
+    from brachium.rl.agents import parse_value
+
+    hp = key_values(args.hp, "--hp", parse_value)
+    if args.random:  # ε = 1 throughout, no gradient step: the uniform random policy
+        hp.update(exploration_initial_eps=1.0, exploration_decay=1.0,
+                  learning_starts=10**9)
+    options = {"reward": "noorani2025", "target_deg": 110.0,
+               **key_values(args.option, "--option", parse_value)}
+    out = Path(args.out or tempfile.mkdtemp(prefix="brachium-ddqn-"))
+    stop = target_rate_callback(args.rate, args.window, args.max_episodes)
+    load_before = os.getloadavg()
+    t0 = time.perf_counter()
+    train("brachium/ElbowReach-v0", algo="ddqn", out=out, timesteps=args.timesteps,
+          seed=args.seed, hp=hp, progress=False, callback=stop, **options)
+    wall = time.perf_counter() - t0
+    curve = np.array(stop.curve) if stop.curve else np.zeros((0, 3))
+    best = int(np.argmax(curve[:, 2])) if len(curve) else None
+    emit(benchmark="ddqn_target", seed=args.seed, random_policy=args.random, hp=hp,
+         env_options=options, rate=args.rate, window=args.window,
+         max_episodes=args.max_episodes, reached=stop.reached, episodes=stop.episodes,
+         timesteps=int(stop.num_timesteps), train_wall_s=wall,
+         best_rate=None if best is None else float(curve[best, 2]),
+         best_episode=None if best is None else int(curve[best, 0]),
+         rate_every_100_episodes=[[int(e), round(float(r), 3)] for e, _, r in curve
+                                  if int(e) % 100 == 0],
+         load_before=load_before, load_after=os.getloadavg(), out=str(out))
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = parser.add_subparsers(dest="command", required=True)
@@ -307,10 +391,24 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--hp", nargs="*", default=[])
     p.add_argument("--option", nargs="*", default=[])
     p.add_argument("--out")
+    d = sub.add_parser("ddqn-target")
+    d.add_argument("--seed", type=int, default=0)
+    d.add_argument("--timesteps", type=int, default=10_000_000,
+                   help="upper bound; the criterion or --max-episodes stops the run first")
+    d.add_argument("--max-episodes", type=int, default=4500)
+    d.add_argument("--rate", type=float, default=0.8)
+    d.add_argument("--window", type=int, default=100)
+    d.add_argument("--random", action="store_true",
+                   help="the uniform random policy (ε = 1, no gradient step)")
+    d.add_argument("--hp", nargs="*", default=[])
+    d.add_argument("--option", nargs="*", default=[])
+    d.add_argument("--out")
     args = parser.parse_args(argv)
     emit(**machine_info())
     if args.command == "throughput":
         throughput(myosuite_python=args.myosuite_python)
+    elif args.command == "ddqn-target":
+        ddqn_target(args)
     else:
         learn(args)
     return 0

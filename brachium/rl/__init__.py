@@ -19,9 +19,11 @@ imported on first use, so importing this package does not import torch.
 from __future__ import annotations
 
 import importlib
+from collections.abc import Mapping
 from typing import Any
 
-#: registered environment ids: (family, default options)
+#: registered environment ids: (family, default options; :func:`environment_options` adds
+#: the reward's own defaults)
 ENVIRONMENTS: dict[str, tuple[str, dict[str, Any]]] = {
     "brachium/ElbowReach-v0": ("reach", {"duration": 1.0}),
     "brachium/ArmReach-v0": ("point-to-point", {"duration": 1.0}),
@@ -31,6 +33,26 @@ ENVIRONMENTS: dict[str, tuple[str, dict[str, Any]]] = {
 #: the class of each id in :mod:`brachium.rl.environments`
 _CLASSES = {"brachium/ElbowReach-v0": "ElbowReachEnv", "brachium/ArmReach-v0": "ArmReachEnv",
             "brachium/ArmCircle-v0": "ArmCircleEnv"}
+
+
+def environment_options(env_id: str, options: Mapping[str, Any]) -> tuple[str, dict[str, Any]]:
+    """The family of ``env_id`` and its options: the id's defaults (:data:`ENVIRONMENTS`),
+    then the reward's own episode length where it has one
+    (:data:`brachium.rl.rewards.EPISODE_STEPS`: ``noorani2025`` runs episodes of up to 1000
+    control steps, Noorani et al. 2025; ``duration`` = steps × ``control_dt`` [s]), then
+    ``options``. Unknown ids: UnknownOptionError with the closest match."""
+    from brachium.errors import unknown_option
+    from brachium.rl.config import CONTROL_DT
+    from brachium.rl.rewards import EPISODE_STEPS
+
+    if env_id not in ENVIRONMENTS:
+        raise unknown_option("environment", env_id, ENVIRONMENTS)
+    fam, defaults = ENVIRONMENTS[env_id]
+    merged = {**defaults}
+    steps = EPISODE_STEPS.get(options.get("reward"))  # type: ignore[arg-type]
+    if steps is not None and "duration" in merged:
+        merged["duration"] = steps * float(options.get("control_dt", CONTROL_DT))
+    return fam, {**merged, **options}
 
 
 def register() -> None:
@@ -45,14 +67,12 @@ def register() -> None:
 
 def make_vec_env(env_id: str, n_envs: int, seed: int | None = None, **options: Any) -> Any:
     """The batched SB3 VecEnv of ``env_id`` with ``n_envs`` rows, seeded ``seed + i``."""
-    from brachium.errors import require_extra, unknown_option
+    from brachium.errors import require_extra
 
     vec_env = require_extra("brachium.rl.vec_env", "rl", feature="brachium.rl.make_vec_env")
     BatchedVecEnv = vec_env.BatchedVecEnv
-    if env_id not in ENVIRONMENTS:
-        raise unknown_option("environment", env_id, ENVIRONMENTS)
-    fam, defaults = ENVIRONMENTS[env_id]
-    venv = BatchedVecEnv(fam, n_envs, **{**defaults, **options})
+    fam, merged = environment_options(env_id, options)
+    venv = BatchedVecEnv(fam, n_envs, **merged)
     if seed is not None:
         venv.seed(seed)
     return venv
@@ -87,5 +107,5 @@ else:
 
 __all__ = ["ALGOS", "ENVIRONMENTS", "ArmCircleEnv", "ArmReachEnv", "DoubleDQN",
            "ElbowReachEnv", "TrainedPolicy", "behaviour_clone", "demonstration_pairs",
-           "evaluate", "hyperparameters", "load_policy", "make_vec_env", "register", "rollout",
-           "train"]
+           "environment_options", "evaluate", "hyperparameters", "load_policy",
+           "make_vec_env", "register", "rollout", "train"]

@@ -42,6 +42,8 @@ MAX_EPISODE_STEPS = 100_000
 INCREMENT = 0.005
 #: number of excitation levels of the ``levels`` mode (Ko et al. 2018's code: 0, 0.1, ..., 0.9)
 LEVELS = 10
+#: the default control interval [s] (one environment step)
+CONTROL_DT = 0.01
 #: consecutive control steps inside the target band that make a success (Noorani et al. 2025)
 DWELL_STEPS = 10
 
@@ -89,7 +91,7 @@ class EnvConfig:
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
-                control_dt: float = 0.01, substep_dt: float | None = None,
+                control_dt: float = CONTROL_DT, substep_dt: float | None = None,
                 terminate_on_success: bool | None = None, action_map: str = "linear",
                 info_level: str | None = None, discount: float = 0.99,
                 shaping_weight: float = SHAPING_WEIGHT,
@@ -189,6 +191,6 @@ def episode_steps(duration: float, control_dt: float) -> int:
     return round(m)
 
 
-__all__ = ["ACTION_MAPS", "ACTION_MODES", "DWELL_STEPS", "INCREMENT", "INFO_LEVELS", "LEVELS",
-           "MAX_EPISODE_STEPS", "MAX_SUBSTEPS", "EnvConfig", "episode_steps", "make_config",
-           "substeps_of"]
+__all__ = ["ACTION_MAPS", "ACTION_MODES", "CONTROL_DT", "DWELL_STEPS", "INCREMENT",
+           "INFO_LEVELS", "LEVELS", "MAX_EPISODE_STEPS", "MAX_SUBSTEPS", "EnvConfig",
+           "episode_steps", "make_config", "substeps_of"]

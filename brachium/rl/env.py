@@ -79,10 +79,10 @@ class BrachiumEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, backend: str = "auto",
                  **options: Any) -> None:
-        from brachium.rl import ENVIRONMENTS
+        from brachium.rl import environment_options
 
-        family, defaults = ENVIRONMENTS[self.env_id]
-        self.config = make_config(family, **{**defaults, **options})
+        family, merged = environment_options(self.env_id, options)
+        self.config = make_config(family, **merged)
         self.info_level = self.config.info_level or "terms"
         self.batch = Batch(self.config, 1, backend)
         self._row = np.array([0])

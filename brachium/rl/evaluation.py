@@ -103,7 +103,7 @@ def is_apg_run(run_dir: str | Path) -> bool:
 def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
     """The :class:`TrainedPolicy` of a finished apg run (its ``model`` an
     :class:`~brachium.rl.apg.policy.MLPPolicy`); RunNotFoundError if it has no policy file."""
-    from brachium.rl import ENVIRONMENTS
+    from brachium.rl import environment_options
     from brachium.rl.apg.policy import Architecture, MLPPolicy
     from brachium.rl.apg.training import ALGO, POLICY_FILE
     from brachium.rl.config import make_config
@@ -120,8 +120,8 @@ def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
                             int(data["n_act"]))
         theta = data["theta"].copy()
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
-    fam_name, defaults = ENVIRONMENTS[env_id]
-    env_config = make_config(fam_name, **{**defaults, **options})
+    fam_name, merged = environment_options(env_id, options)
+    env_config = make_config(fam_name, **merged)
     task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
     return TrainedPolicy(env_id, options, task, fam_name, MLPPolicy(arch, theta), None, ALGO,
                          run_dir, config)
@@ -142,7 +142,7 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     """
     from brachium import manifest
     from brachium.errors import RunFileError
-    from brachium.rl import ENVIRONMENTS
+    from brachium.rl import ENVIRONMENTS, environment_options
     from brachium.rl.agents import algorithm
     from brachium.rl.config import make_config
     from brachium.tasks import family
@@ -169,8 +169,8 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
         raise RunFileError(f"{vecnormalize_path}: missing; the run trained with normalised "
                            f"observations, and its policy is not run without them")
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
-    fam_name, defaults = ENVIRONMENTS[env_id]
-    env_config = make_config(fam_name, **{**defaults, **options})
+    fam_name, merged = environment_options(env_id, options)
+    env_config = make_config(fam_name, **merged)
     task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
     try:
         model = algorithm(config["algo"]).load(model_path, device="cpu")
@@ -219,15 +219,14 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     (what the scoring path reads), ``terminated``, ``model``, ``task``; ``complete`` is False
     for an episode that left the joint range.
     """
-    from brachium.rl import ENVIRONMENTS
+    from brachium.rl import environment_options
     from brachium.rl.batch import Batch
     from brachium.rl.config import DWELL_STEPS, make_config
 
     if not instances:
         raise ParameterError("rollout needs at least one instance")
-    fam_name, defaults = ENVIRONMENTS[policy.env_id]
-    config = make_config(fam_name, **{**defaults, **policy.env_options,
-                                      "terminate_on_success": False})
+    fam_name, merged = environment_options(policy.env_id, policy.env_options)
+    config = make_config(fam_name, **{**merged, "terminate_on_success": False})
     n = len(instances)
     batch = Batch(config, n)
     rows = np.arange(n)
@@ -323,12 +322,12 @@ def draw_instances(policy: TrainedPolicy, episodes: int, seed: int) -> list[dict
     """``episodes`` instance-option dicts drawn with ``seed`` from the policy's task family
     (the environment's fixed options kept): the instances of :func:`evaluate` and, drawn the
     same way, of ``brachium compare --seed``."""
-    from brachium.rl import ENVIRONMENTS
+    from brachium.rl import environment_options
     from brachium.rl.config import make_config
     from brachium.tasks import family
 
-    fam_name, defaults = ENVIRONMENTS[policy.env_id]
-    fixed = dict(make_config(fam_name, **{**defaults, **policy.env_options}).fixed)
+    fam_name, merged = environment_options(policy.env_id, policy.env_options)
+    fixed = dict(make_config(fam_name, **merged).fixed)
     rng = np.random.default_rng(seed)
     fam = family(fam_name)
     return [fam.sample(rng, policy.task.model, fixed) for _ in range(episodes)]

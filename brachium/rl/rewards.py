@@ -180,6 +180,12 @@ def ko2018_reward(s: StepOutcome) -> Any:
 REWARDS: dict[str, Callable[[StepOutcome], Any]] = {
     "task": task_reward, "ocp": ocp_reward, "noorani2025": noorani2025_reward,
     "ko2018": ko2018_reward}
+#: the rewards that come with their paper's episode length, in control steps: the default
+#: ``duration`` of an environment with that reward is steps × ``control_dt``
+#: (:func:`brachium.rl.environment_options`). Noorani et al. 2025 end an episode "if the
+#: episode's time steps exceed 1000" and do not give the step's length; ours is 10 ms, so
+#: their episode is 10 s here.
+EPISODE_STEPS: dict[str, int] = {"noorani2025": 1000}
 #: the rewards whose episodes run the whole horizon by default (no termination on success:
 #: the OCP's task is to be at the target at the final time), and end there as a termination
 #: (the finite-horizon problem ends at T; the time is observed), not a time-limit truncation
@@ -187,7 +193,7 @@ REWARDS: dict[str, Callable[[StepOutcome], Any]] = {
 FULL_HORIZON = ("ocp",)
 
 
-__all__ = ["DISTANCE_WEIGHT", "FAILURE_PENALTY", "FULL_HORIZON", "HOLD_BONUS", "REWARDS",
-           "SHAPING_WEIGHT", "SUCCESS_BONUS", "TERMINAL_WEIGHT", "StepOutcome",
-           "final_state_error", "ko2018_reward", "noorani2025_reward", "ocp_reward",
-           "potential", "shaping", "task_reward"]
+__all__ = ["DISTANCE_WEIGHT", "EPISODE_STEPS", "FAILURE_PENALTY", "FULL_HORIZON",
+           "HOLD_BONUS", "REWARDS", "SHAPING_WEIGHT", "SUCCESS_BONUS", "TERMINAL_WEIGHT",
+           "StepOutcome", "final_state_error", "ko2018_reward", "noorani2025_reward",
+           "ocp_reward", "potential", "shaping", "task_reward"]
