@@ -125,7 +125,8 @@ class ElbowReachEnv(BrachiumEnv):
 
     - Termination: leaving the joint range, a non-finite state, or success (by default):
       ``DWELL_STEPS`` = 10 consecutive steps within ±5° of the target with |ω| < 1.57 rad/s.
-    - Truncation: the time limit ``duration`` (1 s, 100 steps).
+    - Truncation: the time limit ``duration`` (1 s, 100 steps; with ``reward="noorani2025"``
+      Noorani et al. 2025's 1000 steps, 10 s, unless ``duration`` is given).
 """ + _ARGUMENTS + """
     Instance options: ``initial_deg``, ``target_deg`` [deg].
 

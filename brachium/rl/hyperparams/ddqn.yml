@@ -5,6 +5,14 @@
 # a 1e5 replay buffer, batches of 64, γ = 0.99. SB3 counts train_freq and
 # target_update_interval in calls of the VecEnv: with 4 rows, one gradient step per 4
 # transitions (Noorani et al. 2025: one every 4 steps) and a soft update every call (= 4 transitions).
+# With reward=noorani2025 the environment's episodes are the paper's (up to 1000 steps, 10 s):
+# `brachium train brachium/ElbowReach-v0 --algo ddqn --option reward=noorani2025 target_deg=110`.
+# How these were checked (`python benchmarks/rl.py ddqn-target --seed S`, docs/rl.md "Double
+# DQN on Noorani et al. 2025's task"): the paper's criterion, 80 % success over 100 training
+# episodes, was met at the first full window (episode 100) for seeds 0, 1, 2 on that task, and
+# by the uniform random policy as well (the physiological preset's rest angle, 107°, lies in
+# the 110° target's band); at a 30° target (random policy: 33-39 %) at episodes 136, 121 and
+# 123. So no setting was changed: on this model the criterion leaves nothing to tune.
 default:
   n_envs: 4
   n_timesteps: !!float 3e5
