@@ -14,8 +14,9 @@ import torch as th
 
 import brachium.rl  # noqa: F401 - registers the environments
 from brachium.cli.train import add_train_arguments, train_options
+from brachium.errors import ParameterError
 from brachium.rl import environment_options, make_vec_env, train
-from brachium.rl.agents import DoubleDQN
+from brachium.rl.agents import DoubleDQN, hyperparameters
 from brachium.rl.progress import read_progress
 from brachium.rl.training import plan
 
@@ -99,3 +100,16 @@ def test_a_training_smoke_logs_episodes_and_the_100_episode_success_rate(tmp_pat
     assert progress["rollout/ep_len_mean"][logged].tolist() == [10.0, 10.0]
     model = DoubleDQN.load(out / "model.zip", device="cpu")
     assert model._stats_window_size == 100  # "80 % over the previous 100 episodes"
+
+
+def test_n_step_returns_are_a_hyperparameter_of_double_dqn():
+    """``--hp n_steps=N``: SB3's n-step replay (1: the one-step target of Noorani et al.'s
+    eq. 5, the packaged default); 0 is refused, naming the key."""
+    assert hyperparameters(ELBOW, "ddqn").get("n_steps", 1) == 1
+    assert hyperparameters(ELBOW, "ddqn", {"n_steps": 1})["n_steps"] == 1
+    model = DoubleDQN("MlpPolicy", gym.make(ELBOW, action_mode="increment", duration=0.1),
+                      n_steps=3, device="cpu")
+    assert type(model.replay_buffer).__name__ == "NStepReplayBuffer"
+    assert model.replay_buffer.n_steps == 3
+    with pytest.raises(ParameterError, match="n_steps must be an integer in"):
+        hyperparameters(ELBOW, "ddqn", {"n_steps": 0})

@@ -307,7 +307,8 @@ HYPERPARAMETER_CHECKS: dict[str, Any] = {
     "exploration_fraction": _real(0, 1), "exploration_initial_eps": _real(0, 1),
     "exploration_final_eps": _real(0, 1), "exploration_decay": _real(0, 1, low_open=True),
     "bc_lr": _real(0, 10, low_open=True),
-    "n_steps": _whole(2), "batch_size": _whole(1), "n_epochs": _whole(1),
+    # n_steps: PPO's rollout per row, or the n-step return of DQN and SAC (1: one step)
+    "n_steps": _whole(1), "batch_size": _whole(1), "n_epochs": _whole(1),
     "buffer_size": _whole(1), "learning_starts": _whole(0), "train_freq": _train_freq,
     "gradient_steps": _whole(1, also=(-1,)), "target_update_interval": _whole(1),
     "n_envs": _whole(1, 4096), "n_timesteps": _whole(1), "eval_freq": _whole(1),

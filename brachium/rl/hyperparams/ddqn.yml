@@ -12,7 +12,9 @@
 # episodes, was met at the first full window (episode 100) for seeds 0, 1, 2 on that task, and
 # by the uniform random policy as well (the physiological preset's rest angle, 107°, lies in
 # the 110° target's band); at a 30° target (random policy: 33-39 %) at episodes 136, 121 and
-# 123. So no setting was changed: on this model the criterion leaves nothing to tune.
+# 123. 3-step returns (--hp n_steps=3) met it as early at 30° and gave better greedy policies
+# there, but later on the packaged 110° task (episodes 184, 270, 203 for seeds 0-2), so the
+# paper's one-step target stays: on this model the criterion leaves nothing to tune.
 default:
   n_envs: 4
   n_timesteps: !!float 3e5
