@@ -163,3 +163,37 @@ def test_an_unmodelled_exoskeleton_pulls_with_its_delay(replay):
     expected = 5.0 * (math.radians(INSTANCE["target_deg"]) - traj["theta_elbow"][:-5])
     assert traj["tau_exo_elbow"][5:] == pytest.approx(expected, rel=1e-9, abs=1e-12)
     assert result.metrics[0]["final_angle_error_deg"] > 5.0
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    """A briefly trained PPO run on the elbow reach (its figures need not be good)."""
+    pytest.importorskip("stable_baselines3")
+    from brachium.rl import train
+
+    return train("brachium/ElbowReach-v0", algo="ppo", out=tmp_path_factory.mktemp("ppo"),
+                 timesteps=256, n_envs=4, seed=1, progress=False,
+                 hp={"n_steps": 64, "batch_size": 64, "n_epochs": 1, "n_eval_episodes": 2,
+                     "eval_freq": 10_000, "checkpoint_freq": 10_000})
+
+
+def test_a_zero_perturbation_reproduces_evaluate(ppo_run, tmp_path):
+    """The runner with a PolicyController and no perturbation scores the very episodes
+    ``brachium evaluate`` scores (same policy, same instances drawn with the same seed): the
+    same held success, final error, effort and objective per episode, and the same states.
+    """
+    from brachium.control import PolicyController
+    from brachium.rl.evaluation import evaluate
+    from brachium.trajectory import Trajectory
+
+    metrics = evaluate(ppo_run, episodes=4, seed=5, out=tmp_path / "eval")
+    controller = PolicyController(ppo_run)
+    assert controller.task_options == {"duration": 1.0}
+    result = closed_loop(controller, controller.family, metrics["instances"],
+                         task_options=controller.task_options)
+    for i, (got, want) in enumerate(zip(result.metrics, metrics["episodes_detail"],
+                                        strict=True)):
+        saved = Trajectory.load(tmp_path / "eval" / "trajectories" / f"episode_{i:04d}")
+        np.testing.assert_allclose(result.trajectories[i].x, saved.x, rtol=0, atol=1e-9)
+        for key in ("success", "reached", "final_angle_error_deg", "effort", "objective"):
+            assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (i, key)

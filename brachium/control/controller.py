@@ -131,7 +131,8 @@ class PolicyController:
     """
 
     def __init__(self, run_dir: str | Path, name: str | None = None) -> None:
-        from brachium.rl import load_policy
+        from brachium.rl import ENVIRONMENTS, load_policy
+        from brachium.rl.config import make_config
 
         self.policy = load_policy(run_dir)
         options = dict(self.policy.env_options)
@@ -139,11 +140,21 @@ class PolicyController:
         self.action_map = str(options.get("action_map", "linear"))
         self.env_options = options
         self.name = name or str(self.policy.algo or "RL").upper()
+        family, defaults = ENVIRONMENTS[self.policy.env_id]
+        #: the training environment's validated options (:class:`brachium.rl.config.EnvConfig`)
+        self.config = make_config(family, **{**defaults, **options})
 
     @property
     def family(self) -> str:
         """The task family the policy was trained on."""
         return self.policy.family
+
+    @property
+    def task_options(self) -> dict[str, Any]:
+        """The family builder's options of the training environment (``duration``, weights,
+        ...; its fixed instance options are in the instances it draws): what a closed-loop
+        run of this policy on its own task passes as ``task_options``."""
+        return dict(self.config.task_options)
 
     def reset(self, tasks: Sequence[Task], control_dt: float) -> None:
         """Nothing to prepare: the policy is stateless."""

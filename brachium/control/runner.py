@@ -78,9 +78,11 @@ def _plant_config(family: str, controller: Controller, task_options: Mapping[str
             raise ParameterError(f"controller {controller.name!r} was made for {key}="
                                  f"{wanted[key]}, the run has {key}={value}")
     options = perturbation.plant_options(family, task_options, nominal.model)
+    # a policy acts on its training environment's RK4 step (the plant's substeps)
     return make_config(family, action_mode=controller.action_mode,
                        action_map=controller.action_map, control_dt=control_dt,
-                       terminate_on_success=False, **options)
+                       substep_dt=wanted.get("substep_dt"), terminate_on_success=False,
+                       **options)
 
 
 def closed_loop(controller: Controller, family: str, instances: Sequence[Mapping[str, Any]],
