@@ -4,9 +4,9 @@ Run: ``python benchmarks/mpc.py`` (a few minutes the first time: the compiled NL
 into the disk cache; ``--cases reach`` for the elbow only). Every case is a closed-loop run
 (:func:`brachium.control.closed_loop`) of the MPC on the nominal plant at a 10 ms control
 interval, with a horizon that shrinks to the task's end (one node per control interval), a
-real-time iteration per step (``sqpmethod``, one SQP step, ``osqp``; ``--qp-solver qrqp``)
-on the NLP compiled to C, and 2 RK4 substeps per interval in the prediction (the plant takes
-the environments' 10).
+real-time iteration per step (one SQP step, the QP's matrices from the mapped stage function
+of :mod:`brachium.control.rti` compiled to C, ``osqp``; ``--qp-solver qrqp``), and 2 RK4
+substeps per interval in the prediction (the plant takes the environments' 10).
 Lines:
 
 - ``machine``: CPU, cores, load average at the start;

@@ -197,3 +197,40 @@ def test_a_zero_perturbation_reproduces_evaluate(ppo_run, tmp_path):
         np.testing.assert_allclose(result.trajectories[i].x, saved.x, rtol=0, atol=1e-9)
         for key in ("success", "reached", "final_angle_error_deg", "effort", "objective"):
             assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (i, key)
+
+
+def test_the_real_time_iterations_qp_is_the_nlps_own(optimum):
+    """The QP data the real-time iteration evaluates stage by stage (mapped SX blocks
+    scattered into sparse matrices) equal the derivatives of the whole MX NLP at a random
+    point: cost, gradient, defects, their Jacobian; the Hessian of the Lagrangian plus a
+    multiple of the identity that puts every Gershgorin disc at or right of the margin."""
+    import casadi as ca
+
+    from brachium.control.mpc import mpc_nlp
+    from brachium.control.rti import CONVEXIFY_MARGIN, qp_function
+
+    task, _ = optimum
+    nlp = mpc_nlp(task, MPCOptions(horizon_s=0.1, substeps=2), 0.01)
+    rng = np.random.default_rng(4)
+    w = rng.uniform(0.2, 0.8, nlp.w.shape[0])
+    P = np.zeros(nlp.p.shape[0])
+    P[0], P[1:1 + nlp.nodes] = 0.05, 0.01  # t0 and the interval lengths
+    P[1 + nlp.nodes:1 + nlp.nodes + len(task.instance)] = task.instance
+    P[-1] = 3.0  # the reference weight (a terminal term through `rest`)
+    lam = rng.normal(0.0, 1.0, nlp.g.shape[0])
+    f, grad, g, jac, hess = qp_function(nlp.staged)(w, P, lam)
+    lam_s = ca.MX.sym("lam", nlp.g.shape[0])
+    exact = ca.Function("exact", [nlp.w, nlp.p, lam_s], [
+        nlp.f, ca.gradient(nlp.f, nlp.w), nlp.g, ca.jacobian(nlp.g, nlp.w),
+        ca.hessian(nlp.f + ca.dot(lam_s, nlp.g), nlp.w)[0]])(w, P, lam)
+    for got, want in zip((f, grad, g, jac), exact[:4], strict=True):
+        np.testing.assert_allclose(np.array(ca.densify(got)), np.array(ca.densify(want)),
+                                   rtol=1e-10, atol=1e-12)
+    H, H_exact = np.array(ca.densify(hess)), np.array(ca.densify(exact[4]))
+    shift = np.diag(H - H_exact)
+    assert np.allclose(H - H_exact, np.diag(shift), atol=1e-10)
+    assert np.ptp(shift) < 1e-10 and shift[0] >= 0
+    gershgorin = np.diag(H) - (np.abs(H).sum(axis=1) - np.abs(np.diag(H)))
+    assert gershgorin.min() >= CONVEXIFY_MARGIN - 1e-9
+    if shift[0] > 0:  # the smallest shift that does it
+        assert gershgorin.min() == pytest.approx(CONVEXIFY_MARGIN, abs=1e-9)

@@ -19,11 +19,14 @@ Solvers (``MPCOptions.solver``):
 - ``ipopt``: Ipopt to convergence at every step, warm-started from the previous solution
   shifted by one control interval (primal and dual, ``warm_start_init_point``);
 - ``rti``: a real-time iteration (Diehl et al. 2005; acados' SQP_RTI): one full SQP step per
-  control interval from the shifted previous solution, CasADi's ``sqpmethod`` with
-  ``max_iter`` 1, no line search, the exact Hessian (with its block-banded sparsity)
-  regularised to be convex and the QP solved by ``osqp`` (default) or ``qrqp`` (CasADi's
-  active-set solver; on the 0.5 s elbow reach its steps leave the nominal objective 16 %
-  above the optimum and some take seconds, docs/compare.md).
+  control interval from the shifted previous solution, no line search, the exact Hessian of
+  the Lagrangian regularised to be convex (a Gershgorin bound, ``sqpmethod``'s
+  ``regularize``) and the QP solved by ``osqp`` (default) or ``qrqp`` (CasADi's active-set
+  solver; on the 0.5 s elbow reach its steps leave the nominal objective 16 % above the
+  optimum and some take seconds, docs/compare.md). The QP's matrices come stage by stage
+  from one mapped SX function of the interval (:mod:`brachium.control.rti`), evaluated once
+  per step: the step of CasADi's ``sqpmethod`` with ``max_iter`` 1 (same iterates), at a
+  fraction of its derivative evaluations' time.
 
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
 whole task from the start state) and its time is the reset's, not a step's. Every step's solve
@@ -44,6 +47,7 @@ import numpy as np
 
 from brachium.control.controller import excitation_action
 from brachium.control.optimum import grid_substeps
+from brachium.control.rti import RealTimeIteration, StagedNLP
 from brachium.errors import ParameterError, check_choice, check_int
 from brachium.models.integrators import rk4_expression
 from brachium.tasks import Task
@@ -51,10 +55,6 @@ from brachium.tasks.metrics import bound_scale
 
 SOLVERS = ("ipopt", "rti")
 QP_SOLVERS = ("qrqp", "osqp")
-#: how the exact Hessian of a real-time iteration is made convex (sqpmethod's option)
-CONVEXIFY = "regularize"
-#: 1: the exact Hessian of the Lagrangian; 0: the cost's only (the dynamics' curvature dropped)
-HESSIAN_CONSTRAINT_CURVATURE = 1.0
 
 
 @dataclass(frozen=True)
@@ -139,7 +139,7 @@ class _Problem:
 
     nodes: int
     interval_s: float
-    solver: ca.Function
+    solver: ca.Function | RealTimeIteration
     first: ca.Function
     nx: int
     nu: int
@@ -161,8 +161,24 @@ class _Problem:
         return np.concatenate([(X / self.x_scale).ravel(), U.ravel()])
 
 
-def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Problem:
-    """The MPC's NLP for ``task``'s structure (see the module docstring)."""
+@dataclass(frozen=True)
+class _NLP:
+    """The MPC's NLP ``min f(w, P) s.t. g(w, P) = 0``, bounds on w, symbolically, and its
+    stage structure (the real-time iteration's)."""
+
+    w: ca.MX
+    p: ca.MX
+    f: ca.MX
+    g: ca.MX
+    nodes: int
+    interval_s: float
+    x_scale: np.ndarray
+    staged: StagedNLP
+
+
+def mpc_nlp(task: Task, options: MPCOptions, control_dt: float) -> _NLP:
+    """The MPC's NLP for ``task``'s structure (see the module docstring), before any
+    solver."""
     model = task.model
     horizon = task.duration if options.horizon_s is None else float(options.horizon_s)
     if horizon > task.duration + 1e-9:
@@ -205,19 +221,29 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
     cost = ca.MX(0)
     for i, term in enumerate(running):
         cost += term.weight * ca.sum2(q[i, :])
+    rest = ca.MX(0)  # the terms outside the intervals' running costs
     rate_weight = sum(t.weight for t in task.terms if t.control_rate)
     if rate_weight:
         du = Wu - ca.horzcat(u_prev, Wu[:, :-1])
-        cost += rate_weight * ca.sum2(rate_w * ca.sum1(du**2))
+        rest += rate_weight * ca.sum2(rate_w * ca.sum1(du**2))
     t_end = t0 + ca.sum2(h)
     p_end = ca.DM(model.p_default) if task.parameters is None else task.parameters(t_end, c)
     for term in task.terms:
         if term.terminal is not None:
-            cost += final * term.weight * term.terminal(X[:, -1], p_end, c)
-    cost += w_ref * ca.sumsqr((X[:, -1] - x_ref) / ca.DM(x_scale))
+            rest += final * term.weight * term.terminal(X[:, -1], p_end, c)
+    rest += w_ref * ca.sumsqr((X[:, -1] - x_ref) / ca.DM(x_scale))
     # the variable order of `pack`: states node by node, then excitations interval by interval
     w = ca.vertcat(ca.vec(Ws), ca.vec(Wu))
-    g = ca.vec(defects)
+    staged = StagedNLP(w, P, Ws, Wu, F, (starts, h, ca.repmat(c, 1, nodes)),
+                       tuple(float(t.weight) for t in running), rest, x_scale)
+    return _NLP(w, P, cost + rest, ca.vec(defects), nodes, interval, x_scale, staged)
+
+
+def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Problem:
+    """The MPC's NLP for ``task``'s structure and its solvers (see the module docstring)."""
+    nlp = mpc_nlp(task, options, control_dt)
+    w, P, cost, g = nlp.w, nlp.p, nlp.f, nlp.g
+    model = task.model
     common = {"print_time": False, "error_on_fail": False}
     ipopt = {"print_level": 0, "sb": "yes", "tol": options.tol, "max_iter": options.max_iter,
              "mu_strategy": "adaptive"}
@@ -233,20 +259,9 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
                        "error_on_fail": False},
               "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6},
                        "error_on_fail": False, "warm_start_primal": True}}[options.qp_solver]
-        # the Hessian of the Lagrangian with its exact (block-banded) sparsity: sqpmethod's
-        # own is nearly dense for this NLP, which makes the QP slow and the regularisation
-        # (a Gershgorin bound over dense rows) so large that the steps vanish
-        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g.shape[0])
-        hessian = ca.hessian(lam_f * cost + HESSIAN_CONSTRAINT_CURVATURE * ca.dot(lam_g, g), w)[0]
-        hess_lag = ca.Function("nlp_hess_l", [w, P, lam_f, lam_g], [hessian],
-                               ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-        solver = _nlpsol("mpc", "sqpmethod", w, P, cost, g, {
-            **common, "hess_lag": hess_lag, "qpsol": options.qp_solver, "qpsol_options": qp,
-            "max_iter": 1, "max_iter_ls": 0, "print_header": False, "print_iteration": False,
-            "print_status": False, "convexify_strategy": CONVEXIFY,
-            "hessian_approximation": "exact", "calc_lam_p": False}, options.compiled)
-    return _Problem(nodes, interval, solver, first, nx, nu, int(P.shape[0]), x_scale,
-                    int(defects.numel()))
+        solver = RealTimeIteration(nlp.staged, options.qp_solver, qp, options.compiled)
+    return _Problem(nlp.nodes, nlp.interval_s, solver, first, model.nx, model.nu,
+                    int(P.shape[0]), nlp.x_scale, int(g.numel()))
 
 
 def _nlpsol(name: str, plugin: str, w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX,
@@ -256,21 +271,17 @@ def _nlpsol(name: str, plugin: str, w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX,
     if compiled:
         from brachium.ocp.nlp import compiled_nlp_library
 
-        extra = opts["hess_lag"].serialize() if "hess_lag" in opts else ""
-        library = compiled_nlp_library(w, f, g, opts, p=p, plugin=plugin, key_extra=extra)
-        if library is not None:  # the library holds the given Hessian as its nlp_hess_l
-            return ca.nlpsol(name, plugin, str(library),
-                             {k: v for k, v in opts.items() if k != "hess_lag"})
-    if "hess_lag" in opts:  # an MX graph; its SX expansion evaluates several times faster
-        opts = {**opts, "hess_lag": opts["hess_lag"].expand()}
+        library = compiled_nlp_library(w, f, g, opts, p=p, plugin=plugin)
+        if library is not None:
+            return ca.nlpsol(name, plugin, str(library), opts)
     return ca.nlpsol(name, plugin, {"x": w, "p": p, "f": f, "g": g}, opts)
 
 
-def _status(solver: ca.Function) -> str:
+def _status(solver: ca.Function | RealTimeIteration) -> str:
     """The solver's return status (``unknown`` where CasADi has none to give)."""
     try:
         return str(solver.stats().get("return_status", "unknown"))
-    except RuntimeError:  # sqpmethod after a failed QP: no status string
+    except RuntimeError:  # a solver with no status string to give
         return "unknown"
 
 
