@@ -12,7 +12,9 @@ Lines:
 - ``machine``: CPU, cores, load average at the start;
 - ``mpc_step``: case, solver, the control step's median / p95 / max [s] over every step (the
   solve alone: the first solve of the episode, to convergence, is the reset's and reported as
-  ``reset_s``), the real-time factor ``control_dt / median``; targets: elbow median <= 5 ms,
+  ``reset_s``), the real-time factor ``control_dt / median``; the same of the solve's CPU
+  time (``cpu_median_s``, ...: the thread's, what a step costs on a free core; on a shared
+  machine the wall time also holds the waits for one); targets: elbow median <= 5 ms,
   p95 <= 10 ms, arm point-to-point median <= 10 ms;
 - ``mpc_objective``: the closed-loop objective (the one scoring path) over the open-loop
   optimum's on the same grid (:func:`brachium.control.grid_optimum`), target within 5 %.
@@ -23,6 +25,7 @@ from __future__ import annotations
 import argparse
 import os
 
+import numpy as np
 from benchmark_common import emit, machine_info
 
 from brachium.control import MPC, MPCOptions, closed_loop, grid_optimum, timing_summary
@@ -51,9 +54,11 @@ def main() -> None:
                              substeps=args.substeps, compiled=not args.interpreted))
         result = closed_loop(mpc, family, [instance], task_options=options)
         timing = timing_summary(result.step_times_s, 0.01)
+        cpu = timing_summary(np.asarray(mpc.solve_cpu_times), 0.01)
         emit(benchmark="mpc_step", case=case, solver=args.solver, qp_solver=args.qp_solver,
              substeps=args.substeps, compiled=not args.interpreted,
-             reset_s=result.reset_time_s, load_average=os.getloadavg(), **timing)
+             reset_s=result.reset_time_s, load_average=os.getloadavg(), **timing,
+             **{f"cpu_{k}": v for k, v in cpu.items() if k != "steps"})
         (task,) = instance_tasks(family, [instance], options)
         optimum = grid_optimum(task, 0.01)
         reference = trajectory_metrics(task, optimum.trajectory)["objective"]

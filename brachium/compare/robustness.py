@@ -302,15 +302,6 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
         base = family.build(**task_options)
     except TypeError as exc:
         raise ParameterError(f"a task option of {task!r} is not accepted: {exc}") from None
-    if "mpc" in controllers and mpc.horizon_s is not None and \
-            mpc.horizon_s > base.duration + 1e-9:
-        raise ParameterError(f"--horizon {mpc.horizon_s:g} s is longer than the task "
-                             f"({base.duration:g} s)")
-    if pulse_time is None:
-        pulse_time = max(base.duration / 2 - 0.05, 0.0)
-    if not (math.isfinite(pulse_time) and 0 <= pulse_time < base.duration):
-        raise ParameterError(f"--pulse-time must lie in [0, {base.duration:g}) s, got "
-                             f"{pulse_time}")
     if "exo" in kinds and task_options.get("exo_joint") is not None:
         raise ParameterError("--perturbation exo adds an exoskeleton to the plant; the task "
                              "has one already")
@@ -322,6 +313,15 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
             if own is not None:
                 task_options["duration"] = float(own)
                 base = family.build(**task_options)
+    if "mpc" in controllers and mpc.horizon_s is not None and \
+            mpc.horizon_s > base.duration + 1e-9:
+        raise ParameterError(f"--horizon {mpc.horizon_s:g} s is longer than the task "
+                             f"({base.duration:g} s)")
+    if pulse_time is None:
+        pulse_time = max(base.duration / 2 - 0.05, 0.0)
+    if not (math.isfinite(pulse_time) and 0 <= pulse_time < base.duration):
+        raise ParameterError(f"--pulse-time must lie in [0, {base.duration:g}) s, got "
+                             f"{pulse_time}")
     rng = np.random.default_rng(seed)
     drawn = [family.sample(rng, base.model, {}) for _ in range(instances)]
     grid = {kind: magnitudes(kind, levels) for kind in kinds}

@@ -135,14 +135,15 @@ class PolicyController:
         from brachium.rl.config import make_config
 
         self.policy = load_policy(run_dir)
-        options = dict(self.policy.env_options)
+        family, defaults = ENVIRONMENTS[self.policy.env_id]
+        # the registered environment's defaults (its duration) and the run's own options
+        options = {**defaults, **self.policy.env_options}
         self.action_mode = str(options.get("action_mode", "continuous"))
         self.action_map = str(options.get("action_map", "linear"))
         self.env_options = options
         self.name = name or str(self.policy.algo or "RL").upper()
-        family, defaults = ENVIRONMENTS[self.policy.env_id]
         #: the training environment's validated options (:class:`brachium.rl.config.EnvConfig`)
-        self.config = make_config(family, **{**defaults, **options})
+        self.config = make_config(family, **options)
 
     @property
     def family(self) -> str:

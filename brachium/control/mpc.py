@@ -30,7 +30,8 @@ Solvers (``MPCOptions.solver``):
 
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
 whole task from the start state) and its time is the reset's, not a step's. Every step's solve
-time is recorded in :attr:`MPC.solve_times` [s]; the first call of the step's solver (the QP
+time is recorded in :attr:`MPC.solve_times` [s] (wall) and :attr:`MPC.solve_cpu_times` [s]
+(the thread's CPU time); the first call of the step's solver (the QP
 solver's set-up) is made at the reset. ``compiled`` evaluates the NLP's functions as C from
 the disk cache (built once per problem structure, in any process).
 """
@@ -302,6 +303,9 @@ class MPC:
         self.name = name
         self.env_options: dict[str, Any] = {}
         self.solve_times: list[float] = []
+        #: the CPU time of each step's solve [s] (this thread's: on a shared machine, what
+        #: the step costs on a core of its own; the wall time includes waiting for one)
+        self.solve_cpu_times: list[float] = []
         self.statuses: list[str] = []
         self._problem: _Problem | None = None
         self._reference: _Problem | None = None
@@ -482,10 +486,11 @@ class MPC:
             lbx, ubx = self._bounds(problem, task, x[i], t0, h)
             w0 = np.clip(self._shifted(problem, row, t0), lbx, ubx)
             lam_g0, lam_x0 = self._shifted_duals(problem, row, t0)
-            start = time.perf_counter()
+            start, cpu = time.perf_counter(), time.thread_time()
             sol = problem.solver(x0=w0, p=P, lbx=lbx, ubx=ubx, lbg=0, ubg=0,
                                  lam_g0=lam_g0, lam_x0=lam_x0)
             self.solve_times.append(time.perf_counter() - start)
+            self.solve_cpu_times.append(time.thread_time() - cpu)
             self.statuses.append(_status(problem.solver))
             w = np.asarray(sol["x"]).ravel()
             if not np.all(np.isfinite(w)):  # keep the shifted guess rather than NaNs
