@@ -56,6 +56,11 @@ from brachium.tasks.metrics import bound_scale
 
 SOLVERS = ("ipopt", "rti")
 QP_SOLVERS = ("qrqp", "osqp")
+#: osqp's iteration limit in a real-time iteration (its default is 4000): the steps whose QP
+#: does not converge (a few per episode) then cost 20 ms instead of 160 ms on the arm's
+#: point-to-point; the closed-loop objective changes in the 7th digit there and by 0.006 %
+#: on the elbow reach (docs/compare.md)
+OSQP_MAX_ITER = 200
 
 
 @dataclass(frozen=True)
@@ -258,7 +263,8 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
     else:
         qp = {"qrqp": {"print_iter": False, "print_header": False, "print_info": False,
                        "error_on_fail": False},
-              "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6},
+              "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                                "max_iter": OSQP_MAX_ITER},
                        "error_on_fail": False, "warm_start_primal": True}}[options.qp_solver]
         solver = RealTimeIteration(nlp.staged, options.qp_solver, qp, options.compiled)
     return _Problem(nlp.nodes, nlp.interval_s, solver, first, model.nx, model.nu,
@@ -507,5 +513,5 @@ class MPC:
         return excitation_action(out[:, muscles])
 
 
-__all__ = ["MPC", "QP_SOLVERS", "SOLVERS", "MPCOptions", "build_problem",
+__all__ = ["MPC", "OSQP_MAX_ITER", "QP_SOLVERS", "SOLVERS", "MPCOptions", "build_problem",
            "interval_function"]
