@@ -17,9 +17,9 @@ cost and end state depend only on its own node's state and excitations (6 variab
 elbow, 8 on the arm), so its gradient, Jacobian and the Hessian of its Lagrangian are small
 dense blocks of one SX function, mapped over the intervals and scattered into the sparse
 matrices; the couplings (the smoothness term, the terminal costs) are differentiated on the
-MX graph, where they are a few nodes' worth. On the 0.5 s elbow reach the mapped block
-Hessian evaluates several times faster than the Hessian of the whole MX graph
-(docs/compare.md).
+MX graph, where they are a few nodes' worth. On the 0.5 s elbow reach (50 nodes) the whole
+QP's data take 1.7 ms, against 3.3 ms for the MX graph's Hessian and 1.2 ms for each of
+``sqpmethod``'s two Jacobians (compiled, least of 300 calls; docs/compare.md).
 """
 
 from __future__ import annotations
@@ -30,6 +30,8 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
+
+from brachium.errors import ParameterError
 
 #: the smallest Gershgorin bound of the regularised Hessian (CasADi's convexify_margin)
 CONVEXIFY_MARGIN = 1e-7
@@ -189,7 +191,8 @@ class RealTimeIteration:
         """The SQP step from ``x0`` with the multipliers ``lam_g0``, ``lam_x0`` (only
         equality constraints ``g = 0``: ``lbg``, ``ubg`` must be 0)."""
         if lbg != 0 or ubg != 0:
-            raise ValueError("the real-time iteration solves g(w, p) = 0 only")
+            raise ParameterError(f"the real-time iteration solves g(w, p) = 0 only, got "
+                                 f"lbg={lbg}, ubg={ubg}")
         w = np.asarray(x0, dtype=float).ravel()
         f, grad_f, g, jac_g, hess_l = self.function(w, p, lam_g0)
         g = np.asarray(g).ravel()
