@@ -175,14 +175,11 @@ _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_
 
 
 def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], *,
-                         p: ca.MX | None = None, plugin: str = "ipopt",
-                         key_extra: str = "") -> Path | None:
+                         p: ca.MX | None = None, plugin: str = "ipopt") -> Path | None:
     """The cached shared library of the NLP ``min f(w, p) s.t. g(w, p)``'s functions, or None.
 
     ``p``: the NLP's parameters (none by default); ``plugin``: the nlpsol plugin whose
-    functions are generated (``ipopt``; ``sqpmethod`` adds ``nlp_jac_fg``); ``key_extra``:
-    text added to the cache key for options that change the generated functions (a given
-    ``hess_lag``).
+    functions are generated (``ipopt``; ``sqpmethod`` adds ``nlp_jac_fg``).
 
     The cache key is the serialized MX function ``w -> (f, g)`` (with the flags, the compiler
     and CasADi's version), so a hit costs a serialization (a few ms) and no code generation;
@@ -200,7 +197,7 @@ def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], 
                       "using CasADi's virtual machine", RuntimeWarning, stacklevel=3)
         return None
     p = ca.MX(0, 1) if p is None else p
-    key = plugin + key_extra + ca.Function("brachium_nlp", [w, p], [f, g]).serialize() + repr(
+    key = plugin + ca.Function("brachium_nlp", [w, p], [f, g]).serialize() + repr(
         (sorted(NLP_ORACLE_OPTIONS.items()), sorted(NLP_CODEGEN.items())))
 
     def source() -> str:
