@@ -189,6 +189,10 @@ def test_a_zero_perturbation_reproduces_evaluate(ppo_run, tmp_path):
     metrics = evaluate(ppo_run, episodes=4, seed=5, out=tmp_path / "eval")
     controller = PolicyController(ppo_run)
     assert controller.task_options == {"duration": 1.0}
+    with pytest.raises(ParameterError, match=r"was made for duration=1\.0, the run has "
+                       r"duration=0\.5"):  # the registered environment's own duration
+        closed_loop(controller, controller.family, metrics["instances"],
+                    task_options={"duration": 0.5})
     result = closed_loop(controller, controller.family, metrics["instances"],
                          task_options=controller.task_options)
     for i, (got, want) in enumerate(zip(result.metrics, metrics["episodes_detail"],
