@@ -34,8 +34,16 @@ brachium/ElbowReach-v0:
   env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 
+# ArmReach-v0 (physiological passive preset): the elbow's settings with a final-state weight
+# of 20. Found by hand on seed 0, 1e6 transitions (docs/rl.md, "Learners on the optimiser's
+# task", "Measured: PPO on ArmReach-v0, SAC on ElbowReach-v0"): held at the end on 100 unseen
+# instances 74 % with weight 5, 83 % with 20 (seed 1: 57 %), median effort 9x the OCP's.
+# Misses issue 19's 90 %: most misses end 1-4 cm from the target (the band is 1 cm); more
+# transitions were not tried.
 brachium/ArmReach-v0:
   n_timesteps: !!float 1e6
+  env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 20.0}
+  policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
 
 brachium/ArmCircle-v0:
   n_timesteps: !!float 1e6
