@@ -34,9 +34,10 @@ def learning_curve_figure(out: str | Path, title: str = "") -> Path | None:
             ax.plot(steps[ok], scale * data[key][ok], ".-" if "eval" in key else "-",
                     color=f"C{k % 2}", label=label if i == 0 else None)
     ax1.set(ylabel="episode return", title=title or "learning curve")
-    ax1.legend()
     ax2.set(xlabel="timesteps", ylabel="success [%]", ylim=(-2, 102))
-    ax2.legend()
+    for ax in (ax1, ax2):
+        if ax.get_legend_handles_labels()[1]:  # no finished episode yet: no line, no legend
+            ax.legend()
     return plotting.save(fig, Path(out) / "figures" / "learning_curve.png")
 
 
