@@ -24,8 +24,8 @@ import numpy as np
 
 from brachium import ocp
 from brachium.errors import check_int, unknown_option
-from brachium.rl import ENVIRONMENTS, environment_options
-from brachium.rl.config import DWELL_STEPS, make_config, substeps_of
+from brachium.rl import ENVIRONMENTS, environment_config
+from brachium.rl.config import DWELL_STEPS, substeps_of
 from brachium.tasks import FAMILIES, from_start
 from brachium.trajectory import Trajectory
 
@@ -48,8 +48,8 @@ def teacher_demonstrations(env_id: str, m: int, *, seed: int = 0, verbose: bool 
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
     m = check_int("--teacher-ocp", m, 1)
-    family_name, merged = environment_options(env_id, env_options)
-    config = make_config(family_name, **merged)
+    config = environment_config(env_id, env_options)
+    family_name = config.family
     family = FAMILIES[family_name]
     task_options = dict(config.task_options)
     if family_name == "reach":  # hold the target for the dwell that makes an RL success

@@ -131,13 +131,13 @@ class PolicyController:
     """
 
     def __init__(self, run_dir: str | Path, name: str | None = None) -> None:
-        from brachium.rl import ENVIRONMENTS, load_policy
+        from brachium.rl import environment_options, load_policy
         from brachium.rl.config import make_config
 
         self.policy = load_policy(run_dir)
-        family, defaults = ENVIRONMENTS[self.policy.env_id]
-        # the registered environment's defaults (its duration) and the run's own options
-        options = {**defaults, **self.policy.env_options}
+        # the registered environment's defaults (its duration, its reward's episode length)
+        # and the run's own options
+        family, options = environment_options(self.policy.env_id, self.policy.env_options)
         self.action_mode = str(options.get("action_mode", "continuous"))
         self.action_map = str(options.get("action_map", "linear"))
         self.env_options = options

@@ -253,12 +253,12 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
     common = {"print_time": False, "error_on_fail": False}
     ipopt = {"print_level": 0, "sb": "yes", "tol": options.tol, "max_iter": options.max_iter,
              "mu_strategy": "adaptive"}
-    first = _nlpsol("mpc_first", "ipopt", w, P, cost, g, {**common, "ipopt": ipopt},
+    first = _nlpsol("mpc_first", w, P, cost, g, {**common, "ipopt": ipopt},
                     options.compiled)
     if options.solver == "ipopt":
         warm = {**ipopt, "warm_start_init_point": "yes", "mu_init": 1e-5,
                 "warm_start_bound_push": 1e-8, "warm_start_mult_bound_push": 1e-8}
-        solver = _nlpsol("mpc", "ipopt", w, P, cost, g, {**common, "ipopt": warm},
+        solver = _nlpsol("mpc", w, P, cost, g, {**common, "ipopt": warm},
                          options.compiled)
     else:
         qp = {"qrqp": {"print_iter": False, "print_header": False, "print_info": False,
@@ -271,17 +271,17 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
                     int(P.shape[0]), nlp.x_scale, int(g.numel()))
 
 
-def _nlpsol(name: str, plugin: str, w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX,
-            opts: dict[str, Any], compiled: bool) -> ca.Function:
-    """The solver, on the NLP's functions compiled to C (the disk-cached library of
+def _nlpsol(name: str, w: ca.MX, p: ca.MX, f: ca.MX, g: ca.MX, opts: dict[str, Any],
+            compiled: bool) -> ca.Function:
+    """Ipopt on the NLP's functions compiled to C (the disk-cached library of
     :func:`brachium.ocp.nlp.compiled_nlp_library`) or CasADi's virtual machine."""
     if compiled:
         from brachium.ocp.nlp import compiled_nlp_library
 
-        library = compiled_nlp_library(w, f, g, opts, p=p, plugin=plugin)
+        library = compiled_nlp_library(w, f, g, opts, p=p)
         if library is not None:
-            return ca.nlpsol(name, plugin, str(library), opts)
-    return ca.nlpsol(name, plugin, {"x": w, "p": p, "f": f, "g": g}, opts)
+            return ca.nlpsol(name, "ipopt", str(library), opts)
+    return ca.nlpsol(name, "ipopt", {"x": w, "p": p, "f": f, "g": g}, opts)
 
 
 def _status(solver: ca.Function | RealTimeIteration) -> str:

@@ -35,7 +35,9 @@ from brachium.errors import ParameterError
 
 #: the smallest Gershgorin bound of the regularised Hessian (CasADi's convexify_margin)
 CONVEXIFY_MARGIN = 1e-7
-#: the compiler flags of the QP's function (small C: optimising costs a second or two)
+#: the compiler flags of the QP's function: -O2 (its evaluation is the step's largest cost;
+#: the build, once per problem structure, took about 2.5 min for the elbow and 12 min for
+#: the arm on the loaded shared cores, docs/compare.md)
 RTI_CFLAGS = ("-O2", "-shared", "-fPIC")
 
 

@@ -175,11 +175,11 @@ _NLP_FUNCTIONS = ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g", "nlp_
 
 
 def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], *,
-                         p: ca.MX | None = None, plugin: str = "ipopt") -> Path | None:
-    """The cached shared library of the NLP ``min f(w, p) s.t. g(w, p)``'s functions, or None.
+                         p: ca.MX | None = None) -> Path | None:
+    """The cached shared library of the NLP ``min f(w, p) s.t. g(w, p)``'s functions for
+    Ipopt, or None.
 
-    ``p``: the NLP's parameters (none by default); ``plugin``: the nlpsol plugin whose
-    functions are generated (``ipopt``; ``sqpmethod`` adds ``nlp_jac_fg``).
+    ``p``: the NLP's parameters (none by default).
 
     The cache key is the serialized MX function ``w -> (f, g)`` (with the flags, the compiler
     and CasADi's version), so a hit costs a serialization (a few ms) and no code generation;
@@ -197,25 +197,22 @@ def compiled_nlp_library(w: ca.MX, f: ca.MX, g: ca.MX, opts: Mapping[str, Any], 
                       "using CasADi's virtual machine", RuntimeWarning, stacklevel=3)
         return None
     p = ca.MX(0, 1) if p is None else p
-    key = plugin + ca.Function("brachium_nlp", [w, p], [f, g]).serialize() + repr(
+    key = "ipopt" + ca.Function("brachium_nlp", [w, p], [f, g]).serialize() + repr(
         (sorted(NLP_ORACLE_OPTIONS.items()), sorted(NLP_CODEGEN.items())))
 
     def source() -> str:
         oracle = {**NLP_ORACLE_OPTIONS, **dict(opts).get("oracle_options", {})}
-        solver = ca.nlpsol("nlp", plugin, {"x": w, "p": p, "f": f, "g": g},
+        solver = ca.nlpsol("nlp", "ipopt", {"x": w, "p": p, "f": f, "g": g},
                            {**dict(opts), "oracle_options": oracle})
         cg = ca.CodeGenerator("brachium_nlp", dict(NLP_CODEGEN))
         cg.add(solver.oracle())
-        for name in (*_NLP_FUNCTIONS, "nlp_jac_fg"):
+        for name in _NLP_FUNCTIONS:
             if solver.has_function(name):
                 cg.add(solver.get_function(name))
         return cg.dump()
 
-    required = ("nlp", "nlp_f", "nlp_g", "nlp_jac_g", "nlp_hess_l") if plugin == "ipopt" \
-        else ("nlp", "nlp_hess_l")
-
     def check(lib: Any) -> None:
-        for name in required:
+        for name in ("nlp", "nlp_f", "nlp_g", "nlp_jac_g", "nlp_hess_l"):
             getattr(lib, name)
 
     built = compile_cache.build_or_fall_back(

@@ -55,6 +55,15 @@ def environment_options(env_id: str, options: Mapping[str, Any]) -> tuple[str, d
     return fam, {**merged, **options}
 
 
+def environment_config(env_id: str, options: Mapping[str, Any]) -> Any:
+    """The validated :class:`~brachium.rl.config.EnvConfig` of ``env_id`` with ``options``
+    (:func:`environment_options`; its family is ``config.family``)."""
+    from brachium.rl.config import make_config
+
+    fam, merged = environment_options(env_id, options)
+    return make_config(fam, **merged)
+
+
 def register() -> None:
     """Register the environments with gymnasium (idempotent; done on import)."""
     import gymnasium
@@ -107,5 +116,5 @@ else:
 
 __all__ = ["ALGOS", "ENVIRONMENTS", "ArmCircleEnv", "ArmReachEnv", "DoubleDQN",
            "ElbowReachEnv", "TrainedPolicy", "behaviour_clone", "demonstration_pairs",
-           "environment_options", "evaluate", "hyperparameters", "load_policy",
-           "make_vec_env", "register", "rollout", "train"]
+           "environment_config", "environment_options", "evaluate", "hyperparameters",
+           "load_policy", "make_vec_env", "register", "rollout", "train"]

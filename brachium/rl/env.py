@@ -23,7 +23,7 @@ import numpy as np
 
 from brachium.errors import require_extra
 from brachium.rl.batch import Batch
-from brachium.rl.config import LEVELS, make_config
+from brachium.rl.config import LEVELS
 from brachium.tasks import Task
 
 gym = require_extra("gymnasium", "rl", feature="the brachium environments")
@@ -79,10 +79,9 @@ class BrachiumEnv(gym.Env):
 
     def __init__(self, render_mode: str | None = None, backend: str = "auto",
                  **options: Any) -> None:
-        from brachium.rl import environment_options
+        from brachium.rl import environment_config
 
-        family, merged = environment_options(self.env_id, options)
-        self.config = make_config(family, **merged)
+        self.config = environment_config(self.env_id, options)
         self.info_level = self.config.info_level or "terms"
         self.batch = Batch(self.config, 1, backend)
         self._row = np.array([0])

@@ -103,10 +103,9 @@ def is_apg_run(run_dir: str | Path) -> bool:
 def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
     """The :class:`TrainedPolicy` of a finished apg run (its ``model`` an
     :class:`~brachium.rl.apg.policy.MLPPolicy`); RunNotFoundError if it has no policy file."""
-    from brachium.rl import environment_options
+    from brachium.rl import environment_config
     from brachium.rl.apg.policy import Architecture, MLPPolicy
     from brachium.rl.apg.training import ALGO, POLICY_FILE
-    from brachium.rl.config import make_config
     from brachium.tasks import family
 
     run_dir = Path(run_dir)
@@ -120,8 +119,8 @@ def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
                             int(data["n_act"]))
         theta = data["theta"].copy()
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
-    fam_name, merged = environment_options(env_id, options)
-    env_config = make_config(fam_name, **merged)
+    env_config = environment_config(env_id, options)
+    fam_name = env_config.family
     task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
     return TrainedPolicy(env_id, options, task, fam_name, MLPPolicy(arch, theta), None, ALGO,
                          run_dir, config)
@@ -142,9 +141,8 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     """
     from brachium import manifest
     from brachium.errors import RunFileError
-    from brachium.rl import ENVIRONMENTS, environment_options
+    from brachium.rl import ENVIRONMENTS, environment_config
     from brachium.rl.agents import algorithm
-    from brachium.rl.config import make_config
     from brachium.tasks import family
 
     run_dir = Path(run_dir)
@@ -169,8 +167,8 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
         raise RunFileError(f"{vecnormalize_path}: missing; the run trained with normalised "
                            f"observations, and its policy is not run without them")
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
-    fam_name, merged = environment_options(env_id, options)
-    env_config = make_config(fam_name, **merged)
+    env_config = environment_config(env_id, options)
+    fam_name = env_config.family
     task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
     try:
         model = algorithm(config["algo"]).load(model_path, device="cpu")
@@ -219,14 +217,14 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     (what the scoring path reads), ``terminated``, ``model``, ``task``; ``complete`` is False
     for an episode that left the joint range.
     """
-    from brachium.rl import environment_options
+    from brachium.rl import environment_config
     from brachium.rl.batch import Batch
-    from brachium.rl.config import DWELL_STEPS, make_config
+    from brachium.rl.config import DWELL_STEPS
 
     if not instances:
         raise ParameterError("rollout needs at least one instance")
-    fam_name, merged = environment_options(policy.env_id, policy.env_options)
-    config = make_config(fam_name, **{**merged, "terminate_on_success": False})
+    config = environment_config(policy.env_id,
+                                {**policy.env_options, "terminate_on_success": False})
     n = len(instances)
     batch = Batch(config, n)
     rows = np.arange(n)
@@ -322,14 +320,13 @@ def draw_instances(policy: TrainedPolicy, episodes: int, seed: int) -> list[dict
     """``episodes`` instance-option dicts drawn with ``seed`` from the policy's task family
     (the environment's fixed options kept): the instances of :func:`evaluate` and, drawn the
     same way, of ``brachium compare --seed``."""
-    from brachium.rl import environment_options
-    from brachium.rl.config import make_config
+    from brachium.rl import environment_config
     from brachium.tasks import family
 
-    fam_name, merged = environment_options(policy.env_id, policy.env_options)
-    fixed = dict(make_config(fam_name, **merged).fixed)
+    config = environment_config(policy.env_id, policy.env_options)
+    fixed = dict(config.fixed)
     rng = np.random.default_rng(seed)
-    fam = family(fam_name)
+    fam = family(config.family)
     return [fam.sample(rng, policy.task.model, fixed) for _ in range(episodes)]
 
 

@@ -195,16 +195,14 @@ def check_env_options(env_id: str, options: Mapping[str, Any]) -> Any:
     """The :class:`~brachium.rl.config.EnvConfig` of ``env_id`` with ``options``, the task
     built from it as the environment builds it (names, types and ranges of every option
     checked; nothing stepped); a one-line BrachiumError otherwise."""
-    from brachium.rl import ENVIRONMENTS, environment_options
-    from brachium.rl.config import make_config
+    from brachium.rl import ENVIRONMENTS, environment_config
     from brachium.tasks import family
 
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
-    fam_name, merged = environment_options(env_id, options)
-    config = make_config(fam_name, **merged)
+    config = environment_config(env_id, options)
     try:
-        family(fam_name).build(**dict(config.task_options), **dict(config.fixed))
+        family(config.family).build(**dict(config.task_options), **dict(config.fixed))
     except (TypeError, ValueError) as exc:
         if isinstance(exc, ParameterError):
             raise

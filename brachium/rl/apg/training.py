@@ -92,15 +92,13 @@ def plan(env_id: str, *, timesteps: int | None = None, seed: int = 0,
          hp: Mapping[str, Any] | None = None, **env_options: Any) -> dict[str, Any]:
     """The validated settings of a run (nothing written or compiled). ``timesteps``, if
     given, sets the iterations: ⌈timesteps / (batch_size × steps per episode)⌉."""
-    from brachium.rl import ENVIRONMENTS, environment_options
-    from brachium.rl.config import make_config
+    from brachium.rl import ENVIRONMENTS, environment_config
 
     if env_id not in ENVIRONMENTS:
         raise unknown_option("environment", env_id, ENVIRONMENTS)
     params = hyperparameters(env_id, hp)
     seed = check_int("seed", seed, low=0)
-    fam, merged = environment_options(env_id, env_options)
-    config = make_config(fam, **merged)
+    config = environment_config(env_id, env_options)
     check_differentiable(config)
     if timesteps is not None:
         timesteps = check_int("timesteps", timesteps, low=1)
@@ -137,11 +135,9 @@ def _previous(out: Path, run: Mapping[str, Any]) -> dict[str, Any] | None:
 
 def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
     """The :class:`ClosedLoop` of a run's environment, policy size and loss weights."""
-    from brachium.rl import environment_options
-    from brachium.rl.config import make_config
+    from brachium.rl import environment_config
 
-    fam, merged = environment_options(run["env_id"], run["env_options"])
-    config = make_config(fam, **merged)
+    config = environment_config(run["env_id"], run["env_options"])
     hp = run["hyperparameters"]
     return ClosedLoop(config, hp["net_arch"],
                       LossWeights(hp["terminal_weight"], hp["range_weight"],
