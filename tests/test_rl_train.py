@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 import torch as th
 from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.logger import Logger
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 
 import brachium.rl  # noqa: F401 - registers the environments
@@ -115,9 +116,7 @@ def test_double_dqn_train_uses_the_double_target():
     env = gym.make(ELBOW, action_mode="increment")
     model = DoubleDQN("MlpPolicy", env, gamma=0.9, learning_rate=0.0, learning_starts=0,
                       batch_size=8, device="cpu", seed=0)
-    from stable_baselines3.common.logger import configure
-
-    model.set_logger(configure(None, []))
+    model.set_logger(Logger(None, []))  # no outputs (configure(None) makes a temp folder)
     _constant_q(model, online=[1.0, 3.0, 2.0, 0.0, 0.0], target=[5.0, 0.5, 4.0, 0.0, 0.0])
     obs = np.zeros((1, model.observation_space.shape[0]), dtype=np.float32)
     for _ in range(8):
@@ -132,9 +131,7 @@ def test_double_dqn_train_uses_the_double_target():
 def test_double_dqn_decays_exploration_per_episode():
     model = DoubleDQN("MlpPolicy", gym.make(ELBOW, action_mode="increment"),
                       exploration_decay=0.5, exploration_final_eps=0.1, device="cpu")
-    from stable_baselines3.common.logger import configure
-
-    model.set_logger(configure(None, []))
+    model.set_logger(Logger(None, []))  # no outputs (configure(None) makes a temp folder)
     model._episode_num = 2
     model._on_step()
     assert model.exploration_rate == pytest.approx(0.25)
