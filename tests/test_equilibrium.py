@@ -78,3 +78,23 @@ def test_hold_postures_equals_one_posture_at_a_time(family: str) -> None:
         with pytest.raises(PostureNotHeldError) as info:
             hold_postures(model, x, p)
         assert info.value.row == first
+
+
+def test_one_exact_step_where_the_accelerations_are_affine() -> None:
+    # rigid tendons: q''(a) is affine, so the one step on unit differences is the solution the
+    # general steps (differences over 1e-6, repeated to convergence) reach
+    from brachium.models.elbow import elbow
+
+    model = arm_model()
+    assert equilibrium._layout(model).affine
+    assert not equilibrium._layout(elbow(tendon="compliant")).affine
+    rng = np.random.default_rng(5)
+    x = np.tile(model.x0, (40, 1))
+    x[:, list(model.coordinates)] = np.radians(rng.uniform(20, 80, (40, 2)))
+    p = np.broadcast_to(rest_parameters(model), (40, model.n_params))
+    a1, _, _, acc1 = equilibrium._gauss_newton(model, x, p, 1e-6, True)
+    a2, _, _, acc2 = equilibrium._gauss_newton(model, x, p, 1e-6, False)
+    held = np.max(np.abs(acc2), 1) <= 1e-6
+    assert held.sum() >= 20 and np.any(a2[held] > 0.01)
+    assert np.max(np.abs(a1[held] - a2[held])) < 1e-12
+    assert np.max(np.abs(acc1[held])) < 1e-8

@@ -12,7 +12,10 @@ Gauss–Newton steps on the linearisation of ``q''(a)``, each a bounded least-sq
 (the bounded-variable least squares of Stark & Parker 1995, as ``scipy.optimize.lsq_linear``'s
 ``bvls`` computes it) with the acceleration match weighted by :data:`MATCH_WEIGHT`. For rigid
 tendons ``q''`` is affine in ``a`` (the fibre force is ``F_max (a fl fv(0) + fp)``), so one step
-is exact; compliant tendons take a few.
+is exact: where the model's expressions show it (its Jacobian free of ``a``), the Jacobian is
+taken from differences over a unit step (exact up to rounding) and the one step is the last
+(a row it leaves outside the tolerance takes the general steps); compliant tendons take a
+few.
 
 :func:`hold_postures` holds many postures at once (an RL reset of many rows): the accelerations
 of every row and finite-difference step in one call of the model's own dynamics (its speed rows
@@ -98,10 +101,14 @@ class _Layout:
     same operations, so the same floats). ``vectorised``: the joint accelerations do not depend
     on the controls given the activation states, and there are no tendon states, so a trial of
     activations is set in all rows at once (no steady excitations, no tendon equilibrium).
+    ``affine``: vectorised, and ``q''`` affine in the activations (its Jacobian free of them,
+    as for rigid tendons with activation-independent curves), so that differences over a unit
+    step give the exact Jacobian and one Gauss–Newton step solves the problem.
     """
 
     accelerations: ca.Function
     vectorised: bool
+    affine: bool
 
 
 _LAYOUTS: weakref.WeakKeyDictionary[Model, _Layout] = weakref.WeakKeyDictionary()
@@ -115,8 +122,11 @@ def _layout(model: Model) -> _Layout:
         acc = model.dynamics(x, u, p)[list(model.speeds)]
         vectorised = not model.tendon_states and not (
             model.activation_states and ca.depends_on(acc, u))
+        a_states, controls = _muscle_layout(model)
+        a = x[a_states] if a_states else u[controls]
+        affine = vectorised and bool(a.numel()) and not ca.depends_on(ca.jacobian(acc, a), a)
         layout = _LAYOUTS[model] = _Layout(ca.Function("accelerations", [x, u, p], [acc]),
-                                           vectorised)
+                                           vectorised, affine)
     return layout
 
 
@@ -282,21 +292,21 @@ def _lstsq(a: np.ndarray, b: np.ndarray, rcond: float | None) -> np.ndarray:
         return kernel.lstsq(a, b[..., None], rcond, signature="ddd->ddid")[0][..., 0]
 
 
-def _steps(a: np.ndarray) -> np.ndarray:
-    """The finite-difference points of each activation of ``a`` (k, n): ``a + STEP``, or
-    ``a - STEP`` past the upper bound."""
-    up = a + STEP
-    return np.where(up <= 1.0, up, a - STEP)
+def _steps(a: np.ndarray, step: float = STEP) -> np.ndarray:
+    """The finite-difference points of each activation of ``a`` (k, n): ``a + step``, or
+    ``a - step`` past the upper bound."""
+    up = a + step
+    return np.where(up <= 1.0, up, a - step)
 
 
-def _evaluate(model: Model, x: np.ndarray, a: np.ndarray, p: np.ndarray, differenced: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+def _evaluate(model: Model, x: np.ndarray, a: np.ndarray, p: np.ndarray, differenced: np.ndarray,
+              step: float = STEP) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """States, controls and accelerations of activations ``a`` (k, n) in the postures ``x``,
     and of the ``n`` finite-difference points of the rows ``differenced`` (NaN elsewhere),
     all in one evaluation: ``(x_a, u_a, q''(a), q''(a + step e_j))`` ((k, n, n_speeds) last)."""
     k, n = a.shape
     steps = np.repeat(a[differenced][:, None], n, 1)           # (r, n points, n)
-    steps[:, np.arange(n), np.arange(n)] = _steps(a[differenced])
+    steps[:, np.arange(n), np.arange(n)] = _steps(a[differenced], step)
     every_x = np.concatenate([x, np.repeat(x[differenced], n, 0)])
     every_p = np.concatenate([p, np.repeat(p[differenced], n, 0)])
     xs, us = _apply_rows(model, every_x, np.concatenate([a, steps.reshape(-1, n)]), every_p)
@@ -310,6 +320,40 @@ def describe(model: Model, x: np.ndarray) -> str:
     """The posture of ``x`` in degrees, e.g. ``theta_elbow = 45.0°``."""
     return ", ".join(f"{model.states[i]} = {math.degrees(x[i]):.1f}°"
                      for i in model.coordinates)
+
+
+def _gauss_newton(model: Model, x: np.ndarray, p: np.ndarray, tolerance: float, affine: bool
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The Gauss–Newton steps of :func:`hold_postures` from zero activations: ``(a, x_a, u_a,
+    q''(a))`` of every row. ``affine`` (the layout's): one step, on the Jacobian of
+    differences over a unit step (exact for an affine ``q''``)."""
+    k, n = len(x), len(_muscle_layout(model)[1])
+    a = np.zeros((k, n))
+    step = 1.0 if affine else STEP
+    xa, ua, acc, trial = _evaluate(model, x, a, p, np.arange(k), step)
+    rows = np.arange(k)  # the rows still iterating
+    for _ in range(MAX_STEPS):
+        rows = rows[~((np.max(np.abs(acc[rows]), 1) <= tolerance) & ~np.any(a[rows], 1))]
+        if not len(rows):
+            break
+        ar, accr = a[rows], acc[rows]
+        jac = np.ascontiguousarray(np.swapaxes(
+            (trial[rows] - accr[:, None]) / (_steps(ar, step) - ar)[..., None], 1, 2))
+        # min |a|² + W² |jac (a_new - a) + acc|², 0 <= a_new <= 1 (as hold_posture writes it)
+        lhs = np.concatenate([MATCH_WEIGHT * jac, np.broadcast_to(np.eye(n), (len(jac), n, n))],
+                             axis=1)
+        rhs = np.array([np.concatenate([MATCH_WEIGHT * (j @ ai - ci), np.zeros(n)])
+                        for j, ai, ci in zip(jac, ar, accr, strict=True)])
+        a_new = _bounded_least_squares(lhs, rhs)
+        converged = np.max(np.abs(a_new - ar), 1) < 1e-10
+        if affine:  # the step solved the problem
+            converged[:] = True
+        a[rows] = a_new
+        # the new point's accelerations, and the next step's differences where one follows
+        xa[rows], ua[rows], acc[rows], trial[rows] = _evaluate(model, x[rows], a_new, p[rows],
+                                                               np.flatnonzero(~converged), step)
+        rows = rows[~converged]
+    return a, xa, ua, acc
 
 
 def hold_postures(model: Model, x: np.ndarray, p: np.ndarray | None = None,
@@ -333,29 +377,13 @@ def hold_postures(model: Model, x: np.ndarray, p: np.ndarray | None = None,
     muscles = _muscle_layout(model)[1]
     if not muscles:
         return x, np.zeros((k, model.nu)) if controls else None
-    n = len(muscles)
-    a = np.zeros((k, n))
-    xa, ua, acc, trial = _evaluate(model, x, a, p, np.arange(k))
-    rows = np.arange(k)  # the rows still iterating
-    for _ in range(MAX_STEPS):
-        rows = rows[~((np.max(np.abs(acc[rows]), 1) <= tolerance) & ~np.any(a[rows], 1))]
-        if not len(rows):
-            break
-        ar, accr = a[rows], acc[rows]
-        jac = np.ascontiguousarray(np.swapaxes(
-            (trial[rows] - accr[:, None]) / (_steps(ar) - ar)[..., None], 1, 2))
-        # min |a|² + W² |jac (a_new - a) + acc|², 0 <= a_new <= 1 (as hold_posture writes it)
-        lhs = np.concatenate([MATCH_WEIGHT * jac, np.broadcast_to(np.eye(n), (len(jac), n, n))],
-                             axis=1)
-        rhs = np.array([np.concatenate([MATCH_WEIGHT * (j @ ai - ci), np.zeros(n)])
-                        for j, ai, ci in zip(jac, ar, accr, strict=True)])
-        a_new = _bounded_least_squares(lhs, rhs)
-        converged = np.max(np.abs(a_new - ar), 1) < 1e-10
-        a[rows] = a_new
-        # the new point's accelerations, and the next step's differences where one follows
-        xa[rows], ua[rows], acc[rows], trial[rows] = _evaluate(model, x[rows], a_new, p[rows],
-                                                               np.flatnonzero(~converged))
-        rows = rows[~converged]
+    affine = _layout(model).affine
+    a, xa, ua, acc = _gauss_newton(model, x, p, tolerance, affine)
+    if affine:  # a row the exact step left outside the tolerance (roundoff): the general way
+        again = np.flatnonzero(~(np.max(np.abs(acc), 1) <= tolerance))
+        if len(again):
+            a[again], xa[again], ua[again], acc[again] = _gauss_newton(
+                model, x[again], p[again], tolerance, False)
     worst = np.max(np.abs(acc), 1)
     bad = np.flatnonzero(~(worst <= tolerance))
     if len(bad):
