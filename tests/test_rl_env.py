@@ -385,3 +385,39 @@ def test_info_levels_and_reused_vec_env_infos():
     assert infos is first and infos[0]["TimeLimit.truncated"] is True
     assert set(infos[0]) == {"TimeLimit.truncated", "terminal_observation", "is_success"}
     assert vec.step(np.stack([a, a]))[3][1] == {"TimeLimit.truncated": False}
+
+
+@pytest.mark.parametrize("reward", ["task", "ocp"])
+def test_run_episodes_equals_stepping_by_hand(reward: str) -> None:
+    # the one closed-loop loop (evaluate, compare, control.closed_loop) against the same rows
+    # stepped one call at a time: returns, dwell, lengths; a full-horizon reward terminates
+    # at the horizon, which is no failure, while a row pushed out of the joint range fails
+    from brachium.rl.batch import Batch
+
+    config = make_config("reach", reward=reward, terminate_on_success=False, duration=0.3)
+    instances = [{"initial_deg": 40.0, "target_deg": 60.0},
+                 {"initial_deg": 100.0, "target_deg": 30.0},
+                 {"initial_deg": 130.0, "target_deg": 90.0}]
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-1, 1, (30, 3, 2))
+    actions[:, 2] = [1.0, -1.0]  # biceps full, triceps off: row 2 leaves the range
+
+    def fresh() -> Batch:
+        batch = Batch(config, 3)
+        batch.reset_rows(np.arange(3), [np.random.default_rng(0)] * 3, instances)
+        return batch
+
+    batch = fresh()
+    episodes = batch.run_episodes(lambda k: actions[k])
+    by_hand = fresh()
+    returns, length = np.zeros(3), np.full(3, 30)
+    alive = np.ones(3, dtype=bool)
+    for k in range(30):
+        _, reward_k, terminated, truncated, _ = by_hand.step(actions[k])
+        returns += np.where(alive, reward_k, 0.0)
+        length[alive & (terminated | truncated)] = k + 1
+        alive &= ~(terminated | truncated)
+    assert np.array_equal(episodes.length, length)
+    assert np.allclose(episodes.returns, returns, rtol=1e-12, atol=0)
+    assert episodes.failed.tolist() == [False, False, True] and length[2] < 30
+    assert episodes.x.shape[0] == episodes.u.shape[0] + 1 == int(length.max()) + 1

@@ -153,39 +153,30 @@ def closed_loop(controller: Controller, family: str, instances: Sequence[Mapping
     own_times = getattr(controller, "solve_times", None)
     mark = len(own_times) if own_times is not None else 0
     times: list[float] = []
-    xs, us, forces = [batch.x.copy()], [], []
-    alive = np.ones(n, dtype=bool)
-    length = np.full(n, batch.n_steps)
-    left_range = np.zeros(n, dtype=bool)
-    for k in range(batch.n_steps):
-        t = batch.t.copy()
+    forces = np.zeros((batch.n_steps, n, 2))
+
+    def act(k: int) -> np.ndarray:
         x_seen, obs_seen = batch.x.copy(), batch.observe(rows).astype(float)
         if noise is not None:
             obs_seen = obs_seen + noise[k]
             x_seen = x_seen + noise[k][:, : model.nx] * state_scale
-        force = np.array([p.hand_force(k * control_dt, control_dt) for p in per_row])
+        forces[k] = [p.hand_force(k * control_dt, control_dt) for p in per_row]
         if force_index:
-            p_in[:, force_index] = batch.p0[force_index] + force
-        forces.append(force)
+            p_in[:, force_index] = batch.p0[force_index] + forces[k]
         start = time.perf_counter()
-        actions = controller.act(t, x_seen, obs_seen.astype(np.float32))
+        actions = controller.act(batch.t.copy(), x_seen, obs_seen.astype(np.float32))
         times.append((time.perf_counter() - start) / n)
-        batch.advance(actions)
-        us.append(batch.u.copy())
-        xs.append(batch.x.copy())
-        ended = alive & batch.terminated
-        length[ended] = k + 1
-        left_range |= ended
-        alive &= ~batch.terminated
-        if not alive.any():
-            break
+        return actions
+
+    episodes = batch.run_episodes(act)
     if force_index:
         p_in[:, force_index] = batch.p0[force_index]
     if own_times is not None and len(own_times) > mark:
         step_times = np.asarray(own_times[mark:], dtype=float)
     else:
         step_times = np.asarray(times)
-    X, U, F = np.array(xs), np.array(us), np.array(forces)
+    X, U, F = episodes.x, episodes.u, forces
+    length = episodes.length
     trajectories, metrics = [], []
     for i in range(n):
         c = batch.c[i].copy()
@@ -193,7 +184,7 @@ def closed_loop(controller: Controller, family: str, instances: Sequence[Mapping
                 "source": "brachium.control", "controller": controller.name,
                 "perturbation": per_row[i].to_json(), "control_dt": control_dt}
         traj = held_trajectory(plant, X[:, i], U[:, i], int(length[i]), c, control_dt,
-                               batch.n_substeps, meta, complete=not left_range[i],
+                               batch.n_substeps, meta, complete=not episodes.failed[i],
                                p_offset=(force_index, F[:, i]) if force_index else None)
         trajectories.append(traj)
         metrics.append(scoring.trajectory_metrics(tasks[i], traj, c))

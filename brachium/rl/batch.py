@@ -12,19 +12,48 @@ why they agree step for step.
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
 from brachium.errors import ParameterError, unknown_option
 from brachium.models.export import CompiledRows
-from brachium.rl.config import LEVELS, EnvConfig, episode_steps, substeps_of
+from brachium.rl.config import DWELL_STEPS, LEVELS, EnvConfig, episode_steps, substeps_of
 from brachium.rl.control import EPISODE, INFO_HEAD, ControlStep
 from brachium.tasks import Family, Task, family
 
 _TERMS = len(INFO_HEAD)  # where the per-step terms start in a row of `info`
 _VALID = INFO_HEAD.index("valid_action")
+
+
+@dataclass
+class Episodes:
+    """The episodes of every row of a :class:`Batch`, from their start to their end
+    (:meth:`Batch.run_episodes`).
+
+    Attributes:
+        x: the states (steps + 1, N, nx), from the start.
+        u: the held controls of each step (steps, N, nu).
+        length: each row's control steps (N,).
+        failed: the rows whose episode ended by a failure (N,): a termination before the
+            horizon (with ``terminate_on_success=False`` no success ends one), or at the
+            horizon with the state out of the joint range or not finite (a full-horizon
+            reward terminates there).
+        returns: each row's sum of rewards (N,).
+        reached: the success dwell at some time (N,) (a task with a target).
+        success: the environment's success at the episode's end (N,): the dwell then (a
+            target), the circle's RMS criterion (a tracking task).
+    """
+
+    x: np.ndarray
+    u: np.ndarray
+    length: np.ndarray
+    failed: np.ndarray
+    returns: np.ndarray
+    reached: np.ndarray
+    success: np.ndarray
 
 
 class Batch:
@@ -335,6 +364,49 @@ class Batch:
             info["rms_tracking_error_m"] = values[4]
         info["is_success"] = values[3] != 0.0
 
+    def out_of_range(self) -> np.ndarray:
+        """Rows (N,) whose state has left the task's joint range or is not finite (the
+        environments' failure)."""
+        q = self.x[:, list(self.model.coordinates)]
+        lower = np.array([self.task.lower[i] for i in self.model.coordinates])
+        upper = np.array([self.task.upper[i] for i in self.model.coordinates])
+        return ~np.isfinite(self.x).all(1) | (q < lower).any(1) | (q > upper).any(1)
+
+    def run_episodes(self, act: Callable[[int], Any]) -> Episodes:
+        """Step every row from its current start to the end of its episode, with the actions
+        ``act(k)`` of control step ``k`` (all rows'; a row whose episode has ended is still
+        stepped until every row's has, and its figures are kept from its end): the one
+        closed-loop loop of ``brachium evaluate``, ``compare`` and
+        :func:`brachium.control.closed_loop`. Use ``terminate_on_success=False`` for episodes
+        over the task's horizon."""
+        n = self.n
+        xs, us = [self.x.copy()], []
+        returns = np.zeros(n)
+        alive = np.ones(n, dtype=bool)
+        length = np.full(n, self.n_steps)
+        failed = np.zeros(n, dtype=bool)
+        reached = np.zeros(n, dtype=bool)
+        success = np.zeros(n, dtype=bool)
+        has_target = self.task.target is not None
+        for k in range(self.n_steps):
+            self.advance(act(k))
+            us.append(self.u.copy())
+            xs.append(self.x.copy())
+            returns += np.where(alive, self.reward, 0.0)
+            reached |= alive & (self.dwell >= DWELL_STEPS)
+            terminated, truncated = self.terminated, self.truncated
+            ended = alive & (terminated | truncated)
+            if ended.any():
+                length[ended] = k + 1
+                success[ended] = (self.dwell[ended] >= DWELL_STEPS) if has_target \
+                    else self.info_values[ended, 3] != 0.0
+                early = k + 1 < self.n_steps
+                failed |= ended & terminated & (early | self.out_of_range())
+            alive &= ~(terminated | truncated)
+            if not alive.any():
+                break
+        return Episodes(np.array(xs), np.array(us), length, failed, returns, reached, success)
+
     def step(self, actions: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray,
                                           list[dict[str, Any]]]:
         """:meth:`advance`, returning copies ``(obs, reward, terminated, truncated, infos)``
@@ -346,4 +418,4 @@ class Batch:
         return self.obs.copy(), self.reward.copy(), terminated, truncated, infos
 
 
-__all__ = ["Batch"]
+__all__ = ["Batch", "Episodes"]

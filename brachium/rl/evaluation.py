@@ -219,7 +219,6 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     """
     from brachium.rl import environment_config
     from brachium.rl.batch import Batch
-    from brachium.rl.config import DWELL_STEPS
 
     if not instances:
         raise ParameterError("rollout needs at least one instance")
@@ -231,44 +230,22 @@ def rollout(policy: TrainedPolicy, instances: Sequence[Mapping[str, Any]],
     batch.reset_rows(rows, [np.random.default_rng(0) for _ in rows],
                      [dict(o) for o in instances])
     task = batch.task
-    xs, us = [batch.x.copy()], []
-    returns = np.zeros(n)
-    alive = np.ones(n, dtype=bool)
-    length = np.full(n, batch.n_steps)
-    success = np.zeros(n, dtype=bool)
-    terminated_any = np.zeros(n, dtype=bool)
-    reached = np.zeros(n, dtype=bool)
-    has_target = batch.task.target is not None
-    for k in range(batch.n_steps):
-        actions = policy.predict(batch.observe(rows), deterministic=deterministic)
-        _, reward, terminated, truncated, infos = batch.step(actions)
-        us.append(batch.u.copy())
-        xs.append(batch.x.copy())
-        returns += np.where(alive, reward, 0.0)
-        reached |= alive & (batch.dwell >= DWELL_STEPS)
-        for i in np.nonzero(alive & (terminated | truncated))[0]:
-            length[i] = k + 1
-            success[i] = bool(batch.dwell[i] >= DWELL_STEPS) if has_target else \
-                bool(infos[i].get("is_success", False))
-            # a termination before the horizon is a failure (no success ends a rollout); at
-            # the horizon (a full-horizon reward terminates there) only a state out of range
-            terminated_any[i] = bool(terminated[i]) and (k + 1 < batch.n_steps
-                                                         or _out_of_range(task, batch.x[i]))
-        alive &= ~(terminated | truncated)
-        if not alive.any():
-            break
-    X, U = np.array(xs), np.array(us)  # (k+1, n, nx), (k, n, nu)
+    has_target = task.target is not None
+    episodes = batch.run_episodes(
+        lambda k: policy.predict(batch.observe(rows), deterministic=deterministic))
     out = []
     for i in range(n):
         meta = {"instance": dict(batch.instances[i]), "source": "brachium.rl",
                 "env_id": policy.env_id, "env_options": dict(policy.env_options),
                 "algo": policy.algo, "deterministic": deterministic,
-                "return": float(returns[i]),
-                "is_success": bool(reached[i] if has_target else success[i]),
-                "terminated": bool(terminated_any[i])}
-        out.append(held_trajectory(task, X[:, i], U[:, i], int(length[i]), batch.c[i].copy(),
+                "return": float(episodes.returns[i]),
+                "is_success": bool(episodes.reached[i] if has_target
+                                   else episodes.success[i]),
+                "terminated": bool(episodes.failed[i])}
+        out.append(held_trajectory(task, episodes.x[:, i], episodes.u[:, i],
+                                   int(episodes.length[i]), batch.c[i].copy(),
                                    config.control_dt, batch.n_substeps, meta,
-                                   complete=not terminated_any[i]))
+                                   complete=not episodes.failed[i]))
     return out
 
 
@@ -297,15 +274,6 @@ def held_trajectory(task: Task, x: np.ndarray, u: np.ndarray, steps: int, c: np.
             **dict(metadata), scoring.HOLD_SUBSTEPS: int(substeps)}
     return Trajectory(t, x, u, y.reshape(m + 1, len(model.outputs)), model.states,
                       model.controls, model.outputs, meta, complete=complete)
-
-
-def _out_of_range(task: Task, x: np.ndarray) -> bool:
-    """Whether the state ``x`` has left the joint range or is not finite (the environments'
-    failure)."""
-    q = np.array([x[i] for i in task.model.coordinates])
-    lower = np.array([task.lower[i] for i in task.model.coordinates])
-    upper = np.array([task.upper[i] for i in task.model.coordinates])
-    return bool(not np.isfinite(x).all() or (q < lower).any() or (q > upper).any())
 
 
 def trajectory_metrics(task: Task, traj: Trajectory) -> dict[str, float]:
