@@ -69,6 +69,30 @@ def test_one_run_per_seed_through_the_executor_then_resumed(seeds, capsys):
     assert after == before
     assert json.loads((seeds / "seed-2" / "config.json").read_text())["seed"] == 2
     assert [p.name for p in run_directories([seeds])] == ["seed-0", "seed-1", "seed-2"]
+    assert (seeds / "figures" / "learning_curve.png").stat().st_size > 10_000  # across seeds
+
+
+def test_learning_curves_across_seeds_median_and_quartiles():
+    # seed i: y = a_i t on its own logging grid (one step logged twice, by a resumed
+    # attempt: the later value counts); on the common range the median and quartiles of a_i t
+    from brachium.rl.learning_curve import _last_per_step, across_seeds
+
+    slopes = [1.0, 2.0, 4.0, 8.0]
+    curves = {}
+    for i, a in enumerate(slopes):
+        t = np.linspace(100 * i, 1000 + 100 * i, 7 + i)
+        curves[str(i)] = (t, a * t)
+    steps = np.array([0.0, 500.0, 500.0, 1000.0, np.nan])
+    values = np.array([0.0, 99.0, 5.0, 10.0, 3.0])
+    assert [v.tolist() for v in _last_per_step(steps, values)] == [[0, 500, 1000], [0, 5, 10]]
+    band = across_seeds(curves, points=11)
+    grid = band["timesteps"]
+    assert grid[0] == 300 and grid[-1] == 1000  # where every seed has logged
+    assert np.allclose(band["median"], np.median(slopes) * grid, rtol=1e-12)
+    assert np.allclose(band["q25"], np.percentile(slopes, 25) * grid, rtol=1e-12)
+    assert np.allclose(band["q75"], np.percentile(slopes, 75) * grid, rtol=1e-12)
+    assert across_seeds({"0": (np.array([0.0, 1.0]), np.zeros(2)),
+                         "1": (np.array([2.0, 3.0]), np.zeros(2))}) == {}
 
 
 def test_bad_seed_lists_are_refused_before_any_work(tmp_path, capsys):

@@ -178,6 +178,12 @@ def run_train_seeds(args: argparse.Namespace) -> int:
         failed = {k: v for k, v in state.items() if v != "complete"}
         for seed, message in failed.items():
             print(f"brachium train: seed {seed}: {message}", file=sys.stderr)
+        from brachium.rl.learning_curve import seeds_learning_curve_figure
+
+        seeds_learning_curve_figure({f"seed {k}": seed_directory(out, int(k)) for k in state},
+                                    run.file("figures/learning_curve.png"),
+                                    f"{args.algo} on {args.env}, seeds {', '.join(state)}",
+                                    metadata=run.png_metadata)
         run.summary(complete=not failed, runs={k: str(seed_directory(out, int(k)))
                                                for k in state}, state=state)
     for seed in seeds:

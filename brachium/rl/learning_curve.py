@@ -1,7 +1,11 @@
-"""The learning curve of a training run: ``figures/learning_curve.png`` from ``progress.csv``."""
+"""The learning curve of a training run: ``figures/learning_curve.png`` from ``progress.csv``;
+and of several seeds of one setting (``brachium train --seeds``): the median across the seeds
+with the band between their quartiles (Agarwal et al. 2021 ask for the spread across runs, not
+one run's curve)."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
@@ -41,4 +45,76 @@ def learning_curve_figure(out: str | Path, title: str = "") -> Path | None:
     return plotting.save(fig, Path(out) / "figures" / "learning_curve.png")
 
 
-__all__ = ["learning_curve_figure"]
+def _last_per_step(steps: np.ndarray, values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The finite ``values`` against ``steps``, sorted, a step logged twice (an attempt that
+    resumed from an earlier checkpoint) taking its last value."""
+    ok = np.isfinite(steps) & np.isfinite(values)
+    latest: dict[float, float] = {}
+    for x, y in zip(steps[ok].tolist(), values[ok].tolist(), strict=True):
+        latest[x] = y
+    xs = np.array(sorted(latest))
+    return xs, np.array([latest[x] for x in xs.tolist()])
+
+
+def across_seeds(curves: Mapping[str, tuple[np.ndarray, np.ndarray]], points: int = 50
+                 ) -> dict[str, np.ndarray]:
+    """The curves of several seeds (``label -> (timesteps, values)``) on one grid: ``points``
+    timesteps from the latest first point to the earliest last one (where every seed has
+    logged), each seed linearly interpolated there; ``timesteps``, ``median``, ``q25`` and
+    ``q75`` across the seeds (numpy's linear percentiles), and ``seeds`` (seeds, points).
+    Empty when fewer than one seed has two points or the ranges do not overlap."""
+    kept = [(np.asarray(x, float), np.asarray(y, float)) for x, y in curves.values()
+            if len(x) >= 2]
+    if not kept:
+        return {}
+    start, stop = max(x[0] for x, _ in kept), min(x[-1] for x, _ in kept)
+    if not stop > start:
+        return {}
+    grid = np.linspace(start, stop, points)
+    values = np.array([np.interp(grid, x, y) for x, y in kept])
+    return {"timesteps": grid, "median": np.median(values, 0),
+            "q25": np.percentile(values, 25, 0), "q75": np.percentile(values, 75, 0),
+            "seeds": values}
+
+
+def seeds_learning_curve_figure(runs: Mapping[str, str | Path], path: str | Path,
+                                title: str = "", metadata: Mapping[str, str] | None = None
+                                ) -> Path | None:
+    """The learning curve of several seeds' runs (``label -> run directory``) as the PNG
+    ``path`` (with ``metadata`` in its text chunks):
+    per curve of :func:`learning_curve_figure` (episode return and success [%], of the
+    training episodes and of the deterministic evaluations), the median across the seeds as a
+    line and the band between their quartiles, each seed a thin line (:func:`across_seeds`).
+    None when no seed has logged two points of any curve yet."""
+    data = {label: read_progress(run) for label, run in runs.items()}
+    fig, (ax1, ax2) = plotting.subplots(2, 1, figsize=(7, 6), sharex=True)
+    curves = ((ax1, "rollout/ep_rew_mean", "training episodes", 1.0),
+              (ax1, "eval/mean_reward", "deterministic evaluation", 1.0),
+              (ax2, "rollout/success_rate", "training episodes", 100.0),
+              (ax2, "eval/success_rate", "deterministic evaluation", 100.0))
+    drawn = False
+    for k, (ax, key, label, scale) in enumerate(curves):
+        per_seed = {name: _last_per_step(d["time/total_timesteps"], d[key])
+                    for name, d in data.items() if key in d and "time/total_timesteps" in d}
+        band = across_seeds(per_seed)
+        if not band:
+            continue
+        colour = f"C{k % 2}"
+        for row in band["seeds"]:
+            ax.plot(band["timesteps"], scale * row, color=colour, lw=0.5, alpha=0.4)
+        ax.fill_between(band["timesteps"], scale * band["q25"], scale * band["q75"],
+                        color=colour, alpha=0.25)
+        ax.plot(band["timesteps"], scale * band["median"], color=colour, lw=2,
+                label=f"{label}: median of {len(band['seeds'])} seeds, quartile band")
+        drawn = True
+    if not drawn:
+        return None
+    ax1.set(ylabel="episode return", title=title or "learning curve across seeds")
+    ax2.set(xlabel="timesteps", ylabel="success [%]", ylim=(-2, 102))
+    for ax in (ax1, ax2):
+        if ax.get_legend_handles_labels()[1]:
+            ax.legend(fontsize=8)
+    return plotting.save(fig, path, metadata=metadata)
+
+
+__all__ = ["across_seeds", "learning_curve_figure", "seeds_learning_curve_figure"]
