@@ -49,3 +49,31 @@ def test_tune_refuses_bad_options_before_any_work(tmp_path, capsys):
                      "--out", str(out)])
         assert code == 2 and option in capsys.readouterr().err
         assert not out.exists()
+
+
+def test_the_median_pruner_waits_for_five_trials_and_a_third_of_each(tmp_path):
+    import optuna
+
+    from brachium.rl.tuning import PRUNER_STARTUP_TRIALS, study
+
+    s = study(tmp_path, "brachium/ElbowReach-v0", "ppo", timesteps=300)
+    for k in range(PRUNER_STARTUP_TRIALS + 1):
+        trial = s.ask()
+        for step in (60, 120, 180):
+            trial.report(10.0 + k, step)
+        if k == PRUNER_STARTUP_TRIALS - 1:  # the fifth finished trial makes the pruner act
+            s.tell(trial, 10.0 + k)
+            break
+        s.tell(trial, 10.0 + k)
+        probe = s.ask()  # fewer than five finished: never pruned
+        probe.report(-1e9, 120)
+        assert not probe.should_prune()
+        s.tell(probe, state=optuna.trial.TrialState.FAIL)
+    low = s.ask()
+    low.report(-1e9, 60)   # within the first third (100 of 300 transitions): kept
+    assert not low.should_prune()
+    low.report(-1e9, 120)  # after it, below the median of the others at 120: pruned
+    assert low.should_prune()
+    high = s.ask()
+    high.report(1e9, 120)
+    assert not high.should_prune()

@@ -108,9 +108,18 @@ class _Report:
         return True
 
 
-def study(out: str | Path, env_id: str, algo: str, seed: int = 0) -> Any:
+#: finished trials before the median pruner acts, and the share of a trial's transitions
+#: before it may prune it (rl-zoo3's: 5 trials, the first third of the evaluations; an early
+#: evaluation of a policy-gradient run says little about its end)
+PRUNER_STARTUP_TRIALS = 5
+PRUNER_WARMUP = 1 / 3
+
+
+def study(out: str | Path, env_id: str, algo: str, seed: int = 0, timesteps: int = 0) -> Any:
     """The Optuna study of ``out`` (created, or loaded to resume): TPE sampler seeded
-    ``seed``, median pruner after 2 trials and the first half of each trial's evaluations."""
+    ``seed``, median pruner after :data:`PRUNER_STARTUP_TRIALS` finished trials and, in each
+    trial of ``timesteps`` transitions, after the first :data:`PRUNER_WARMUP` of them (the
+    pruner is not stored with the study: a resumed study prunes by these)."""
     optuna = require_extra("optuna", "rl", feature="brachium tune")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     out = Path(out)
@@ -119,7 +128,8 @@ def study(out: str | Path, env_id: str, algo: str, seed: int = 0) -> Any:
         study_name=f"{env_id}:{algo}", storage=f"sqlite:///{out / STUDY_FILE}",
         load_if_exists=True, direction="maximize",
         sampler=optuna.samplers.TPESampler(seed=seed),
-        pruner=optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=0))
+        pruner=optuna.pruners.MedianPruner(n_startup_trials=PRUNER_STARTUP_TRIALS,
+                                           n_warmup_steps=int(timesteps * PRUNER_WARMUP)))
 
 
 def finished(study_: Any) -> int:
@@ -141,7 +151,7 @@ def run_trials(out: str | Path, env_id: str, algo: str, *, trials: int, timestep
     from brachium.rl.agents import hyperparameters
     from brachium.rl.training import train
 
-    s = study(out, env_id, algo, seed)
+    s = study(out, env_id, algo, seed, timesteps)
     base = hyperparameters(env_id, algo, fixed)
     rows = int(n_envs or base.get("n_envs", 1))
     ran = 0
