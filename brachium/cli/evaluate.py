@@ -115,7 +115,7 @@ def _evaluate_runs(args: argparse.Namespace, runs: list[Path]) -> int:
             if row.get("effort_ratio") is not None else ""
         print(f"{row['label']}: held at the end {100 * row['success_rate']:.0f} %, reached "
               f"{100 * (row['reached_rate'] or 0):.0f} %{ratio}")
-    across = result["across_runs"]
+    across = result["across_runs"] if len(runs) > 1 else {}  # one run: no spread to show
     for key, name in (("success_rate", "held at the end"), ("reached_rate", "reached"),
                       ("effort_ratio", "median effort ratio")):
         if key in across:
