@@ -24,15 +24,24 @@ default:
 
 # ElbowReach-v0 (physiological passive preset, jerk and final-rest costs): the OCP's own
 # problem as the reward (reward=ocp, full-horizon episodes, final-state weight 5), MyoSuite's
-# sigmoid action map and a smaller initial exploration noise (log-std -1.5). Found by hand
-# (docs/rl.md, "Learners on the optimiser's task", 2026-12-18, benchmarks/learners.py): 5 seeds
-# held at the end 98-100 % on 100 unseen instances (IQM 99.7 %), median effort 2.1-4.3x the
-# OCP's (IQM 2.75); the previous settings (task reward, linear map, ending on success) held
-# 4-6 % (3 seeds) on this model. action_map applies to continuous actions only.
+# sigmoid action map and a smaller initial exploration noise (log-std -1.5), found by hand
+# (docs/rl.md, "Learners on the optimiser's task"); then the PPO settings below by
+# `brachium tune brachium/ElbowReach-v0 --algo ppo --trials 12 --timesteps 300000 --seed 0`
+# (best: trial 0, mean evaluation reward 1.52) and measured over 5 seeds on 100 unseen
+# instances (docs/rl.md, "A tuned PPO on ElbowReach-v0", 2026-12-18): held at the end 97-99 %
+# per seed, median effort 1.7-4.5x the OCP's (IQM 2.0 [1.73, 3.72]; the hand-found settings
+# with the defaults' PPO settings: 98-100 %, IQM 2.75). action_map applies to continuous
+# actions only.
 brachium/ElbowReach-v0:
   n_timesteps: !!float 3e5
   env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
+  learning_rate: 0.00022373901095679743
+  batch_size: 128
+  gamma: 0.98
+  gae_lambda: 0.98
+  clip_range: 0.3
+  ent_coef: 2.668187524237041e-08
 
 # ArmReach-v0 (physiological passive preset): the elbow's settings with a final-state weight
 # of 20. Found by hand on seed 0, 1e6 transitions (docs/rl.md, "Learners on the optimiser's
