@@ -13,7 +13,7 @@ import brachium.errors
 import brachium.rl
 from brachium.rl import load_policy, rollout, train
 from brachium.rl.apg.graph import ClosedLoop, NoGradientError
-from brachium.rl.apg.policy import MLPPolicy, forward_numpy, initial_parameters
+from brachium.rl.apg.policy import MLPPolicy, fit_parameters, forward_numpy, initial_parameters
 from brachium.rl.apg.training import held, plan
 from brachium.rl.config import make_config
 from brachium.rl.evaluation import TrainedPolicy
@@ -113,7 +113,9 @@ def test_refuses_actions_without_gradient(tmp_path):
 def test_training_beats_fixed_excitation_and_resumes(tmp_path):
     """A few iterations on 0.2 s reaches beat the initial (fixed 5 %) excitation on held-out
     instances; an interrupted run resumes to the same parameters as an uninterrupted one."""
-    hp = {**TINY, "n_iterations": 24}  # the physiological reach needs more than the 8 of before
+    # the physiological reach needs more than the 8 of before; the fixed initial policy is
+    # what the test beats
+    hp = {**TINY, "n_iterations": 24, "initial_policy": "fixed"}
     full = train(ELBOW, algo="apg", out=tmp_path / "full", seed=4, hp=hp, progress=False,
                  **SHORT)
     policy = load_policy(full)
@@ -272,3 +274,47 @@ def test_objective_is_the_scoring_paths():
         t, metadata={**t.metadata, HOLD_SUBSTEPS: None})) for t in trajs]  # the samples alone
     ratio = [a["cost_jerk"] / b["cost_jerk"] for a, b in zip(trapezoid, scored, strict=True)]
     assert min(ratio) > 1.5, ratio
+
+
+def test_sigmoid_action_map_equals_environment(loop):
+    """With ``action_map=sigmoid`` the graph maps the actions as the environments do (the
+    final states of the same policy agree), and differently from the linear map."""
+    options_env = {**SHORT, "action_map": "sigmoid"}
+    sig = ClosedLoop(make_config("reach", **options_env), hidden=(6,))
+    theta = _theta(sig)
+    options = sig.sample(np.random.default_rng(5), 3)
+    x0, c = sig.instances(options)
+    _, _, s_end = sig.compiled("forward", 3).rows(theta, x0, c, _w(sig))
+    policy = TrainedPolicy(ELBOW, options_env, sig.task, "reach", MLPPolicy(sig.arch, theta),
+                           algo="apg")
+    x_env = np.array([t.x[-1] for t in rollout(policy, options)])
+    nx = sig.model.nx
+    np.testing.assert_allclose(s_end[:, :nx], x_env, rtol=0, atol=1e-5)
+    _, _, s_lin = loop.compiled("forward", 3).rows(theta, x0, c, _w(loop))
+    assert np.abs(s_lin[:, :nx] - x_env).max() > 1e-3
+
+
+def test_hold_initial_policy_starts_at_rest(loop):
+    """``initial_policy: hold``: the pairs' actions are the excitations of the observed
+    activations; the fitted MLP reproduces them on fresh pairs, and from the instances'
+    start states (which hold the initial posture) it keeps the arm where the fixed initial
+    policy lets it move."""
+    model = loop.model
+    obs, act = loop.hold_pairs(np.random.default_rng(0), 1024)
+    col = [2 * len(model.coordinates) + j for j in range(len(model.activation_states))]
+    np.testing.assert_allclose((act + 1) / 2, np.clip(obs[:, col], 0.005, 1), atol=1e-12)
+    theta0 = initial_parameters(loop.arch, np.random.default_rng(1), 0.05)
+    theta, mse = fit_parameters(loop.arch, theta0, obs, act)
+    o2, a2 = loop.hold_pairs(np.random.default_rng(9), 512)
+    err = (forward_numpy(loop.arch, theta, o2) - a2) / 2  # in excitation
+    assert mse < 1e-3 and float(np.sqrt(np.mean(err**2))) < 0.02
+    x0, c = loop.instances(loop.sample(np.random.default_rng(4), 4))
+    forward = loop.compiled("forward", 4)
+    q = model.coordinates[0]
+
+    def drift(th: np.ndarray) -> float:
+        return float(np.abs(forward.rows(th, x0, c, _w(loop))[2][:, q] - x0[:, q]).max())
+
+    assert drift(theta) < 0.5 * drift(theta0)  # 0.07 against 0.15 rad with 6 hidden units
+    with pytest.raises(brachium.errors.UnknownOptionError, match="initial_policy"):
+        plan(ELBOW, hp={"initial_policy": "ocp"})

@@ -4,9 +4,10 @@
 EnvConfig`), the episode of a deterministic MLP policy (:mod:`brachium.rl.apg.policy`) on the
 task: at every control step the observation of the environments (the same entries as
 :meth:`brachium.rl.batch.Batch.observe`, computed symbolically), the action, the excitation
-u = (a + 1) / 2 and one call of the environments' own control-interval function
-(:func:`brachium.rl.step.step_function`: ``control_dt / substep_dt`` RK4 substeps of the model
-with the running-cost integrands integrated by the same stages). The steps are chained with
+u = (a + 1) / 2 (or the ``sigmoid`` action map's, :func:`excitation`) and one call of the
+environments' own control-interval function (:func:`brachium.rl.step.step_function`:
+``control_dt / substep_dt`` RK4 substeps of the model with the running-cost integrands
+integrated by the same stages). The steps are chained with
 ``mapaccum``, the episodes of a batch of task instances with ``map``, and the loss
 
     ℓ(θ) = mean over instances of [ J + w_T · E_T + w_R · ∫ range excess² dt ]
@@ -48,6 +49,16 @@ DISTANCE_SCALE = {"state": 1.0, "output": 0.1}
 DIFFERENTIABLE_MODES = ("continuous",)
 #: the shapes of the terminal term (:class:`LossWeights`)
 TERMINAL_SHAPES = ("quadratic", "log")
+
+
+def excitation(a: Any, action_map: str) -> Any:
+    """The excitation of a ``continuous`` action ``a`` in (−1, 1) under ``action_map``, as the
+    environments map it (:meth:`brachium.rl.control.ControlStep.excitations`; no clip
+    needed, the policy's tanh output lies inside): ``linear`` u = (a + 1) / 2, ``sigmoid``
+    u = 1 / (1 + exp(−5 (a − 0.5)))."""
+    if action_map == "sigmoid":
+        return 1.0 / (1.0 + ca.exp(-5.0 * (a - 0.5)))
+    return (a + 1.0) / 2.0
 
 
 class NoGradientError(ParameterError):
@@ -259,7 +270,7 @@ class ClosedLoop:
         a = forward_casadi(self.arch, theta, obs)
         u = ca.MX.zeros(model.nu)
         for j, col in enumerate(self.muscles):
-            u[col] = (a[j] + 1.0) / 2.0
+            u[col] = excitation(a[j], self.config.action_map)
         h = self.part(s, "h")
         d = h[:nd] if self.delay_steps else h[h.shape[0] - nd:]
         x1, q, y1, r1 = self.step(self.part(s, "x"), u, ca.DM(self.p0), t, c, d)
@@ -346,6 +357,38 @@ class ClosedLoop:
         x0, c = self.family.start_rows(self.task, options)  # the starts held in one batch
         return np.asarray(x0, dtype=float), np.asarray(c, dtype=float).reshape(len(options), -1)
 
+    def hold_pairs(self, rng: np.random.Generator, n: int, floor: float = 0.005
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """``n`` (observation, action) pairs of the *holding* policy, whose excitation keeps
+        each muscle's current activation (u = a, at least ``floor``; without activation
+        dynamics the previous excitation): the initial policy of ``initial_policy: hold``
+        (:mod:`brachium.rl.apg.training`), which starts at rest where the task's instances
+        start (their start states hold the initial posture) instead of jumping from it.
+        Half the rows are the start states of instances drawn from the family's
+        distribution at t = 0; the other half the same instances with the joint angles
+        uniform in the task's bounds, speeds uniform in ±3 rad/s, activations uniform in
+        [0, 0.3] and t uniform over the episode. Returns (n, n_obs) and (n, n_act)."""
+        from brachium.rl.imitation import continuous_action
+
+        model, task = self.model, self.task
+        X0, C = self.instances(self.sample(rng, n))
+        t = np.zeros(n)
+        half = np.arange(n // 2, n)
+        for i in model.coordinates:
+            X0[half, i] = rng.uniform(task.lower[i], task.upper[i], len(half))
+        for i in model.speeds:
+            X0[half, i] = rng.uniform(-3.0, 3.0, len(half))
+        for i in model.activation_states:
+            X0[half, i] = rng.uniform(0.0, 0.3, len(half))
+        t[half] = rng.uniform(0.0, task.duration, len(half))
+        S = np.asarray(self._start_outputs.map(n)(X0.T, C.T))
+        if model.activation_states:
+            held = X0[:, list(model.activation_states)]
+        else:  # the previous excitation is the held control (zero at a reset)
+            held = S[slice(*self._layout["u"])].T[:, list(self.muscles)]
+        obs = np.asarray(self.observation.map(n)(S, C.T, t[None, :])).T
+        return obs, continuous_action(np.clip(held, floor, 1.0), self.config.action_map)
+
     def sample(self, rng: np.random.Generator, n: int) -> list[dict[str, Any]]:
         """``n`` instance-option dicts from the family's distribution (the config's fixed
         options kept), as an environment's resets draw them."""
@@ -354,4 +397,4 @@ class ClosedLoop:
 
 
 __all__ = ["DIFFERENTIABLE_MODES", "DISTANCE_SCALE", "ClosedLoop", "LossWeights",
-           "NoGradientError", "check_differentiable"]
+           "NoGradientError", "check_differentiable", "excitation"]

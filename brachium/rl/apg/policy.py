@@ -54,11 +54,13 @@ class Architecture:
 
 
 def initial_parameters(arch: Architecture, rng: np.random.Generator,
-                       initial_excitation: float = 0.05) -> np.ndarray:
+                       initial_excitation: float = 0.05, action_map: str = "linear"
+                       ) -> np.ndarray:
     """θ at the start: hidden weights orthogonal with gain √2 and biases 0 (SB3's MLP
     initialisation, after Saxe et al. 2014); the output layer's weights orthogonal with gain
     0.01 and its bias such that the initial action gives the excitation
-    ``initial_excitation`` (a = 2u − 1, bias = artanh(a)) in every muscle, whatever the
+    ``initial_excitation`` (a = 2u − 1 under the ``linear`` action map, a = 0.5 + ln(u /
+    (1 − u)) / 5 under ``sigmoid``; bias = artanh(a)) in every muscle, whatever the
     observation (the "fixed excitation" the tests beat)."""
     if not 0 < initial_excitation < 1:
         raise ParameterError(f"initial_excitation must lie in (0, 1), got {initial_excitation}")
@@ -72,7 +74,12 @@ def initial_parameters(arch: Architecture, rng: np.random.Generator,
         mat = q if n_out >= n_in else q.T
         theta[w] = (gain * mat[:n_out, :n_in]).reshape(-1, order="F")
         if i == len(layers) - 1:
-            theta[b] = math.atanh(2 * initial_excitation - 1)
+            u = initial_excitation
+            act = 0.5 + math.log(u / (1 - u)) / 5 if action_map == "sigmoid" else 2 * u - 1
+            if not -1 < act < 1:
+                raise ParameterError(f"initial_excitation {u} lies outside the excitations "
+                                     f"of action_map={action_map!r}")
+            theta[b] = math.atanh(act)
     return theta
 
 
@@ -84,6 +91,47 @@ def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.
         W = theta[w].reshape((n_out, n_in), order="F")
         h = np.tanh(h @ W.T + theta[b])
     return h
+
+
+def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
+                   actions: np.ndarray, max_iter: int = 500) -> tuple[np.ndarray, float]:
+    """θ fitted to (observation, action) pairs from ``theta``: L-BFGS (scipy) on the mean
+    over pairs of |forward(θ, obs) − action|² (action units, (−1, 1)), its gradient by
+    back-propagation through the tanh layers (numpy). Returns (θ, the final mean squared
+    error)."""
+    from scipy.optimize import minimize
+
+    obs, actions = np.asarray(obs, dtype=float), np.asarray(actions, dtype=float)
+    if obs.shape[0] != actions.shape[0] or obs.shape[1:] != (arch.n_obs,) \
+            or actions.shape[1:] != (arch.n_act,) or not len(obs):
+        raise ParameterError(f"fit_parameters needs (n, {arch.n_obs}) observations and (n, "
+                             f"{arch.n_act}) actions, n > 0; got {obs.shape} and "
+                             f"{actions.shape}")
+    layers = arch.slices()
+    n = len(obs)
+    # einsum, not BLAS: these products are small, and a threaded BLAS on a loaded machine
+    # spends 20x longer synchronising its threads than computing them
+    mul = lambda a, b: np.einsum("ij,jk->ik", a, b)  # noqa: E731
+
+    def loss_and_gradient(th: np.ndarray) -> tuple[float, np.ndarray]:
+        hs = [obs]
+        for w, b, n_out, n_in in layers:
+            hs.append(np.tanh(mul(hs[-1], th[w].reshape((n_out, n_in), order="F").T) + th[b]))
+        err = hs[-1] - actions
+        grad = np.zeros_like(th)
+        delta = 2.0 * err / n * (1.0 - hs[-1] ** 2)  # d loss / d pre-activation
+        for i in range(len(layers) - 1, -1, -1):
+            w, b, n_out, n_in = layers[i]
+            grad[w] = mul(delta.T, hs[i]).reshape(-1, order="F")
+            grad[b] = delta.sum(axis=0)
+            if i:
+                W = th[w].reshape((n_out, n_in), order="F")
+                delta = mul(delta, W) * (1.0 - hs[i] ** 2)
+        return float(np.sum(err * err) / n), grad
+
+    result = minimize(loss_and_gradient, np.asarray(theta, dtype=float), jac=True,
+                      method="L-BFGS-B", options={"maxiter": int(max_iter)})
+    return result.x, float(result.fun)
 
 
 def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
@@ -123,5 +171,5 @@ class MLPPolicy:
         return (a[0] if single else a), None
 
 
-__all__ = ["Architecture", "MLPPolicy", "forward_casadi", "forward_numpy",
+__all__ = ["Architecture", "MLPPolicy", "fit_parameters", "forward_casadi", "forward_numpy",
            "initial_parameters"]

@@ -46,18 +46,24 @@ from brachium.errors import (
     BrachiumError,
     OutputDirectoryError,
     ParameterError,
+    check_choice,
     check_int,
     unknown_option,
 )
 from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
-from brachium.rl.apg.policy import initial_parameters
+from brachium.rl.apg.policy import fit_parameters, initial_parameters
 
 ALGO = "apg"
 #: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
 KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learning_rate",
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
         "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape",
-        "terminal_weight_start", "anneal_fraction")
+        "terminal_weight_start", "anneal_fraction", "initial_policy", "hold_pairs",
+        "hold_floor")
+#: the initial policies (``initial_policy``): ``fixed`` the excitation ``initial_excitation``
+#: whatever the observation; ``hold`` fitted to keep the current activations
+#: (:meth:`ClosedLoop.hold_pairs`)
+INITIAL_POLICIES = ("fixed", "hold")
 POLICY_FILE = "policy.npz"
 #: Adam's moment decay rates and ε (Kingma & Ba 2015)
 ADAM = (0.9, 0.999, 1e-8)
@@ -80,6 +86,16 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
     for key in ("learning_rate", "final_learning_rate", "max_grad_norm", "terminal_weight",
                 "range_weight", "initial_excitation"):
         hp[key] = float(hp[key])
+    if "initial_policy" in hp:
+        hp["initial_policy"] = check_choice("hyperparameter initial_policy",
+                                            str(hp["initial_policy"]), INITIAL_POLICIES)
+    if "hold_floor" in hp:
+        hp["hold_floor"] = float(hp["hold_floor"])
+        if not 0 < hp["hold_floor"] < 1:
+            raise ParameterError(f"hyperparameter hold_floor must lie in (0, 1), got "
+                                 f"{hp['hold_floor']}")
+    if "hold_pairs" in hp:
+        hp["hold_pairs"] = check_int("hyperparameter hold_pairs", hp["hold_pairs"], low=1)
     for key in ("terminal_weight_start", "anneal_fraction"):
         if hp.get(key) is not None:
             hp[key] = float(hp[key])
@@ -288,7 +304,12 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         iteration = int(state["iteration"])
     else:
         theta = initial_parameters(loop.arch, np.random.default_rng(seed),
-                                   hp_["initial_excitation"])
+                                   hp_["initial_excitation"], loop.config.action_map)
+        if hp_.get("initial_policy", "fixed") == "hold":
+            theta, fit_mse = fit_parameters(loop.arch, theta, *loop.hold_pairs(
+                np.random.default_rng([seed, 1]), int(hp_.get("hold_pairs", 2048)),
+                float(hp_.get("hold_floor", 0.005))))
+            status = {**status, "hold_fit_mse": fit_mse}
         state = {"theta": theta, "m": np.zeros_like(theta), "v": np.zeros_like(theta),
                  "iteration": 0}
         iteration = 0
@@ -302,6 +323,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
               "status": {"complete": False, "interrupted": False,
                          "wall_time_s": float(status.get("wall_time_s", 0.0)),
                          "compile_time_s": compile_s,
+                         "hold_fit_mse": status.get("hold_fit_mse"),
                          "resumed_from": iteration if found else None}}
     write_json(out / "config.json", config)
     beta1, beta2, eps = ADAM
