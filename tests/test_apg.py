@@ -300,12 +300,13 @@ def test_hold_initial_policy_starts_at_rest(loop):
     start states (which hold the initial posture) it keeps the arm where the fixed initial
     policy lets it move."""
     model = loop.model
-    obs, act = loop.hold_pairs(np.random.default_rng(0), 1024)
+    # a low floor, so that the start states (one muscle often inactive) are held exactly
+    obs, act = loop.hold_pairs(np.random.default_rng(0), 1024, floor=0.005)
     col = [2 * len(model.coordinates) + j for j in range(len(model.activation_states))]
     np.testing.assert_allclose((act + 1) / 2, np.clip(obs[:, col], 0.005, 1), atol=1e-12)
     theta0 = initial_parameters(loop.arch, np.random.default_rng(1), 0.05)
     theta, mse = fit_parameters(loop.arch, theta0, obs, act)
-    o2, a2 = loop.hold_pairs(np.random.default_rng(9), 512)
+    o2, a2 = loop.hold_pairs(np.random.default_rng(9), 512, floor=0.005)
     err = (forward_numpy(loop.arch, theta, o2) - a2) / 2  # in excitation
     assert mse < 1e-3 and float(np.sqrt(np.mean(err**2))) < 0.02
     x0, c = loop.instances(loop.sample(np.random.default_rng(4), 4))

@@ -357,7 +357,7 @@ class ClosedLoop:
         x0, c = self.family.start_rows(self.task, options)  # the starts held in one batch
         return np.asarray(x0, dtype=float), np.asarray(c, dtype=float).reshape(len(options), -1)
 
-    def hold_pairs(self, rng: np.random.Generator, n: int, floor: float = 0.005
+    def hold_pairs(self, rng: np.random.Generator, n: int, floor: float = 0.02
                    ) -> tuple[np.ndarray, np.ndarray]:
         """``n`` (observation, action) pairs of the *holding* policy, whose excitation keeps
         each muscle's current activation (u = a, at least ``floor``; without activation

@@ -308,7 +308,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         if hp_.get("initial_policy", "fixed") == "hold":
             theta, fit_mse = fit_parameters(loop.arch, theta, *loop.hold_pairs(
                 np.random.default_rng([seed, 1]), int(hp_.get("hold_pairs", 2048)),
-                float(hp_.get("hold_floor", 0.005))))
+                float(hp_.get("hold_floor", 0.02))))
             status = {**status, "hold_fit_mse": fit_mse}
         state = {"theta": theta, "m": np.zeros_like(theta), "v": np.zeros_like(theta),
                  "iteration": 0}

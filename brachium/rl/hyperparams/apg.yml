@@ -15,15 +15,18 @@ default:
   terminal_shape: quadratic # or log: w_T ln(1 + E_T)
   range_weight: 1000.0      # w_R on the integral of the squared joint-range excess [1/(rad^2 s)]
   initial_excitation: 0.05  # the fixed initial policy's excitation in every muscle
-  # initial_policy: hold fits the initial MLP (L-BFGS on `hold_pairs` sampled observations)
-  # to the excitation that keeps each muscle's current activation, so that the policy
-  # starts where the reach starts, at rest, instead of jumping from the holding excitation
-  # (docs/rl.md, "Starting from rest": the jump is most of the jerk that separates the policy
-  # from the optimum); `fixed`: initial_excitation whatever the observation
-  initial_policy: hold
-  hold_pairs: 2048
-  hold_floor: 0.02          # the least excitation the hold fit targets (0.005 left a muscle's
-                            # tanh output saturated where it starts at zero: 72 % held)
+  # initial_policy: `fixed` (initial_excitation whatever the observation) or `hold`: the
+  # initial MLP fitted (L-BFGS on `hold_pairs` sampled observations) to the excitation that
+  # keeps each muscle's current activation, at least `hold_floor`, so that the policy starts
+  # at rest where the reach starts instead of jumping from the holding excitation (the jump
+  # is most of the jerk between the policy and the optimum). Measured on 3 seeds (docs/rl.md,
+  # "Starting from rest"): floor 0.02 lowers the median gap 0.91 -> 0.66 but leaves one seed
+  # holding 73 % (the muscle that starts inactive keeps a saturated output); floor 0.05 holds
+  # but keeps the gap (0.96 on seed 2). So `fixed` stays the packaged start. (Commented out,
+  # as the defaults, so that runs written before these keys keep their identity and resume.)
+  # initial_policy: fixed
+  # hold_pairs: 2048
+  # hold_floor: 0.02
   eval_freq: 50             # iterations between evaluations on held-out instances
   n_eval_episodes: 32
   checkpoint_freq: 25       # iterations between checkpoints
