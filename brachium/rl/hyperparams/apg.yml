@@ -22,7 +22,7 @@ default:
   # is most of the jerk between the policy and the optimum). Measured on 3 seeds (docs/rl.md,
   # "Starting from rest"): floor 0.02 lowers the median gap 0.91 -> 0.66 but leaves one seed
   # holding 73 % (the muscle that starts inactive keeps a saturated output); floor 0.05 holds
-  # but keeps the gap (0.96 on seed 2). So `fixed` stays the packaged start. (Commented out,
+  # (99-100 %) but keeps the gap (0.93 pooled). So `fixed` stays the packaged start. (Commented out,
   # as the defaults, so that runs written before these keys keep their identity and resume.)
   # initial_policy: fixed
   # hold_pairs: 2048
