@@ -51,8 +51,39 @@ def test_the_suite_writes_its_table_timing_and_report(suite):
 def test_a_rerun_resumes_with_nothing_to_do(suite, capsys):
     before = (suite / "results.csv").read_text()
     assert main([*ARGS, "--out", str(suite)]) == 0
-    assert "0 jobs computed, 8 reused" in capsys.readouterr().out
+    assert "0 optima solved, 2 reused; 0 jobs computed, 8 reused" in capsys.readouterr().out
     assert (suite / "results.csv").read_text() == before
+
+
+def test_optima_on_a_pool_of_two_equal_the_sequential_ones_and_are_not_solved_again(tmp_path):
+    """The nominal optima run one job per instance on the executor (here local:2): each
+    equals the optimum solved in this process, and a rerun reuses them."""
+    from brachium import control
+    from brachium.compare.robustness import run_robustness
+    from brachium.trajectory import Trajectory
+
+    settings = dict(task="reach", controllers=("open-loop",), perturbations=("noise",),
+                    levels=1, instances=2, seed=3, task_options={"duration": 0.2},
+                    progress=False)
+    out = tmp_path / "pool"
+    first = run_robustness(executor="local:2", out=out, **settings)
+    assert first.optima["optima_solved"] == 2 and first.optima["optima_unconverged"] == []
+    drawn = json.loads((out / "robustness.json").read_text())["instances"]
+    for i, task in enumerate(control.instance_tasks("reach", drawn, {"duration": 0.2})):
+        here = control.grid_optimum(task, 0.01)
+        there = Trajectory.load(out / "optima" / f"instance_{i:03d}")
+        assert here.success and there.complete
+        names = [n for n in here.trajectory.names if n.startswith(("theta_", "omega_", "u_"))]
+        assert len(names) >= 4
+        for name in names:
+            assert there[name] == pytest.approx(here.trajectory[name], abs=1e-7)
+        record = json.loads((out / "optima" / f"instance_{i:03d}.solve.json").read_text())
+        assert record["objective"] == pytest.approx(here.objective, rel=1e-9)
+    stamps = sorted(p.stat().st_mtime_ns for p in (out / "optima").iterdir())
+    again = run_robustness(executor="local:2", out=out, **settings)
+    assert again.optima == {"optima_solved": 0, "optima_reused": 2}
+    assert sorted(p.stat().st_mtime_ns for p in (out / "optima").iterdir()) == stamps
+    assert again.rows == first.rows
 
 
 @pytest.mark.parametrize(("option", "value", "message"), [

@@ -83,9 +83,11 @@ def run(args: argparse.Namespace) -> int:
         from brachium.cli import interrupted_exit
 
         return interrupted_exit("brachium robustness", exc)
-    print(f"{len(result.rows)} rows: {result.computed} jobs computed, {result.reused} reused, "
-          f"{result.failed} failed, {result.wall_s:.1f} s; wrote {result.out}/results.csv, "
-          "timing.json, report.md")
+    optima = result.optima
+    print(f"{len(result.rows)} rows: {optima['optima_solved']} optima solved, "
+          f"{optima['optima_reused']} reused; {result.computed} jobs computed, "
+          f"{result.reused} reused, {result.failed} failed, {result.wall_s:.1f} s; wrote "
+          f"{result.out}/results.csv, timing.json, report.md")
     return 1 if result.failed else 0
 
 

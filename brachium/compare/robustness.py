@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -41,10 +42,11 @@ import numpy as np
 from brachium import control
 from brachium.atomic import jsonable
 from brachium.compare.document import Document
-from brachium.compare.executors import parse_executor, require_distributed
+from brachium.compare.executors import ExecutorSpec, parse_executor, require_distributed
 from brachium.control.mpc import MPCOptions
 from brachium.control.perturbations import PULSE_DIRECTIONS_DEG, PULSE_FORCE_RANGE_N
 from brachium.errors import (
+    BrachiumError,
     ParameterError,
     check_choice,
     check_int,
@@ -64,6 +66,8 @@ NOISE_MAX = 0.05
 #: the largest exoskeleton gain of the levels [N m/rad] and its delay [s]
 EXO_GAIN_MAX = 5.0
 EXO_DELAY_S = 0.05
+#: the folder of the nominal optima in a suite's directory
+OPTIMA = "optima"
 #: the columns of results.csv
 COLUMNS = ("controller", "perturbation", "level", "magnitude", "instance", "success",
            "reached", "final_error", "peak_error", "recovery_time_s", "effort", "objective")
@@ -215,6 +219,9 @@ class RobustnessResult:
     failed: int
     wall_s: float
     settings: dict[str, Any] = field(default_factory=dict)
+    #: how many optima were solved and reused, their wall and CPU time [s], the keys of
+    #: those Ipopt did not converge on
+    optima: dict[str, Any] = field(default_factory=dict)
 
 
 def check_settings(out: Path, settings: Mapping[str, Any]) -> None:
@@ -334,7 +341,9 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
              "executor": str(spec)}
     with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
         run.write_json(SETTINGS_FILE, state)
-        optima = _optima(run, target, task, task_options, drawn, control_dt)
+        optima, optima_stats = _optima(run, target, task, task_options, drawn, control_dt,
+                                       spec, progress)
+        run.summary(**optima_stats)
         stored = load_points(target)
         jobs = {}
         for name in names:
@@ -368,7 +377,7 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
         write_report(run, rows, timing, settings, grid)
         run.summary(complete=True)
     return RobustnessResult(Path(out), rows, timing, computed, total - len(jobs), failed,
-                            time.perf_counter() - started, settings)
+                            time.perf_counter() - started, settings, optima_stats)
 
 
 def _numbers(row: Mapping[str, Any]) -> dict[str, Any]:
@@ -381,26 +390,98 @@ def _slug(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in text)
 
 
+@dataclass(frozen=True)
+class OptimumPoint:
+    """Which nominal optimum a job solves (``key`` ``instance_<i>``)."""
+
+    key: str
+    instance: int
+
+    def row(self) -> dict[str, Any]:
+        """The instance of the job."""
+        return {"key": self.key, "instance": self.instance}
+
+
+@dataclass(frozen=True)
+class OptimumJob:
+    """One instance's nominal optimum on the control grid (plain data, for a worker)."""
+
+    point: OptimumPoint
+    family: str
+    task_options: tuple[tuple[str, Any], ...]
+    instance: tuple[tuple[str, Any], ...]
+    control_dt: float
+
+
+def solve_optimum(job: OptimumJob) -> dict[str, Any]:
+    """One optimum in a worker (:func:`brachium.control.grid_optimum` from the task's own
+    guess). Returns the executor's result: the trajectory (the last iterate, marked
+    incomplete, if Ipopt did not converge) and a record of the solve."""
+    start, cpu = time.perf_counter(), time.process_time()
+    task = control.instance_tasks(job.family, [dict(job.instance)], dict(job.task_options))[0]
+    solution = control.grid_optimum(task, job.control_dt)
+    record = {**job.point.row(), "status": "ok", "error": "", "success": solution.success,
+              "solver_status": solution.status, "iterations": solution.iterations,
+              "objective": solution.objective, "build_time_s": solution.build_time_s,
+              "solve_time_s": solution.solve_time_s, "wall_s": time.perf_counter() - start,
+              "cpu_s": time.process_time() - cpu}
+    return {"record": record, "trajectory": solution.trajectory,
+            "interrupted": solution.interrupted}
+
+
+def _store_optimum(run: RunDirectory, key: str, result: dict[str, Any]) -> dict[str, Any]:
+    """Write one solved optimum: ``optima/<key>`` (the trajectory, whose ``.json`` written
+    last marks it done), then its solve record ``optima/<key>.solve.json``; a job that
+    raised leaves only the record."""
+    record = result["record"]
+    if result.get("trajectory") is not None:
+        run.save_trajectory(result["trajectory"], f"{OPTIMA}/{key}")
+    run.write_json(f"{OPTIMA}/{key}.solve.json", record)
+    return record
+
+
 def _optima(run: RunDirectory, target: Path, family: str, task_options: Mapping[str, Any],
-            drawn: Sequence[Mapping[str, Any]], control_dt: float) -> list[str]:
-    """The nominal optimum of every instance on the control grid, solved once and stored
-    (``optima/instance_<i>``); returns their paths (without suffix)."""
-    tasks = control.instance_tasks(family, drawn, task_options)
-    paths = []
-    previous: Trajectory | str = "task"
-    for i, task in enumerate(tasks):
-        name = f"optima/instance_{i:03d}"
-        path = target / name
-        if Path(str(path) + ".json").exists():
-            previous = Trajectory.load(path)
-        else:
-            solution = control.grid_optimum(task, control_dt, guess=previous)
-            if not solution.success and not isinstance(previous, str):
-                solution = control.grid_optimum(task, control_dt)
-            run.save_trajectory(solution.trajectory, name)
-            previous = solution.trajectory
-        paths.append(str(path))
-    return paths
+            drawn: Sequence[Mapping[str, Any]], control_dt: float,
+            spec: ExecutorSpec, progress: bool) -> tuple[list[str], dict[str, Any]]:
+    """The nominal optimum of every instance on the control grid, each solved once, one job
+    per instance on the suite's executor, and stored (``optima/instance_<i>``); a rerun
+    solves only the missing ones. Each starts from the task's own guess: a warm start from
+    the previous instance's optimum (what the sequential loop did) took more iterations in
+    3 of 4 elbow instances and ended in another local optimum in 2 (docs/compare.md), and
+    would order the jobs. Returns their paths (without suffix) and what the solving took.
+
+    Raises:
+        BrachiumError: an optimum's job failed (its error in ``optima/<key>.solve.json``).
+    """
+    from brachium.compare.sweep.execution import execute
+
+    paths = [str(target / OPTIMA / f"instance_{i:03d}") for i in range(len(drawn))]
+    jobs = {}
+    for i, instance in enumerate(drawn):
+        if not Path(paths[i] + ".json").exists():
+            key = f"instance_{i:03d}"
+            jobs[key] = OptimumJob(OptimumPoint(key, i), family,
+                                   tuple(sorted(task_options.items())),
+                                   tuple(sorted(instance.items())), control_dt)
+    stats: dict[str, Any] = {"optima_solved": 0, "optima_reused": len(drawn) - len(jobs)}
+    if not jobs:
+        return paths, stats
+    started = time.perf_counter()
+    computed, _, interrupted = execute(run, jobs, spec, len(drawn), progress,
+                                       worker=solve_optimum, store=_store_optimum,
+                                       desc="optima")
+    records = [json.loads(path.read_text()) for key in jobs
+               if (path := target / OPTIMA / f"{key}.solve.json").exists()]
+    stats.update(optima_solved=computed, optima_wall_s=time.perf_counter() - started,
+                 optima_cpu_s=sum(r.get("cpu_s", 0.0) for r in records),
+                 optima_unconverged=[r["key"] for r in records if not r.get("success")])
+    if interrupted is not None:
+        raise interrupted
+    missing = [key for key in jobs if not (target / OPTIMA / f"{key}.json").exists()]
+    if missing:
+        raise BrachiumError(f"the nominal optima of {', '.join(missing)} failed (their "
+                            f"errors: {OPTIMA}/<key>.solve.json); the jobs need every one")
+    return paths, stats
 
 
 def timing_of(records: Sequence[Mapping[str, Any]], control_dt: float

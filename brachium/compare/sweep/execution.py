@@ -73,8 +73,9 @@ def _stop_if_signalled() -> None:
 
 def execute(run: RunDirectory, jobs: dict[str, Any], spec: ExecutorSpec, total: int,
             progress: bool, before_first: Callable[[], object] = lambda: None,
-            worker: Callable[[Any], dict[str, Any]] = solve_point
-            ) -> tuple[int, int, KeyboardInterrupt | None]:
+            worker: Callable[[Any], dict[str, Any]] = solve_point,
+            store: Callable[[RunDirectory, str, dict[str, Any]], dict[str, Any]] = store,
+            desc: str = "sweep") -> tuple[int, int, KeyboardInterrupt | None]:
     """Run ``jobs`` (by point key) on the executor ``spec``, storing each as it finishes;
     ``total`` points on the grid (for the bar); ``before_first`` is called once, before the
     first point is stored (the sweep's state file: a sweep that never stores a point, e.g.
@@ -82,11 +83,13 @@ def execute(run: RunDirectory, jobs: dict[str, Any], spec: ExecutorSpec, total: 
     None). A point whose solver was stopped by a signal counts as an interrupt, not a
     result. ``worker`` runs one job (default: a sweep point, :func:`solve_point`; the
     robustness suite passes its own): a picklable function of a job with a ``point``
-    (``row()``) returning ``{"record", "trajectory", "interrupted"}``."""
+    (``row()``) returning ``{"record", "trajectory", "interrupted"}``; ``store`` writes one
+    finished job and returns its record (default: :func:`store`, into ``points/``; the
+    robustness suite's optima are stored by their own); ``desc`` labels the bar."""
     attempts = dict.fromkeys(jobs, 0)
     pending = dict(jobs)
     computed = failed = 0
-    bar = progress_bar(total=total, initial=total - len(jobs), desc="sweep", unit="point",
+    bar = progress_bar(total=total, initial=total - len(jobs), desc=desc, unit="point",
                        enabled=progress)
     runner = Runner(spec)
     try:
