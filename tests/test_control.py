@@ -114,6 +114,18 @@ def test_mpc_on_the_nominal_plant_reaches_the_open_loop_optimum(optimum, mpc_nom
     assert len(mpc.solve_times) == 30 and len(result.step_times_s) == 30
 
 
+def test_an_mpc_reset_again_reuses_its_first_solve_and_repeats_its_run(mpc_nominal):
+    """The robustness suite keeps a worker's MPC from job to job: a second reset on the same
+    instance takes the stored first solve (no new one) and gives the same closed loop."""
+    mpc, first = mpc_nominal
+    again = closed_loop(mpc, "reach", [INSTANCE], task_options=OPTIONS)
+    assert len(mpc._starts) == 1
+    assert again.reset_time_s < first.reset_time_s
+    assert again.trajectories[0].x == pytest.approx(first.trajectories[0].x, abs=1e-8)
+    assert again.metrics[0]["objective"] == pytest.approx(first.metrics[0]["objective"],
+                                                          rel=1e-8)
+
+
 @pytest.mark.slow
 def test_mpc_holds_the_target_through_a_pulse():
     """A 5 N upward pulse mid-reach spoils the replay; MPC (Ipopt, warm) recovers and holds

@@ -7,9 +7,11 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from brachium.cli import main
+from brachium.errors import ParameterError
 
 ARGS = ["robustness", "--task", "reach", "--controller", "open-loop,mpc", "--perturbation",
         "pulse,noise", "--levels", "2", "--instances", "2", "--duration", "0.2",
@@ -51,7 +53,8 @@ def test_the_suite_writes_its_table_timing_and_report(suite):
 def test_a_rerun_resumes_with_nothing_to_do(suite, capsys):
     before = (suite / "results.csv").read_text()
     assert main([*ARGS, "--out", str(suite)]) == 0
-    assert "0 optima solved, 2 reused; 0 jobs computed, 8 reused" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "0 optima solved, 0 copied, 2 reused; 0 jobs computed, 8 reused" in out
     assert (suite / "results.csv").read_text() == before
 
 
@@ -81,9 +84,24 @@ def test_optima_on_a_pool_of_two_equal_the_sequential_ones_and_are_not_solved_ag
         assert record["objective"] == pytest.approx(here.objective, rel=1e-9)
     stamps = sorted(p.stat().st_mtime_ns for p in (out / "optima").iterdir())
     again = run_robustness(executor="local:2", out=out, **settings)
-    assert again.optima == {"optima_solved": 0, "optima_reused": 2}
+    assert again.optima == {"optima_solved": 0, "optima_reused": 2, "optima_copied": 0}
     assert sorted(p.stat().st_mtime_ns for p in (out / "optima").iterdir()) == stamps
     assert again.rows == first.rows
+    # another run on the same instances (other controllers, one instance more) copies the two
+    # stored optima, solves the third, and replays the same excitations
+    more = run_robustness(out=tmp_path / "more", optima_from=out,
+                          **{**settings, "instances": 3, "perturbations": ("pulse",)})
+    assert {k: more.optima[k] for k in ("optima_solved", "optima_copied")} == \
+        {"optima_solved": 1, "optima_copied": 2}
+    for i in range(2):
+        mine = Trajectory.load(tmp_path / "more" / "optima" / f"instance_{i:03d}")
+        theirs = Trajectory.load(out / "optima" / f"instance_{i:03d}")
+        assert np.array_equal(mine.t, theirs.t)
+        for name in names:
+            assert np.array_equal(mine[name], theirs[name])
+    with pytest.raises(ParameterError, match=r"--optima-from .*: its seed is 3, this run's 4"):
+        run_robustness(out=tmp_path / "other", optima_from=out, **{**settings, "seed": 4})
+    assert not (tmp_path / "other").exists()
 
 
 @pytest.mark.parametrize(("option", "value", "message"), [

@@ -58,6 +58,10 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                         help="RK4 substeps of the MPC's prediction per control interval (2)")
     parser.add_argument("--compiled", action="store_true",
                         help="MPC's NLP functions as compiled C (disk cache)")
+    parser.add_argument("--optima-from", metavar="RUN_DIR",
+                        help="copy the nominal optima of another robustness run on the same "
+                        "task, task options, seed and control interval instead of solving "
+                        "them (those of the instances both draw)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     parser.add_argument("--out", required=True, help="output directory (resumable)")
     parser.set_defaults(func=run)
@@ -78,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
             levels=args.levels, instances=args.instances, seed=args.seed,
             executor=args.executor, out=args.out, mpc=mpc, pulse_time=args.pulse_time,
             task_options={} if args.duration is None else {"duration": args.duration},
+            optima_from=args.optima_from,
             progress=not args.no_progress, argv=getattr(args, "argv", ()))
     except KeyboardInterrupt as exc:
         from brachium.cli import interrupted_exit
@@ -85,9 +90,9 @@ def run(args: argparse.Namespace) -> int:
         return interrupted_exit("brachium robustness", exc)
     optima = result.optima
     print(f"{len(result.rows)} rows: {optima['optima_solved']} optima solved, "
-          f"{optima['optima_reused']} reused; {result.computed} jobs computed, "
-          f"{result.reused} reused, {result.failed} failed, {result.wall_s:.1f} s; wrote "
-          f"{result.out}/results.csv, timing.json, report.md")
+          f"{optima['optima_copied']} copied, {optima['optima_reused']} reused; "
+          f"{result.computed} jobs computed, {result.reused} reused, {result.failed} failed, "
+          f"{result.wall_s:.1f} s; wrote {result.out}/results.csv, timing.json, report.md")
     return 1 if result.failed else 0
 
 

@@ -134,14 +134,25 @@ class RobustnessJob:
     control_dt: float = 0.01
 
 
+#: a worker's MPCs and policies, kept from one job to the next: an MPC keeps its NLP and the
+#: first solves of the nominal instances (the same in every job of a suite), a policy is
+#: loaded once
+_KEPT: dict[tuple[str, Any], Any] = {}
+
+
 def make_controller(name: str, optima: Sequence[Trajectory], mpc: MPCOptions) -> Any:
     """The controller called ``name``: ``open-loop`` (the stored optima replayed), ``mpc``,
-    or a run directory (:class:`brachium.control.PolicyController`)."""
+    or a run directory (:class:`brachium.control.PolicyController`); the last two are kept
+    in the process for its next job."""
     if name == "open-loop":
         return control.OpenLoop(trajectories=list(optima))
-    if name == "mpc":
-        return control.MPC(mpc)
-    return control.PolicyController(name, name=Path(name).name)
+    summary = Path(name, "summary.json")  # a run trained again is loaded again
+    key = (name, mpc if name == "mpc" else
+           (summary.stat().st_mtime_ns if summary.exists() else None))
+    if key not in _KEPT:
+        _KEPT[key] = control.MPC(mpc) if name == "mpc" else \
+            control.PolicyController(name, name=Path(name).name)
+    return _KEPT[key]
 
 
 def deviation(task: Task, traj: Trajectory, optimum: Trajectory) -> tuple[np.ndarray, float]:
@@ -262,6 +273,7 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                    out: str | Path, mpc: MPCOptions | None = None,
                    pulse_time: float | None = None,
                    task_options: Mapping[str, Any] | None = None, control_dt: float = 0.01,
+                   optima_from: str | Path | None = None,
                    progress: bool = True, argv: Sequence[str] = ()) -> RobustnessResult:
     """Run (or resume) a robustness suite into ``out``.
 
@@ -278,6 +290,9 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
         pulse_time: the pulse's start [s] (default: 100 ms before mid-movement).
         task_options: the family's other options (e.g. ``duration``).
         control_dt: the control interval [s].
+        optima_from: another robustness run on the same task, task options, seed and
+            control interval: its stored optima of the instances both runs draw are copied
+            instead of solved (they depend on the instances, not on the controllers).
         progress: a progress bar over jobs.
         argv: the command line, recorded in ``summary.json``.
 
@@ -337,12 +352,16 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                 "seed": seed, "control_dt": control_dt, "pulse_time_s": pulse_time,
                 "mpc": {k: getattr(mpc, k) for k in mpc.__dataclass_fields__}}
     check_settings(target, settings)
+    donor = None if optima_from is None else optima_source(optima_from, settings, drawn)
     state = {"settings": jsonable(settings), "magnitudes": grid, "instances": drawn,
              "executor": str(spec)}
     with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
         run.write_json(SETTINGS_FILE, state)
+        copied = 0 if donor is None else _copy_optima(run, target, donor)
         optima, optima_stats = _optima(run, target, task, task_options, drawn, control_dt,
                                        spec, progress)
+        optima_stats.update(optima_copied=copied,
+                            optima_reused=optima_stats["optima_reused"] - copied)
         run.summary(**optima_stats)
         stored = load_points(target)
         jobs = {}
@@ -438,6 +457,50 @@ def _store_optimum(run: RunDirectory, key: str, result: dict[str, Any]) -> dict[
         run.save_trajectory(result["trajectory"], f"{OPTIMA}/{key}")
     run.write_json(f"{OPTIMA}/{key}.solve.json", record)
     return record
+
+
+def optima_source(source: str | Path, settings: Mapping[str, Any],
+                  drawn: Sequence[Mapping[str, Any]]) -> dict[int, Path]:
+    """The stored optima of the robustness run ``source`` that this run can use: those of
+    the instances both draw (same index and values), if its task, task options, seed and
+    control interval are this run's; by instance index, the paths without suffix.
+
+    Raises:
+        ParameterError: ``source`` is no robustness run, or one of other settings.
+    """
+    folder = Path(source)
+    try:
+        state = json.loads((folder / SETTINGS_FILE).read_text())
+        theirs, instances = state["settings"], state["instances"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ParameterError(f"--optima-from {folder}: no robustness run there (its "
+                             f"{SETTINGS_FILE}: {exc})") from None
+    for key in ("task", "task_options", "seed", "control_dt"):
+        if theirs.get(key) != jsonable(settings[key]):
+            raise ParameterError(f"--optima-from {folder}: its {key} is {theirs.get(key)!r}, "
+                                 f"this run's {jsonable(settings[key])!r}")
+    found = {}
+    for i, instance in enumerate(drawn[: len(instances)]):
+        path = folder / OPTIMA / f"instance_{i:03d}"
+        if instances[i] == jsonable(dict(instance)) and Path(str(path) + ".json").exists():
+            found[i] = path
+    return found
+
+
+def _copy_optima(run: RunDirectory, target: Path, donor: Mapping[int, Path]) -> int:
+    """Copy the optima ``donor`` gives (:func:`optima_source`) that ``target`` lacks, with
+    their solve records; returns how many."""
+    copied = 0
+    for i, path in sorted(donor.items()):
+        key = f"instance_{i:03d}"
+        if (target / OPTIMA / f"{key}.json").exists():
+            continue
+        record_path = path.parent / f"{key}.solve.json"
+        record = json.loads(record_path.read_text()) if record_path.exists() else {}
+        run.save_trajectory(Trajectory.load(path), f"{OPTIMA}/{key}")
+        run.write_json(f"{OPTIMA}/{key}.solve.json", {**record, "copied_from": str(path)})
+        copied += 1
+    return copied
 
 
 def _optima(run: RunDirectory, target: Path, family: str, task_options: Mapping[str, Any],
@@ -591,5 +654,6 @@ def write_report(run: RunDirectory, rows: Sequence[Mapping[str, Any]],
 
 
 __all__ = ["BUILTIN_CONTROLLERS", "COLUMNS", "PERTURBATIONS", "TASKS", "JobPoint",
-           "RobustnessJob", "RobustnessResult", "magnitudes", "perturbations_of",
+           "RobustnessJob", "RobustnessResult", "magnitudes", "optima_source",
+           "perturbations_of",
            "run_job", "run_robustness", "timing_of"]

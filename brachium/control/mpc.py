@@ -316,6 +316,8 @@ class MPC:
         self._problem: _Problem | None = None
         self._reference: _Problem | None = None
         self._rows: list[dict[str, Any]] = []
+        #: the first solves by row task (:meth:`_start_key`), kept while the problem is
+        self._starts: dict[tuple[Any, ...], dict[str, Any]] = {}
         self.control_dt = 0.0
 
     # ----------------------------------------------------------------- set-up
@@ -340,12 +342,13 @@ class MPC:
             self._problem = build_problem(task, self.options, control_dt)
             self._problem.key = key
             self._reference = None
+            self._starts = {}
             if self._problem.nodes * self._problem.interval_s < task.duration - 1e-9:
                 full = MPCOptions(None, None, "ipopt", max_iter=self.options.max_iter,
                                   tol=self.options.tol)
                 self._reference = build_problem(task, full, control_dt)
         self.control_dt = control_dt
-        self._rows = [self._start(t) for t in tasks]
+        self._rows = [self._cached_start(t) for t in tasks]
         if not getattr(self._problem, "warmed", False):  # the QP solver's one-time set-up
             row = self._rows[0]
             P, h = self._parameters(self._problem, row["task"], 0.0, None,
@@ -403,6 +406,21 @@ class MPC:
         P = np.concatenate([[t0], h, task.instance, np.zeros(problem.nu) if u_prev is None
                             else u_prev, rate_w, [1.0 if reaches else 0.0], x_ref, [w_ref]])
         return P, h
+
+    def _start_key(self, task: Task) -> tuple[Any, ...]:
+        """What a row's first solve depends on besides the problem: its task's instance,
+        start, final and held states."""
+        return (repr(task.spec), tuple(np.asarray(task.instance, dtype=float).tolist()),
+                tuple(sorted(dict(task.initial_state).items())),
+                tuple(sorted(dict(task.final_state).items())), repr(task.hold))
+
+    def _cached_start(self, task: Task) -> dict[str, Any]:
+        """:meth:`_start`, solved once per row task and problem (a suite resets the same
+        MPC with the same nominal instances in every job): a copy of the stored row."""
+        key = self._start_key(task)
+        if key not in self._starts:
+            self._starts[key] = self._start(task)
+        return {**self._starts[key], "task": task}
 
     def _start(self, task: Task) -> dict[str, Any]:
         """Row state: the first solve to convergence from the task's start state."""
