@@ -13,7 +13,8 @@ Layout of the output directory::
     robustness.json       the settings and levels (what a resume must match)
     optima/instance_<i>   the nominal open-loop optimum of instance i on the control grid
                           (the open-loop controller's sequence, the reference of peak error
-                          and recovery)
+                          and recovery), solved first, one job per instance on the same
+                          executor; ``instance_<i>.solve.json`` its solve (or copy) record
     points/<key>.json     one job's rows and step times
     results.csv, timing.json, report.md, report.html, figures/*.png
 

@@ -29,7 +29,10 @@ Solvers (``MPCOptions.solver``):
   fraction of its derivative evaluations' time.
 
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
-whole task from the start state) and its time is the reset's, not a step's. Every step's solve
+whole task from the start state) and its time is the reset's, not a step's; a later reset
+with the same row task (instance, start, final and held states) under the same problem takes
+the stored solve (the robustness suite resets one MPC per worker with the same nominal
+instances in every job). Every step's solve
 time is recorded in :attr:`MPC.solve_times` [s] (wall) and :attr:`MPC.solve_cpu_times` [s]
 (the thread's CPU time); the first call of the step's solver (the QP
 solver's set-up) is made at the reset. ``compiled`` evaluates the NLP's functions as C from
