@@ -114,16 +114,18 @@ def test_mpc_on_the_nominal_plant_reaches_the_open_loop_optimum(optimum, mpc_nom
     assert len(mpc.solve_times) == 30 and len(result.step_times_s) == 30
 
 
-def test_an_mpc_reset_again_reuses_its_first_solve_and_repeats_its_run(mpc_nominal):
-    """The robustness suite keeps a worker's MPC from job to job: a second reset on the same
-    instance takes the stored first solve (no new one) and gives the same closed loop."""
+def test_mpcs_sharing_their_first_solves_repeat_the_closed_loop(mpc_nominal):
+    """The robustness suite gives each job of a worker a new MPC sharing the first solves: a
+    second MPC with the first one's solves takes the stored solve (no new one) and gives the
+    same closed loop."""
     mpc, first = mpc_nominal
-    again = closed_loop(mpc, "reach", [INSTANCE], task_options=OPTIONS)
-    assert len(mpc._starts) == 1
-    assert again.reset_time_s < first.reset_time_s
-    assert again.trajectories[0].x == pytest.approx(first.trajectories[0].x, abs=1e-8)
-    assert again.metrics[0]["objective"] == pytest.approx(first.metrics[0]["objective"],
-                                                          rel=1e-8)
+    (stored,) = mpc._starts.values()
+    stored["marker"] = marker = object()
+    other = MPC(mpc.options, starts=mpc._starts)
+    again = closed_loop(other, "reach", [INSTANCE], task_options=OPTIONS)
+    assert len(mpc._starts) == 1 and other._rows[0]["marker"] is marker
+    assert np.array_equal(again.trajectories[0].x, first.trajectories[0].x)
+    assert again.metrics[0]["objective"] == first.metrics[0]["objective"]
 
 
 @pytest.mark.slow

@@ -135,24 +135,26 @@ class RobustnessJob:
     control_dt: float = 0.01
 
 
-#: a worker's MPCs and policies, kept from one job to the next: an MPC keeps its NLP and the
-#: first solves of the nominal instances (the same in every job of a suite), a policy is
-#: loaded once
+#: a worker's policies, kept from one job to the next (loaded once), and its MPCs' first
+#: solves of the nominal instances by MPC options (the same in every job of a suite; each
+#: job gets a new MPC: a kept one carried its QP solver's state into the next job, which
+#: changed the real-time iteration's closed loops)
 _KEPT: dict[tuple[str, Any], Any] = {}
+_STARTS: dict[MPCOptions, dict[tuple[Any, ...], dict[str, Any]]] = {}
 
 
 def make_controller(name: str, optima: Sequence[Trajectory], mpc: MPCOptions) -> Any:
     """The controller called ``name``: ``open-loop`` (the stored optima replayed), ``mpc``,
-    or a run directory (:class:`brachium.control.PolicyController`); the last two are kept
-    in the process for its next job."""
+    or a run directory (:class:`brachium.control.PolicyController`, kept in the process for
+    its next job; an MPC is new in every job, sharing the process's first solves)."""
     if name == "open-loop":
         return control.OpenLoop(trajectories=list(optima))
+    if name == "mpc":
+        return control.MPC(mpc, starts=_STARTS.setdefault(mpc, {}))
     summary = Path(name, "summary.json")  # a run trained again is loaded again
-    key = (name, mpc if name == "mpc" else
-           (summary.stat().st_mtime_ns if summary.exists() else None))
+    key = (name, summary.stat().st_mtime_ns if summary.exists() else None)
     if key not in _KEPT:
-        _KEPT[key] = control.MPC(mpc) if name == "mpc" else \
-            control.PolicyController(name, name=Path(name).name)
+        _KEPT[key] = control.PolicyController(name, name=Path(name).name)
     return _KEPT[key]
 
 

@@ -31,8 +31,9 @@ Solvers (``MPCOptions.solver``):
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
 whole task from the start state) and its time is the reset's, not a step's; a later reset
 with the same row task (instance, start, final and held states) under the same problem takes
-the stored solve (the robustness suite resets one MPC per worker with the same nominal
-instances in every job). Every step's solve
+the stored solve, also across MPCs of the same options given the same ``starts`` dict (the
+robustness suite's jobs of a worker: a new MPC per job, so that no QP solver state passes
+from one job to the next, sharing the nominal instances' first solves). Every step's solve
 time is recorded in :attr:`MPC.solve_times` [s] (wall) and :attr:`MPC.solve_cpu_times` [s]
 (the thread's CPU time); the first call of the step's solver (the QP
 solver's set-up) is made at the reset. ``compiled`` evaluates the NLP's functions as C from
@@ -307,7 +308,8 @@ class MPC:
     action_mode = "continuous"
     action_map = "linear"
 
-    def __init__(self, options: MPCOptions | None = None, name: str = "mpc") -> None:
+    def __init__(self, options: MPCOptions | None = None, name: str = "mpc",
+                 starts: dict[tuple[Any, ...], dict[str, Any]] | None = None) -> None:
         self.options = options or MPCOptions()
         self.name = name
         self.env_options: dict[str, Any] = {}
@@ -319,8 +321,9 @@ class MPC:
         self._problem: _Problem | None = None
         self._reference: _Problem | None = None
         self._rows: list[dict[str, Any]] = []
-        #: the first solves by row task (:meth:`_start_key`), kept while the problem is
-        self._starts: dict[tuple[Any, ...], dict[str, Any]] = {}
+        #: the first solves by problem and row task (:meth:`_start_key`); a dict given as
+        #: ``starts`` is shared with the other MPCs of the same options given it
+        self._starts: dict[tuple[Any, ...], dict[str, Any]] = {} if starts is None else starts
         self.control_dt = 0.0
 
     # ----------------------------------------------------------------- set-up
@@ -345,7 +348,6 @@ class MPC:
             self._problem = build_problem(task, self.options, control_dt)
             self._problem.key = key
             self._reference = None
-            self._starts = {}
             if self._problem.nodes * self._problem.interval_s < task.duration - 1e-9:
                 full = MPCOptions(None, None, "ipopt", max_iter=self.options.max_iter,
                                   tol=self.options.tol)
@@ -418,9 +420,9 @@ class MPC:
                 tuple(sorted(dict(task.final_state).items())), repr(task.hold))
 
     def _cached_start(self, task: Task) -> dict[str, Any]:
-        """:meth:`_start`, solved once per row task and problem (a suite resets the same
-        MPC with the same nominal instances in every job): a copy of the stored row."""
-        key = self._start_key(task)
+        """:meth:`_start`, solved once per row task and problem (a suite's jobs reset MPCs
+        with the same nominal instances): a copy of the stored row."""
+        key = (self._problem.key, self._start_key(task))
         if key not in self._starts:
             self._starts[key] = self._start(task)
         return {**self._starts[key], "task": task}
