@@ -114,6 +114,20 @@ def test_mpc_on_the_nominal_plant_reaches_the_open_loop_optimum(optimum, mpc_nom
     assert len(mpc.solve_times) == 30 and len(result.step_times_s) == 30
 
 
+def test_mpcs_sharing_their_first_solves_repeat_the_closed_loop(mpc_nominal):
+    """The robustness suite gives each job of a worker a new MPC sharing the first solves: a
+    second MPC with the first one's solves takes the stored solve (no new one) and gives the
+    same closed loop."""
+    mpc, first = mpc_nominal
+    (stored,) = mpc._starts.values()
+    stored["marker"] = marker = object()
+    other = MPC(mpc.options, starts=mpc._starts)
+    again = closed_loop(other, "reach", [INSTANCE], task_options=OPTIONS)
+    assert len(mpc._starts) == 1 and other._rows[0]["marker"] is marker
+    assert np.array_equal(again.trajectories[0].x, first.trajectories[0].x)
+    assert again.metrics[0]["objective"] == first.metrics[0]["objective"]
+
+
 @pytest.mark.slow
 def test_mpc_holds_the_target_through_a_pulse():
     """A 5 N upward pulse mid-reach spoils the replay; MPC (Ipopt, warm) recovers and holds

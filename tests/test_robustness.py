@@ -7,9 +7,11 @@ import json
 import os
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from brachium.cli import main
+from brachium.errors import ParameterError
 
 ARGS = ["robustness", "--task", "reach", "--controller", "open-loop,mpc", "--perturbation",
         "pulse,noise", "--levels", "2", "--instances", "2", "--duration", "0.2",
@@ -51,8 +53,55 @@ def test_the_suite_writes_its_table_timing_and_report(suite):
 def test_a_rerun_resumes_with_nothing_to_do(suite, capsys):
     before = (suite / "results.csv").read_text()
     assert main([*ARGS, "--out", str(suite)]) == 0
-    assert "0 jobs computed, 8 reused" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    assert "0 optima solved, 0 copied, 2 reused; 0 jobs computed, 8 reused" in out
     assert (suite / "results.csv").read_text() == before
+
+
+def test_optima_on_a_pool_of_two_equal_the_sequential_ones_and_are_not_solved_again(tmp_path):
+    """The nominal optima run one job per instance on the executor (here local:2): each
+    equals the optimum solved in this process, and a rerun reuses them."""
+    from brachium import control
+    from brachium.compare.robustness import run_robustness
+    from brachium.trajectory import Trajectory
+
+    settings = dict(task="reach", controllers=("open-loop",), perturbations=("noise",),
+                    levels=1, instances=2, seed=3, task_options={"duration": 0.2},
+                    progress=False)
+    out = tmp_path / "pool"
+    first = run_robustness(executor="local:2", out=out, **settings)
+    assert first.optima["optima_solved"] == 2 and first.optima["optima_unconverged"] == []
+    drawn = json.loads((out / "robustness.json").read_text())["instances"]
+    for i, task in enumerate(control.instance_tasks("reach", drawn, {"duration": 0.2})):
+        here = control.grid_optimum(task, 0.01)
+        there = Trajectory.load(out / "optima" / f"instance_{i:03d}")
+        assert here.success and there.complete
+        names = [n for n in here.trajectory.names if n.startswith(("theta_", "omega_", "u_"))]
+        assert len(names) >= 4
+        for name in names:
+            assert there[name] == pytest.approx(here.trajectory[name], abs=1e-7)
+        record = json.loads((out / "optima" / f"instance_{i:03d}.solve.json").read_text())
+        assert record["objective"] == pytest.approx(here.objective, rel=1e-9)
+    stamps = sorted(p.stat().st_mtime_ns for p in (out / "optima").iterdir())
+    again = run_robustness(executor="local:2", out=out, **settings)
+    assert again.optima == {"optima_solved": 0, "optima_reused": 2, "optima_copied": 0}
+    assert sorted(p.stat().st_mtime_ns for p in (out / "optima").iterdir()) == stamps
+    assert again.rows == first.rows
+    # another run on the same instances (other controllers, one instance more) copies the two
+    # stored optima, solves the third, and replays the same excitations
+    more = run_robustness(out=tmp_path / "more", optima_from=out,
+                          **{**settings, "instances": 3, "perturbations": ("pulse",)})
+    assert {k: more.optima[k] for k in ("optima_solved", "optima_copied")} == \
+        {"optima_solved": 1, "optima_copied": 2}
+    for i in range(2):
+        mine = Trajectory.load(tmp_path / "more" / "optima" / f"instance_{i:03d}")
+        theirs = Trajectory.load(out / "optima" / f"instance_{i:03d}")
+        assert np.array_equal(mine.t, theirs.t)
+        for name in names:
+            assert np.array_equal(mine[name], theirs[name])
+    with pytest.raises(ParameterError, match=r"--optima-from .*: its seed is 3, this run's 4"):
+        run_robustness(out=tmp_path / "other", optima_from=out, **{**settings, "seed": 4})
+    assert not (tmp_path / "other").exists()
 
 
 @pytest.mark.parametrize(("option", "value", "message"), [

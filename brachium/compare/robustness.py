@@ -13,7 +13,8 @@ Layout of the output directory::
     robustness.json       the settings and levels (what a resume must match)
     optima/instance_<i>   the nominal open-loop optimum of instance i on the control grid
                           (the open-loop controller's sequence, the reference of peak error
-                          and recovery)
+                          and recovery), solved first, one job per instance on the same
+                          executor; ``instance_<i>.solve.json`` its solve (or copy) record
     points/<key>.json     one job's rows and step times
     results.csv, timing.json, report.md, report.html, figures/*.png
 
@@ -29,6 +30,7 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import time
 from collections.abc import Mapping, Sequence
@@ -41,10 +43,11 @@ import numpy as np
 from brachium import control
 from brachium.atomic import jsonable
 from brachium.compare.document import Document
-from brachium.compare.executors import parse_executor, require_distributed
+from brachium.compare.executors import ExecutorSpec, parse_executor, require_distributed
 from brachium.control.mpc import MPCOptions
 from brachium.control.perturbations import PULSE_DIRECTIONS_DEG, PULSE_FORCE_RANGE_N
 from brachium.errors import (
+    BrachiumError,
     ParameterError,
     check_choice,
     check_int,
@@ -64,6 +67,8 @@ NOISE_MAX = 0.05
 #: the largest exoskeleton gain of the levels [N m/rad] and its delay [s]
 EXO_GAIN_MAX = 5.0
 EXO_DELAY_S = 0.05
+#: the folder of the nominal optima in a suite's directory
+OPTIMA = "optima"
 #: the columns of results.csv
 COLUMNS = ("controller", "perturbation", "level", "magnitude", "instance", "success",
            "reached", "final_error", "peak_error", "recovery_time_s", "effort", "objective")
@@ -130,14 +135,27 @@ class RobustnessJob:
     control_dt: float = 0.01
 
 
+#: a worker's policies, kept from one job to the next (loaded once), and its MPCs' first
+#: solves of the nominal instances by MPC options (the same in every job of a suite; each
+#: job gets a new MPC: a kept one carried its QP solver's state into the next job, which
+#: changed the real-time iteration's closed loops)
+_KEPT: dict[tuple[str, Any], Any] = {}
+_STARTS: dict[MPCOptions, dict[tuple[Any, ...], dict[str, Any]]] = {}
+
+
 def make_controller(name: str, optima: Sequence[Trajectory], mpc: MPCOptions) -> Any:
     """The controller called ``name``: ``open-loop`` (the stored optima replayed), ``mpc``,
-    or a run directory (:class:`brachium.control.PolicyController`)."""
+    or a run directory (:class:`brachium.control.PolicyController`, kept in the process for
+    its next job; an MPC is new in every job, sharing the process's first solves)."""
     if name == "open-loop":
         return control.OpenLoop(trajectories=list(optima))
     if name == "mpc":
-        return control.MPC(mpc)
-    return control.PolicyController(name, name=Path(name).name)
+        return control.MPC(mpc, starts=_STARTS.setdefault(mpc, {}))
+    summary = Path(name, "summary.json")  # a run trained again is loaded again
+    key = (name, summary.stat().st_mtime_ns if summary.exists() else None)
+    if key not in _KEPT:
+        _KEPT[key] = control.PolicyController(name, name=Path(name).name)
+    return _KEPT[key]
 
 
 def deviation(task: Task, traj: Trajectory, optimum: Trajectory) -> tuple[np.ndarray, float]:
@@ -215,6 +233,9 @@ class RobustnessResult:
     failed: int
     wall_s: float
     settings: dict[str, Any] = field(default_factory=dict)
+    #: how many optima were solved and reused, their wall and CPU time [s], the keys of
+    #: those Ipopt did not converge on
+    optima: dict[str, Any] = field(default_factory=dict)
 
 
 def check_settings(out: Path, settings: Mapping[str, Any]) -> None:
@@ -255,6 +276,7 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                    out: str | Path, mpc: MPCOptions | None = None,
                    pulse_time: float | None = None,
                    task_options: Mapping[str, Any] | None = None, control_dt: float = 0.01,
+                   optima_from: str | Path | None = None,
                    progress: bool = True, argv: Sequence[str] = ()) -> RobustnessResult:
     """Run (or resume) a robustness suite into ``out``.
 
@@ -271,6 +293,9 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
         pulse_time: the pulse's start [s] (default: 100 ms before mid-movement).
         task_options: the family's other options (e.g. ``duration``).
         control_dt: the control interval [s].
+        optima_from: another robustness run on the same task, task options, seed and
+            control interval: its stored optima of the instances both runs draw are copied
+            instead of solved (they depend on the instances, not on the controllers).
         progress: a progress bar over jobs.
         argv: the command line, recorded in ``summary.json``.
 
@@ -330,11 +355,17 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                 "seed": seed, "control_dt": control_dt, "pulse_time_s": pulse_time,
                 "mpc": {k: getattr(mpc, k) for k in mpc.__dataclass_fields__}}
     check_settings(target, settings)
+    donor = None if optima_from is None else optima_source(optima_from, settings, drawn)
     state = {"settings": jsonable(settings), "magnitudes": grid, "instances": drawn,
              "executor": str(spec)}
     with run_directory(target, command=COMMAND, argv=argv, mode="update") as run:
         run.write_json(SETTINGS_FILE, state)
-        optima = _optima(run, target, task, task_options, drawn, control_dt)
+        copied = 0 if donor is None else _copy_optima(run, target, donor)
+        optima, optima_stats = _optima(run, target, task, task_options, drawn, control_dt,
+                                       spec, progress)
+        optima_stats.update(optima_copied=copied,
+                            optima_reused=optima_stats["optima_reused"] - copied)
+        run.summary(**optima_stats)
         stored = load_points(target)
         jobs = {}
         for name in names:
@@ -368,7 +399,7 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
         write_report(run, rows, timing, settings, grid)
         run.summary(complete=True)
     return RobustnessResult(Path(out), rows, timing, computed, total - len(jobs), failed,
-                            time.perf_counter() - started, settings)
+                            time.perf_counter() - started, settings, optima_stats)
 
 
 def _numbers(row: Mapping[str, Any]) -> dict[str, Any]:
@@ -381,26 +412,142 @@ def _slug(text: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_" else "-" for ch in text)
 
 
+@dataclass(frozen=True)
+class OptimumPoint:
+    """Which nominal optimum a job solves (``key`` ``instance_<i>``)."""
+
+    key: str
+    instance: int
+
+    def row(self) -> dict[str, Any]:
+        """The instance of the job."""
+        return {"key": self.key, "instance": self.instance}
+
+
+@dataclass(frozen=True)
+class OptimumJob:
+    """One instance's nominal optimum on the control grid (plain data, for a worker)."""
+
+    point: OptimumPoint
+    family: str
+    task_options: tuple[tuple[str, Any], ...]
+    instance: tuple[tuple[str, Any], ...]
+    control_dt: float
+
+
+def solve_optimum(job: OptimumJob) -> dict[str, Any]:
+    """One optimum in a worker (:func:`brachium.control.grid_optimum` from the task's own
+    guess). Returns the executor's result: the trajectory (the last iterate, marked
+    incomplete, if Ipopt did not converge) and a record of the solve."""
+    start, cpu = time.perf_counter(), time.process_time()
+    task = control.instance_tasks(job.family, [dict(job.instance)], dict(job.task_options))[0]
+    solution = control.grid_optimum(task, job.control_dt)
+    record = {**job.point.row(), "status": "ok", "error": "", "success": solution.success,
+              "solver_status": solution.status, "iterations": solution.iterations,
+              "objective": solution.objective, "build_time_s": solution.build_time_s,
+              "solve_time_s": solution.solve_time_s, "wall_s": time.perf_counter() - start,
+              "cpu_s": time.process_time() - cpu}
+    return {"record": record, "trajectory": solution.trajectory,
+            "interrupted": solution.interrupted}
+
+
+def _store_optimum(run: RunDirectory, key: str, result: dict[str, Any]) -> dict[str, Any]:
+    """Write one solved optimum: ``optima/<key>`` (the trajectory, whose ``.json`` written
+    last marks it done), then its solve record ``optima/<key>.solve.json``; a job that
+    raised leaves only the record."""
+    record = result["record"]
+    if result.get("trajectory") is not None:
+        run.save_trajectory(result["trajectory"], f"{OPTIMA}/{key}")
+    run.write_json(f"{OPTIMA}/{key}.solve.json", record)
+    return record
+
+
+def optima_source(source: str | Path, settings: Mapping[str, Any],
+                  drawn: Sequence[Mapping[str, Any]]) -> dict[int, Path]:
+    """The stored optima of the robustness run ``source`` that this run can use: those of
+    the instances both draw (same index and values), if its task, task options, seed and
+    control interval are this run's; by instance index, the paths without suffix.
+
+    Raises:
+        ParameterError: ``source`` is no robustness run, or one of other settings.
+    """
+    folder = Path(source)
+    try:
+        state = json.loads((folder / SETTINGS_FILE).read_text())
+        theirs, instances = state["settings"], state["instances"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ParameterError(f"--optima-from {folder}: no robustness run there (its "
+                             f"{SETTINGS_FILE}: {exc})") from None
+    for key in ("task", "task_options", "seed", "control_dt"):
+        if theirs.get(key) != jsonable(settings[key]):
+            raise ParameterError(f"--optima-from {folder}: its {key} is {theirs.get(key)!r}, "
+                                 f"this run's {jsonable(settings[key])!r}")
+    found = {}
+    for i, instance in enumerate(drawn[: len(instances)]):
+        path = folder / OPTIMA / f"instance_{i:03d}"
+        if instances[i] == jsonable(dict(instance)) and Path(str(path) + ".json").exists():
+            found[i] = path
+    return found
+
+
+def _copy_optima(run: RunDirectory, target: Path, donor: Mapping[int, Path]) -> int:
+    """Copy the optima ``donor`` gives (:func:`optima_source`) that ``target`` lacks, with
+    their solve records; returns how many."""
+    copied = 0
+    for i, path in sorted(donor.items()):
+        key = f"instance_{i:03d}"
+        if (target / OPTIMA / f"{key}.json").exists():
+            continue
+        record_path = path.parent / f"{key}.solve.json"
+        record = json.loads(record_path.read_text()) if record_path.exists() else {}
+        run.save_trajectory(Trajectory.load(path), f"{OPTIMA}/{key}")
+        run.write_json(f"{OPTIMA}/{key}.solve.json", {**record, "copied_from": str(path)})
+        copied += 1
+    return copied
+
+
 def _optima(run: RunDirectory, target: Path, family: str, task_options: Mapping[str, Any],
-            drawn: Sequence[Mapping[str, Any]], control_dt: float) -> list[str]:
-    """The nominal optimum of every instance on the control grid, solved once and stored
-    (``optima/instance_<i>``); returns their paths (without suffix)."""
-    tasks = control.instance_tasks(family, drawn, task_options)
-    paths = []
-    previous: Trajectory | str = "task"
-    for i, task in enumerate(tasks):
-        name = f"optima/instance_{i:03d}"
-        path = target / name
-        if Path(str(path) + ".json").exists():
-            previous = Trajectory.load(path)
-        else:
-            solution = control.grid_optimum(task, control_dt, guess=previous)
-            if not solution.success and not isinstance(previous, str):
-                solution = control.grid_optimum(task, control_dt)
-            run.save_trajectory(solution.trajectory, name)
-            previous = solution.trajectory
-        paths.append(str(path))
-    return paths
+            drawn: Sequence[Mapping[str, Any]], control_dt: float,
+            spec: ExecutorSpec, progress: bool) -> tuple[list[str], dict[str, Any]]:
+    """The nominal optimum of every instance on the control grid, each solved once, one job
+    per instance on the suite's executor, and stored (``optima/instance_<i>``); a rerun
+    solves only the missing ones. Each starts from the task's own guess: a warm start from
+    the previous instance's optimum (what the sequential loop did) took more iterations in
+    3 of 4 elbow instances and ended in another local optimum in 2 (docs/compare.md), and
+    would order the jobs. Returns their paths (without suffix) and what the solving took.
+
+    Raises:
+        BrachiumError: an optimum's job failed (its error in ``optima/<key>.solve.json``).
+    """
+    from brachium.compare.sweep.execution import execute
+
+    paths = [str(target / OPTIMA / f"instance_{i:03d}") for i in range(len(drawn))]
+    jobs = {}
+    for i, instance in enumerate(drawn):
+        if not Path(paths[i] + ".json").exists():
+            key = f"instance_{i:03d}"
+            jobs[key] = OptimumJob(OptimumPoint(key, i), family,
+                                   tuple(sorted(task_options.items())),
+                                   tuple(sorted(instance.items())), control_dt)
+    stats: dict[str, Any] = {"optima_solved": 0, "optima_reused": len(drawn) - len(jobs)}
+    if not jobs:
+        return paths, stats
+    started = time.perf_counter()
+    computed, _, interrupted = execute(run, jobs, spec, len(drawn), progress,
+                                       worker=solve_optimum, store=_store_optimum,
+                                       desc="optima")
+    records = [json.loads(path.read_text()) for key in jobs
+               if (path := target / OPTIMA / f"{key}.solve.json").exists()]
+    stats.update(optima_solved=computed, optima_wall_s=time.perf_counter() - started,
+                 optima_cpu_s=sum(r.get("cpu_s", 0.0) for r in records),
+                 optima_unconverged=[r["key"] for r in records if not r.get("success")])
+    if interrupted is not None:
+        raise interrupted
+    missing = [key for key in jobs if not (target / OPTIMA / f"{key}.json").exists()]
+    if missing:
+        raise BrachiumError(f"the nominal optima of {', '.join(missing)} failed (their "
+                            f"errors: {OPTIMA}/<key>.solve.json); the jobs need every one")
+    return paths, stats
 
 
 def timing_of(records: Sequence[Mapping[str, Any]], control_dt: float
@@ -510,5 +657,6 @@ def write_report(run: RunDirectory, rows: Sequence[Mapping[str, Any]],
 
 
 __all__ = ["BUILTIN_CONTROLLERS", "COLUMNS", "PERTURBATIONS", "TASKS", "JobPoint",
-           "RobustnessJob", "RobustnessResult", "magnitudes", "perturbations_of",
+           "RobustnessJob", "RobustnessResult", "magnitudes", "optima_source",
+           "perturbations_of",
            "run_job", "run_robustness", "timing_of"]

@@ -29,7 +29,11 @@ Solvers (``MPCOptions.solver``):
   fraction of its derivative evaluations' time.
 
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
-whole task from the start state) and its time is the reset's, not a step's. Every step's solve
+whole task from the start state) and its time is the reset's, not a step's; a later reset
+with the same row task (instance, start, final and held states) under the same problem takes
+the stored solve, also across MPCs of the same options given the same ``starts`` dict (the
+robustness suite's jobs of a worker: a new MPC per job, so that no QP solver state passes
+from one job to the next, sharing the nominal instances' first solves). Every step's solve
 time is recorded in :attr:`MPC.solve_times` [s] (wall) and :attr:`MPC.solve_cpu_times` [s]
 (the thread's CPU time); the first call of the step's solver (the QP
 solver's set-up) is made at the reset. ``compiled`` evaluates the NLP's functions as C from
@@ -304,7 +308,8 @@ class MPC:
     action_mode = "continuous"
     action_map = "linear"
 
-    def __init__(self, options: MPCOptions | None = None, name: str = "mpc") -> None:
+    def __init__(self, options: MPCOptions | None = None, name: str = "mpc",
+                 starts: dict[tuple[Any, ...], dict[str, Any]] | None = None) -> None:
         self.options = options or MPCOptions()
         self.name = name
         self.env_options: dict[str, Any] = {}
@@ -316,6 +321,9 @@ class MPC:
         self._problem: _Problem | None = None
         self._reference: _Problem | None = None
         self._rows: list[dict[str, Any]] = []
+        #: the first solves by problem and row task (:meth:`_start_key`); a dict given as
+        #: ``starts`` is shared with the other MPCs of the same options given it
+        self._starts: dict[tuple[Any, ...], dict[str, Any]] = {} if starts is None else starts
         self.control_dt = 0.0
 
     # ----------------------------------------------------------------- set-up
@@ -345,7 +353,7 @@ class MPC:
                                   tol=self.options.tol)
                 self._reference = build_problem(task, full, control_dt)
         self.control_dt = control_dt
-        self._rows = [self._start(t) for t in tasks]
+        self._rows = [self._cached_start(t) for t in tasks]
         if not getattr(self._problem, "warmed", False):  # the QP solver's one-time set-up
             row = self._rows[0]
             P, h = self._parameters(self._problem, row["task"], 0.0, None,
@@ -403,6 +411,21 @@ class MPC:
         P = np.concatenate([[t0], h, task.instance, np.zeros(problem.nu) if u_prev is None
                             else u_prev, rate_w, [1.0 if reaches else 0.0], x_ref, [w_ref]])
         return P, h
+
+    def _start_key(self, task: Task) -> tuple[Any, ...]:
+        """What a row's first solve depends on besides the problem: its task's instance,
+        start, final and held states."""
+        return (repr(task.spec), tuple(np.asarray(task.instance, dtype=float).tolist()),
+                tuple(sorted(dict(task.initial_state).items())),
+                tuple(sorted(dict(task.final_state).items())), repr(task.hold))
+
+    def _cached_start(self, task: Task) -> dict[str, Any]:
+        """:meth:`_start`, solved once per row task and problem (a suite's jobs reset MPCs
+        with the same nominal instances): a copy of the stored row."""
+        key = (self._problem.key, self._start_key(task))
+        if key not in self._starts:
+            self._starts[key] = self._start(task)
+        return {**self._starts[key], "task": task}
 
     def _start(self, task: Task) -> dict[str, Any]:
         """Row state: the first solve to convergence from the task's start state."""
