@@ -56,7 +56,10 @@ def test_one_run_per_seed_through_the_executor_then_resumed(seeds, capsys):
     configs = [json.loads((seeds / f"seed-{k}" / "config.json").read_text()) for k in (0, 1)]
     assert [c["seed"] for c in configs] == [0, 1]
     assert all(c["status"]["complete"] for c in configs)
-    assert configs[0]["env_options"]["discount"] == 0.99  # the agent's γ for the shaping
+    from brachium.rl.agents import hyperparameters
+
+    gamma = hyperparameters(ELBOW, "ppo")["gamma"]
+    assert configs[0]["env_options"]["discount"] == gamma  # the agent's γ for the shaping
     summary = json.loads((seeds / "summary.json").read_text())
     assert summary["command"] == "train-seeds" and summary["state"] == {"0": "complete",
                                                                         "1": "complete"}
