@@ -451,6 +451,11 @@ def solve_optimum(job: OptimumJob) -> dict[str, Any]:
             "interrupted": solution.interrupted}
 
 
+def _optimum_key(i: int) -> str:
+    """The key of instance ``i``'s optimum (its file under ``optima/``)."""
+    return f"instance_{i:03d}"
+
+
 def _store_optimum(run: RunDirectory, key: str, result: dict[str, Any]) -> dict[str, Any]:
     """Write one solved optimum: ``optima/<key>`` (the trajectory, whose ``.json`` written
     last marks it done), then its solve record ``optima/<key>.solve.json``; a job that
@@ -484,7 +489,7 @@ def optima_source(source: str | Path, settings: Mapping[str, Any],
                                  f"this run's {jsonable(settings[key])!r}")
     found = {}
     for i, instance in enumerate(drawn[: len(instances)]):
-        path = folder / OPTIMA / f"instance_{i:03d}"
+        path = folder / OPTIMA / _optimum_key(i)
         if instances[i] == jsonable(dict(instance)) and Path(str(path) + ".json").exists():
             found[i] = path
     return found
@@ -495,13 +500,13 @@ def _copy_optima(run: RunDirectory, target: Path, donor: Mapping[int, Path]) -> 
     their solve records; returns how many."""
     copied = 0
     for i, path in sorted(donor.items()):
-        key = f"instance_{i:03d}"
+        key = _optimum_key(i)
         if (target / OPTIMA / f"{key}.json").exists():
             continue
         record_path = path.parent / f"{key}.solve.json"
         record = json.loads(record_path.read_text()) if record_path.exists() else {}
-        run.save_trajectory(Trajectory.load(path), f"{OPTIMA}/{key}")
-        run.write_json(f"{OPTIMA}/{key}.solve.json", {**record, "copied_from": str(path)})
+        _store_optimum(run, key, {"record": {**record, "copied_from": str(path)},
+                                  "trajectory": Trajectory.load(path)})
         copied += 1
     return copied
 
@@ -521,11 +526,11 @@ def _optima(run: RunDirectory, target: Path, family: str, task_options: Mapping[
     """
     from brachium.compare.sweep.execution import execute
 
-    paths = [str(target / OPTIMA / f"instance_{i:03d}") for i in range(len(drawn))]
+    paths = [str(target / OPTIMA / _optimum_key(i)) for i in range(len(drawn))]
     jobs = {}
     for i, instance in enumerate(drawn):
         if not Path(paths[i] + ".json").exists():
-            key = f"instance_{i:03d}"
+            key = _optimum_key(i)
             jobs[key] = OptimumJob(OptimumPoint(key, i), family,
                                    tuple(sorted(task_options.items())),
                                    tuple(sorted(instance.items())), control_dt)

@@ -7,11 +7,29 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from brachium import plotting
 from brachium.rl.progress import read_progress
+
+#: the curves of a learning-curve figure: (axis row, progress.csv column, label, scale): the
+#: episode return (row 0) and the success rate in % (row 1), of the training episodes and of
+#: the deterministic evaluations
+CURVES = ((0, "rollout/ep_rew_mean", "training episodes", 1.0),
+          (0, "eval/mean_reward", "deterministic evaluation", 1.0),
+          (1, "rollout/success_rate", "training episodes", 100.0),
+          (1, "eval/success_rate", "deterministic evaluation", 100.0))
+
+
+def _finish(ax1: Any, ax2: Any, title: str, **legend: Any) -> None:
+    """The axes' labels, title and legends (none on an axis without a line)."""
+    ax1.set(ylabel="episode return", title=title)
+    ax2.set(xlabel="timesteps", ylabel="success [%]", ylim=(-2, 102))
+    for ax in (ax1, ax2):
+        if ax.get_legend_handles_labels()[1]:  # no finished episode yet: no line, no legend
+            ax.legend(**legend)
 
 
 def learning_curve_figure(out: str | Path, title: str = "") -> Path | None:
@@ -25,10 +43,7 @@ def learning_curve_figure(out: str | Path, title: str = "") -> Path | None:
         return None
     attempt = data.get("attempt", np.ones(len(steps)))
     fig, (ax1, ax2) = plotting.subplots(2, 1, figsize=(7, 6), sharex=True)
-    curves = ((ax1, "rollout/ep_rew_mean", "training episodes", 1.0),
-              (ax1, "eval/mean_reward", "deterministic evaluation", 1.0),
-              (ax2, "rollout/success_rate", "training episodes", 100.0),
-              (ax2, "eval/success_rate", "deterministic evaluation", 100.0))
+    curves = [((ax1, ax2)[row], *rest) for row, *rest in CURVES]
     for k, (ax, key, label, scale) in enumerate(curves):
         if key not in data or not np.any(np.isfinite(data[key])):
             continue
@@ -37,11 +52,7 @@ def learning_curve_figure(out: str | Path, title: str = "") -> Path | None:
             ok = np.isfinite(data[key]) & (attempt == a)
             ax.plot(steps[ok], scale * data[key][ok], ".-" if "eval" in key else "-",
                     color=f"C{k % 2}", label=label if i == 0 else None)
-    ax1.set(ylabel="episode return", title=title or "learning curve")
-    ax2.set(xlabel="timesteps", ylabel="success [%]", ylim=(-2, 102))
-    for ax in (ax1, ax2):
-        if ax.get_legend_handles_labels()[1]:  # no finished episode yet: no line, no legend
-            ax.legend()
+    _finish(ax1, ax2, title or "learning curve")
     return plotting.save(fig, Path(out) / "figures" / "learning_curve.png")
 
 
@@ -88,10 +99,7 @@ def seeds_learning_curve_figure(runs: Mapping[str, str | Path], path: str | Path
     None when no seed has logged two points of any curve yet."""
     data = {label: read_progress(run) for label, run in runs.items()}
     fig, (ax1, ax2) = plotting.subplots(2, 1, figsize=(7, 6), sharex=True)
-    curves = ((ax1, "rollout/ep_rew_mean", "training episodes", 1.0),
-              (ax1, "eval/mean_reward", "deterministic evaluation", 1.0),
-              (ax2, "rollout/success_rate", "training episodes", 100.0),
-              (ax2, "eval/success_rate", "deterministic evaluation", 100.0))
+    curves = [((ax1, ax2)[row], *rest) for row, *rest in CURVES]
     drawn = False
     for k, (ax, key, label, scale) in enumerate(curves):
         per_seed = {name: _last_per_step(d["time/total_timesteps"], d[key])
@@ -109,11 +117,7 @@ def seeds_learning_curve_figure(runs: Mapping[str, str | Path], path: str | Path
         drawn = True
     if not drawn:
         return None
-    ax1.set(ylabel="episode return", title=title or "learning curve across seeds")
-    ax2.set(xlabel="timesteps", ylabel="success [%]", ylim=(-2, 102))
-    for ax in (ax1, ax2):
-        if ax.get_legend_handles_labels()[1]:
-            ax.legend(fontsize=8)
+    _finish(ax1, ax2, title or "learning curve across seeds", fontsize=8)
     return plotting.save(fig, path, metadata=metadata)
 
 

@@ -19,6 +19,7 @@ import casadi as ca
 import numpy as np
 
 from brachium.errors import ParameterError
+from brachium.rl.imitation import continuous_action
 
 
 @dataclass(frozen=True)
@@ -75,7 +76,7 @@ def initial_parameters(arch: Architecture, rng: np.random.Generator,
         theta[w] = (gain * mat[:n_out, :n_in]).reshape(-1, order="F")
         if i == len(layers) - 1:
             u = initial_excitation
-            act = 0.5 + math.log(u / (1 - u)) / 5 if action_map == "sigmoid" else 2 * u - 1
+            act = float(continuous_action(np.array(u), action_map))  # clipped to ±1: refused
             if not -1 < act < 1:
                 raise ParameterError(f"initial_excitation {u} lies outside the excitations "
                                      f"of action_map={action_map!r}")
