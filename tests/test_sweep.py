@@ -198,9 +198,9 @@ def _children(pid: int) -> list[int]:
 
 
 @pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
-def test_a_killed_pool_worker_breaks_the_pool_but_loses_no_point(tmp_path):
-    """Kill a process-pool worker (a child of the forkserver) after the first point: the
-    broken pool is replaced, its unfinished points rerun, every finished point is kept."""
+def test_a_killed_pool_worker_loses_no_point(tmp_path):
+    """Kill a process-pool worker (a child of the forkserver) after the first point: its point
+    is run again on a new worker, every finished point is kept."""
     import signal
 
     points = tmp_path / "points"

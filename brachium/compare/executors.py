@@ -1,9 +1,11 @@
 """Executors for sweeps: a local process pool or a Dask distributed cluster, both behind the
 ``concurrent.futures.Executor`` interface.
 
-``local`` / ``local:N`` is a :class:`concurrent.futures.ProcessPoolExecutor` with N workers
-(default: the machine's cores), started by ``forkserver`` (``spawn`` where there is none) so
-that no CasADi state is inherited from the parent; ``dask://HOST:PORT`` connects a
+``local`` / ``local:N`` is a :class:`brachium.compare.pool.WorkerPool` of N worker processes
+(default: the machine's cores; a ``concurrent.futures`` executor in which a killed worker costs
+only its own job, where :class:`~concurrent.futures.ProcessPoolExecutor` can hang), started by
+``forkserver`` (``spawn`` where there is none) so that no CasADi state is inherited from the
+parent; ``dask://HOST:PORT`` connects a
 :class:`distributed.Client` to a running scheduler and uses
 :meth:`distributed.Client.get_executor`. Jobs are plain data (task specs, numbers); each worker
 rebuilds its tasks.
@@ -18,6 +20,7 @@ import re
 from dataclasses import dataclass, field
 from typing import Any
 
+from brachium.compare.pool import WorkerPool
 from brachium.errors import MissingExtraError, ParameterError
 
 _LOCAL = re.compile(r"^local(?::(\d+))?$")
@@ -65,8 +68,8 @@ def require_distributed() -> Any:
 
 @dataclass
 class Runner:
-    """An open executor: ``executor`` to submit to, :meth:`restart` after a broken process
-    pool, :meth:`close` to release it (cancelling what has not run when asked)."""
+    """An open executor: ``executor`` to submit to, :meth:`close` to release it (cancelling
+    what has not run when asked)."""
 
     spec: ExecutorSpec
     connect_timeout_s: float = 10.0
@@ -83,7 +86,7 @@ class Runner:
                 context.set_forkserver_preload(["brachium.compare.sweep"])
             else:  # Windows
                 context = multiprocessing.get_context("spawn")
-            return cf.ProcessPoolExecutor(max_workers=self.spec.workers, mp_context=context)
+            return WorkerPool(self.spec.workers, context)
         distributed = require_distributed()
         try:
             self._client = distributed.Client(self.spec.address,
@@ -93,26 +96,14 @@ class Runner:
                                  f"there ({exc})") from exc
         return self._client.get_executor(pure=False)
 
-    @property
-    def restartable(self) -> bool:
-        """True for a process pool (a lost worker breaks the whole pool)."""
-        return self.spec.kind == "local"
-
-    def restart(self) -> None:
-        """Replace a broken process pool by a new one."""
-        self.executor.shutdown(wait=False, cancel_futures=True)
-        self.executor = self._open()
-
     def close(self, cancel: bool = False) -> None:
         """Shut the executor down; ``cancel`` drops the jobs that have not finished (and
         stops the pool's workers at once)."""
-        if self.spec.kind == "local":
-            # the running points too: ProcessPoolExecutor has no public way to stop its
-            # workers before Python 3.14 (terminate_workers), so take them from the pool
-            running = list(getattr(self.executor, "_processes", {}).values()) if cancel else []
-            self.executor.shutdown(wait=not cancel, cancel_futures=cancel)
-            for process in running:
-                process.terminate()
+        if isinstance(self.executor, WorkerPool):
+            if cancel:
+                self.executor.terminate()  # the running jobs too
+            else:
+                self.executor.shutdown()
         else:
             self.executor.shutdown(wait=not cancel)
             if self._client is not None:

@@ -1,8 +1,8 @@
 """Running the points of a sweep on an executor: each finished point stored at once (its
 trajectory, then its record, the marker, atomically through the run directory), a point that
-fails recorded with its error while the sweep goes on, a broken process pool replaced and its
-unfinished points rerun (up to :data:`MAX_ATTEMPTS` times), and a signal ending the loop with
-every finished point on disk."""
+fails recorded with its error while the sweep goes on, a point whose worker died run again
+(up to :data:`MAX_ATTEMPTS` times), and a signal ending the loop with every finished point on
+disk."""
 
 from __future__ import annotations
 
@@ -22,7 +22,7 @@ from brachium.compare.sweep.worker import solve_point
 from brachium.errors import BrachiumError, Interrupted
 from brachium.runs import RunDirectory
 
-#: broken process pools a point may see before it is recorded as lost
+#: worker deaths a point may see before it is recorded as lost
 MAX_ATTEMPTS = 3
 #: the folder of the stored points in a sweep's directory
 POINTS = "points"
@@ -96,24 +96,21 @@ def execute(run: RunDirectory, jobs: dict[str, Any], spec: ExecutorSpec, total: 
         while pending:
             futures = {runner.executor.submit(worker, job): key
                        for key, job in pending.items()}
-            broken = False
             for future in cf.as_completed(futures):
                 key = futures[future]
                 point = jobs[key].point
                 try:
                     result = future.result()
-                except BrokenProcessPool as exc:
-                    broken = True
+                except BrokenProcessPool as exc:  # its worker died (brachium.compare.pool)
                     attempts[key] += 1
                     if attempts[key] < MAX_ATTEMPTS:
-                        continue
+                        continue  # run again in the next round
                     if computed == 0:
                         raise BrachiumError(
-                            f"the process pool broke {MAX_ATTEMPTS} times before any point "
-                            f"finished ({exc}); a script that runs a sweep on a process pool "
-                            "must start it under `if __name__ == '__main__':`") from exc
-                    result = failure(point, f"worker lost ({MAX_ATTEMPTS} broken process "
-                                            f"pools): {exc}")
+                            f"a worker died {MAX_ATTEMPTS} times before any point finished "
+                            f"({exc}); a script that runs a sweep on a process pool must "
+                            "start it under `if __name__ == '__main__':`") from exc
+                    result = failure(point, f"worker lost ({MAX_ATTEMPTS} times): {exc}")
                 except cf.CancelledError as exc:
                     result = failure(point, f"cancelled: {exc}")
                 except Exception as exc:  # the point's error is data; the sweep goes on
@@ -129,8 +126,6 @@ def execute(run: RunDirectory, jobs: dict[str, Any], spec: ExecutorSpec, total: 
                 bar.update()
                 bar.set_postfix(failed=failed)
                 _stop_if_signalled()
-            if broken and pending:
-                runner.restart()
     except KeyboardInterrupt as exc:
         runner.close(cancel=True)
         bar.close()
