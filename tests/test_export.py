@@ -324,3 +324,47 @@ def test_checked_mode(rigid) -> None:
     with pytest.raises(ParameterError, match=r"U\[4, 0\] \(a_AD\) = nan is not finite"):
         roll(x, U5)
     assert np.isnan(compile_rollout(rigid, dt=DT, n_steps=5, checked=False)(x, U5)[-1]).all()
+
+
+def test_common_subexpressions_change_no_bit(monkeypatch) -> None:
+    """CasADi's ``cse`` on the model's functions and on the environment's control step: the
+    same numbers to the bit along an arm episode (states from the environment's own steps,
+    random actions), with fewer operations than the same functions built without it."""
+    import gymnasium as gym
+
+    import brachium.models.model as model_module
+    import brachium.rl  # noqa: F401 - registers the environments
+    import brachium.rl.control as control_module
+    import brachium.rl.step as step_module
+    from brachium.models.arm import arm
+    from brachium.rl.control import ControlStep
+
+    env = gym.make("brachium/ArmReach-v0")
+    env.reset(seed=0)
+    batch = env.unwrapped.batch
+    args = (batch.task, batch.config, batch.n_substeps, batch.n_steps, batch.delay_steps,
+            batch.outputs)
+    with_cse, model_cse = ControlStep(*args).step, arm()
+    for module in (model_module, control_module, step_module):
+        monkeypatch.setattr(module, "FUNCTION_OPTIONS", {})
+    plain, model_plain = ControlStep(*args).step, arm()
+    assert with_cse.n_instructions() < 0.6 * plain.n_instructions()
+    assert model_cse.output_function.n_instructions() < \
+        model_plain.output_function.n_instructions()
+
+    z, p, c = batch.z[0].copy(), batch.step_fn.inputs[2][0].copy(), batch.c[0].copy()
+    rng = np.random.default_rng(0)
+    for _ in range(batch.n_steps):
+        a = rng.uniform(-1, 1, with_cse.size1_in(1))
+        out_cse = [np.asarray(v) for v in with_cse(z, a, p, c)]
+        out_plain = [np.asarray(v) for v in plain(z, a, p, c)]
+        for v_cse, v_plain in zip(out_cse, out_plain, strict=True):
+            np.testing.assert_array_equal(v_cse, v_plain)
+        x = z[: model_cse.nx]  # the bare arm's angles and speeds
+        u = rng.uniform(0, 1, model_cse.nu)
+        for name in ("dynamics", "output_function"):
+            np.testing.assert_array_equal(
+                np.asarray(getattr(model_cse, name)(x, u, model_cse.p_default)),
+                np.asarray(getattr(model_plain, name)(x, u, model_plain.p_default)))
+        z = out_cse[0].ravel()
+    assert np.all(np.isfinite(z))

@@ -52,7 +52,7 @@ from brachium.models.kernels import (
     mapped,
     resolve_backend,
 )
-from brachium.models.model import Model
+from brachium.models.model import FUNCTION_OPTIONS, Model
 from brachium.models.simd import supported as simd_supported
 from brachium.models.stepping import check_substeps, safe_rk4_substeps
 
@@ -122,9 +122,9 @@ class CompiledModel:
         y = ca.densify(y_all[idx]) if idx else ca.SX(0, 1)
         self._dyn_fn = ca.Function(f"{prefix}_dynamics", [x, u, p],
                                    [ca.densify(model.dynamics(x, u, p)), flag],
-                                   ["x", "u", "p"], ["xdot", "bad"])
+                                   ["x", "u", "p"], ["xdot", "bad"], FUNCTION_OPTIONS)
         self._out_fn = ca.Function(f"{prefix}_outputs", [x, u, p], [y, flag],
-                                   ["x", "u", "p"], ["y", "bad"])
+                                   ["x", "u", "p"], ["y", "bad"], FUNCTION_OPTIONS)
         self._step_fn = self._step_function(rolled=True)
         functions = [self._dyn_fn, self._out_fn, self._step_fn]
         self.simd = bool(simd) and self._compiler is not None and simd_supported()
@@ -185,7 +185,7 @@ class CompiledModel:
         tail = [ca.densify(model.output_function(x_end, u, p)[idx])] if self._step_outputs \
             else []
         tail_fn = ca.Function(f"{self._prefix}_step_tail", [x, u, p, x_end],
-                              [*tail, input_flag(model, x, u, p)])
+                              [*tail, input_flag(model, x, u, p)], FUNCTION_OPTIONS)
         names = (["x_next", "y_next"] if self._step_outputs else ["x_next"]) + ["bad"]
         return ca.Function(f"{self._prefix}_step", [xs, us, ps],
                            [x_next, *tail_fn.call([xs, us, ps, x_next])], ["x", "u", "p"],

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 
 import casadi as ca
 
-from brachium.models.model import Model
+from brachium.models.model import FUNCTION_OPTIONS, Model
 
 #: ``rhs(t, z) -> dz/dt`` on SX
 RightHandSide = Callable[[ca.SX, ca.SX], ca.SX]
@@ -59,7 +59,7 @@ def rk4_step(model: Model, dt: float, n_substeps: int = 1, *, rolled: bool = Fal
     p = ca.SX.sym("p", model.n_params)
     x_next = rk4_expression(lambda t, z: model.dynamics(z, u, p), x, 0.0, dt, n_substeps)
     return ca.Function(f"{model.name}_rk4", [x, u, p], [ca.densify(x_next)], ["x", "u", "p"],
-                       ["x_next"])
+                       ["x_next"], FUNCTION_OPTIONS)
 
 
 def rk4_interval(dynamics: ca.Function, integrands: Sequence[ca.Function], n_substeps: int,
@@ -85,4 +85,5 @@ def rk4_interval(dynamics: ca.Function, integrands: Sequence[ca.Function], n_sub
     z = rk4_expression(rhs, ca.vertcat(x, ca.SX.zeros(len(integrands))), t0, h, n_substeps)
     inputs = [x, u, p, t0, h, *args]
     names = ["x", "u", "p", "t0", "h"] + (["c"] if args else [])
-    return ca.Function("rk4_interval", inputs, [z[:nx], z[nx:]], names, ["x_end", "q"])
+    return ca.Function("rk4_interval", inputs, [z[:nx], z[nx:]], names, ["x_end", "q"],
+                       FUNCTION_OPTIONS)

@@ -36,6 +36,12 @@ STATE_ROLES = ("coordinate", "speed", "activation", "tendon_force")
 #: Roles of controls: muscle excitations (with activation dynamics), activations applied
 #: directly (without), joint torques (the bare arm).
 CONTROL_ROLES = ("excitation", "activation", "torque")
+#: Options of the symbolic functions built from the models: common subexpression elimination
+#: (CasADi's ``cse``), which merges the operations computed twice on the same operands, e.g.
+#: the hand's kinematics of a cost and of the dynamics, the muscles' geometry of the force and of
+#: the outputs. The results are the same to the bit; the elbow environment's control step has
+#: 32 % fewer operations and the arm's 49 % (docs/performance.md, "Common subexpressions").
+FUNCTION_OPTIONS = {"cse": True}
 
 
 @dataclass(frozen=True)
@@ -316,15 +322,14 @@ class ModelBuilder:
             x0=np.array([v for *_, v in self._x], dtype=float),
             p_default=np.array([d for _, _, d in self._p], dtype=float),
             dynamics=ca.Function(
-                f"{self.name}_dynamics", [x, u, p], [rhs], ["x", "u", "p"], ["xdot"]
-            ),
+                f"{self.name}_dynamics", [x, u, p], [rhs], ["x", "u", "p"], ["xdot"],
+                FUNCTION_OPTIONS),
             implicit=ca.Function(
                 f"{self.name}_implicit", [x, xdot, u, p], [residual],
-                ["x", "xdot", "u", "p"], ["residual"],
-            ),
+                ["x", "xdot", "u", "p"], ["residual"], FUNCTION_OPTIONS),
             output_function=ca.Function(
-                f"{self.name}_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"]
-            ),
+                f"{self.name}_outputs", [x, u, p], [y], ["x", "u", "p"], ["y"],
+                FUNCTION_OPTIONS),
             options=dict(options or {}),
             state_roles=tuple(self._state_roles),
             control_roles=tuple(self._control_roles),

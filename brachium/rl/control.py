@@ -30,6 +30,7 @@ from typing import Any
 
 import casadi as ca
 
+from brachium.models.model import FUNCTION_OPTIONS
 from brachium.rl.config import DWELL_STEPS, INCREMENT, LEVELS, EnvConfig
 from brachium.rl.rewards import FULL_HORIZON, REWARDS, StepOutcome
 from brachium.rl.step import references, step_function
@@ -284,7 +285,7 @@ class ControlStep:
         info = ca.vertcat(reward, terminated, truncated, is_success, rms, self.valid_action(a),
                           *terms)
         return ca.Function("env_control_step", [z, a, p, c], [z_next, obs, info],
-                           ["z", "a", "p", "c"], ["z_next", "obs", "info"])
+                           ["z", "a", "p", "c"], ["z_next", "obs", "info"], FUNCTION_OPTIONS)
 
     def _observe(self) -> ca.Function:
         z, p, c = self._inputs()
@@ -292,7 +293,8 @@ class ControlStep:
         y_all = self.model.output_function(x, u, p)
         y = ca.vertcat(*[y_all[self.model.output_index(n)] for n in self.outputs])
         obs = self.observation(x, u, y, references(self.task, t, c), t, c)
-        return ca.Function("env_observe", [z, p, c], [obs], ["z", "p", "c"], ["obs"])
+        return ca.Function("env_observe", [z, p, c], [obs], ["z", "p", "c"], ["obs"],
+                           FUNCTION_OPTIONS)
 
 
 __all__ = ["DISTANCE_SCALE", "EPISODE", "INFO_HEAD", "ControlStep"]

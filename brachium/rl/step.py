@@ -18,6 +18,7 @@ from typing import Any
 import casadi as ca
 
 from brachium.models.integrators import rk4_expression
+from brachium.models.model import FUNCTION_OPTIONS
 from brachium.tasks import Task
 
 #: substeps up to which one control interval is one flat expression (beyond: a loop)
@@ -76,13 +77,13 @@ def step_function(task: Task, control_dt: float, n_substeps: int,
         z = rk4_expression(rhs, z0, t0, control_dt, n_substeps)
         y, r = finish(z[: model.nx], u, p0, t0 + control_dt, c, d)
         return ca.Function("env_step", [x, u, p0, t0, c, d], [z[: model.nx], z[model.nx:], y, r],
-                           names_in, names_out)
+                           names_in, names_out, FUNCTION_OPTIONS)
     # many substeps (stiff compliant tendons): a loop over one substep in the generated code,
     # which compiles in seconds where the unrolled expression takes minutes
     h = control_dt / n_substeps
     zs, ts = ca.SX.sym("z", z0.shape[0]), ca.SX.sym("t")
     one = ca.Function("substep", [zs, ts, u, p0, c, d], [rk4_expression(rhs, zs, ts, h, 1),
-                                                         ts + h])
+                                                         ts + h], FUNCTION_OPTIONS)
     loop = one.mapaccum("substeps", n_substeps, [0, 1], [0, 1])
     xm, um, pm, tm, cm, dm = (ca.MX.sym(n, v.sparsity()) for n, v in
                               zip(names_in, (x, u, p0, t0, c, d), strict=True))
