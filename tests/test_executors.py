@@ -6,6 +6,7 @@ stopping the suite."""
 
 from __future__ import annotations
 
+import concurrent.futures as cf
 import json
 import math
 import os
@@ -20,7 +21,7 @@ import pytest
 from test_cli_validation import default_sigint
 
 from brachium.compare.executors import Runner, parse_executor
-from brachium.compare.pool import WorkerDied
+from brachium.compare.pool import WorkerDied, WorkerPool
 
 REPO = str(Path(__file__).resolve().parents[1])
 
@@ -142,13 +143,26 @@ def test_a_dying_worker_fails_its_own_job_only(pool):
     assert pids and os.getpid() not in pids
 
 
-def test_terminate_stops_a_running_job_at_once(pool):
+@pytest.mark.parametrize("when", ["running", "at once", "while its worker starts"])
+def test_terminate_stops_a_running_job_at_once(when, monkeypatch):
+    """terminate() ends a 60 s job within seconds, also one whose worker is still starting
+    (terminate called right after submit, or during a slow start of the worker process: the
+    job is then cancelled or its worker killed)."""
+    if when == "while its worker starts":
+        start_worker = WorkerPool._start_worker
+
+        def slow_start(self):
+            time.sleep(1.0)
+            return start_worker(self)
+
+        monkeypatch.setattr(WorkerPool, "_start_worker", slow_start)
+    pool = Runner(parse_executor("local:2")).executor
     job = pool.submit(time.sleep, 60)
-    while not job.running():
+    while when != "at once" and not job.running():
         time.sleep(0.01)
     start = time.monotonic()
     pool.terminate()
-    with pytest.raises(WorkerDied):
+    with pytest.raises((WorkerDied, cf.CancelledError)):
         job.result(timeout=30)
     assert time.monotonic() - start < 10
     with pytest.raises(RuntimeError, match="after its shutdown"):

@@ -96,6 +96,7 @@ class WorkerPool(cf.Executor):
     _pool: list[_Worker] = field(default_factory=list, init=False)
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False)
     _closing: bool = field(default=False, init=False)
+    _terminating: bool = field(default=False, init=False)
     _thread: threading.Thread | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
@@ -136,9 +137,9 @@ class WorkerPool(cf.Executor):
     def terminate(self) -> None:
         """Shut down, cancel what has not started and terminate the running workers (their
         jobs fail with :class:`WorkerDied`)."""
-        self.shutdown(wait=False, cancel_futures=True)
-        for worker in list(self._pool):
-            worker.process.terminate()
+        with self._lock:
+            self._terminating = True  # the pool's thread terminates its workers, also one
+        self.shutdown(wait=False, cancel_futures=True)  # it was starting for a job just taken
         if self._thread is not None:
             self._thread.join(EXIT_GRACE_S)
 
@@ -225,6 +226,9 @@ class WorkerPool(cf.Executor):
         try:
             while True:
                 self._dispatch()
+                if self._terminating:
+                    for worker in self._pool:
+                        worker.process.terminate()
                 if self._finished():
                     return
                 busy = [w for w in self._pool if w.future is not None]
