@@ -217,11 +217,14 @@ def test_a_zero_perturbation_reproduces_evaluate(ppo_run, tmp_path):
             assert got[key] == pytest.approx(want[key], rel=1e-9, abs=1e-12), (i, key)
 
 
-def test_the_real_time_iterations_qp_is_the_nlps_own(optimum):
+@pytest.mark.parametrize("past_end", [0, 4])
+def test_the_real_time_iterations_qp_is_the_nlps_own(optimum, past_end):
     """The QP data the real-time iteration evaluates stage by stage (mapped SX blocks
     scattered into sparse matrices) equal the derivatives of the whole MX NLP at a random
     point: cost, gradient, defects, their Jacobian; the Hessian of the Lagrangian plus a
-    multiple of the identity that puts every Gershgorin disc at or right of the margin."""
+    multiple of the identity that puts every Gershgorin disc at or right of the margin.
+    ``past_end`` intervals of length 0 at the horizon's end (a horizon shrunk to the task's
+    end) take the skip branch instead of the RK4, with the same derivatives."""
     import casadi as ca
 
     from brachium.control.mpc import mpc_nlp
@@ -233,6 +236,7 @@ def test_the_real_time_iterations_qp_is_the_nlps_own(optimum):
     w = rng.uniform(0.2, 0.8, nlp.w.shape[0])
     P = np.zeros(nlp.p.shape[0])
     P[0], P[1:1 + nlp.nodes] = 0.05, 0.01  # t0 and the interval lengths
+    P[1 + nlp.nodes - past_end:1 + nlp.nodes] = 0.0
     P[1 + nlp.nodes:1 + nlp.nodes + len(task.instance)] = task.instance
     P[-1] = 3.0  # the reference weight (a terminal term through `rest`)
     lam = rng.normal(0.0, 1.0, nlp.g.shape[0])
@@ -241,6 +245,11 @@ def test_the_real_time_iterations_qp_is_the_nlps_own(optimum):
     exact = ca.Function("exact", [nlp.w, nlp.p, lam_s], [
         nlp.f, ca.gradient(nlp.f, nlp.w), nlp.g, ca.jacobian(nlp.g, nlp.w),
         ca.hessian(nlp.f + ca.dot(lam_s, nlp.g), nlp.w)[0]])(w, P, lam)
+    if past_end:  # the skipped intervals: end state = start state, no cost, no curvature
+        n_x = nlp.x_scale.size
+        tail = slice(n_x * (nlp.nodes - past_end), n_x * nlp.nodes)
+        np.testing.assert_array_equal(np.array(g).ravel()[tail],
+                                      (w[n_x:n_x * (nlp.nodes + 1)] - w[:n_x * nlp.nodes])[tail])
     for got, want in zip((f, grad, g, jac), exact[:4], strict=True):
         np.testing.assert_allclose(np.array(ca.densify(got)), np.array(ca.densify(want)),
                                    rtol=1e-10, atol=1e-12)

@@ -91,6 +91,21 @@ def stage_function(nlp: StagedNLP) -> ca.Function:
                        ["ws", "u", "t0", "h", "c", "lam"], ["end", "cost", "grad", "jac", "hess"])
 
 
+def skip_function(nlp: StagedNLP) -> ca.Function:
+    """:func:`stage_function`'s outputs for an interval of length 0 (past the task's end,
+    where the horizon has shrunk), without evaluating the dynamics: the end state is the
+    start state, no cost, the Jacobian ``[I 0]`` and no curvature; what the RK4 of length 0
+    gives exactly, at none of its price."""
+    nx, nu = nlp.ws.shape[0], nlp.wu.shape[0]
+    nc = nlp.stage_args[2].shape[0]
+    ws, u = ca.SX.sym("ws", nx), ca.SX.sym("u", nu)
+    t0, h, c, lam = ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("c", nc), ca.SX.sym("lam", nx)
+    jac = ca.horzcat(ca.SX.eye(nx), ca.SX(nx, nu))
+    return ca.Function("mpc_stage_skip", [ws, u, t0, h, c, lam],
+                       [ws, ca.SX(1, 1), ca.SX(nx + nu, 1), jac, ca.SX(nx + nu, nx + nu)],
+                       ["ws", "u", "t0", "h", "c", "lam"], ["end", "cost", "grad", "jac", "hess"])
+
+
 def _scatter(blocks: ca.MX, rows: Sequence[Sequence[int]], cols: Sequence[Sequence[int]],
              shape: tuple[int, int]) -> ca.MX:
     """The sparse (shape) MX with block k of the dense ``blocks`` (r, c · K) at the rows
@@ -119,9 +134,13 @@ def qp_function(nlp: StagedNLP) -> ca.Function:
     nu = wu.shape[0]
     n_w, n_g = nlp.w.shape[0], nx * nodes
     lam_g = ca.MX.sym("lam_g", n_g)
-    stage = stage_function(nlp).map(nodes)
+    # an interval of length 0 (past the task's end) takes the skip branch: a shrinking
+    # horizon evaluates only the intervals it has left
+    stage = ca.Function.conditional("mpc_stage_or_skip", [skip_function(nlp)],
+                                    stage_function(nlp)).map(nodes)
     starts, h, c = nlp.stage_args
-    end, cost, grad, jac, hess = stage(ws[:, :-1], wu, starts, h, c, ca.reshape(lam_g, nx, nodes))
+    end, cost, grad, jac, hess = stage(h > 0, ws[:, :-1], wu, starts, h, c,
+                                       ca.reshape(lam_g, nx, nodes))
     z_index = [[k * nx + i for i in range(nx)]
                + [nx * (nodes + 1) + k * nu + j for j in range(nu)] for k in range(nodes)]
     f = ca.sum2(cost) + nlp.rest
@@ -212,4 +231,4 @@ class RealTimeIteration:
 
 
 __all__ = ["CONVEXIFY_MARGIN", "RealTimeIteration", "StagedNLP", "qp_function",
-           "stage_function"]
+           "skip_function", "stage_function"]
