@@ -261,3 +261,108 @@ def test_the_real_time_iterations_qp_is_the_nlps_own(optimum, past_end):
     assert gershgorin.min() >= CONVEXIFY_MARGIN - 1e-9
     if shift[0] > 0:  # the smallest shift that does it
         assert gershgorin.min() == pytest.approx(CONVEXIFY_MARGIN, abs=1e-9)
+
+
+@pytest.mark.parametrize("active", [5, 3, 1])
+def test_the_stage_ordered_qp_solves_the_mpcs_qp(active):
+    """HPIPM on the QP rearranged in stage order (node 0's state and the excitations of the
+    length-0 intervals eliminated, those intervals' defects telescoped into one stage) gives
+    the step and the multipliers of the full QP's KKT system, solved directly: a random
+    multiple-shooting QP of the MPC's layout (5 intervals, 2 states, 1 excitation), node 0
+    fixed, one state fixed at node ``active``, a terminal block at node 5."""
+    import casadi as ca
+
+    from brachium.control.stage_qp import StageQP
+    from brachium.errors import ParameterError
+
+    N, nx, nu = 5, 2, 1
+    n_w, n_g = nx * (N + 1) + nu * N, nx * N
+    rng = np.random.default_rng(7)
+
+    def x(k):
+        return list(range(k * nx, (k + 1) * nx))
+
+    def u(k):
+        return list(range(nx * (N + 1) + k * nu, nx * (N + 1) + (k + 1) * nu))
+
+    H = np.zeros((n_w, n_w))
+    for k in range(N + 1):
+        z = x(k) + (u(k) if k < N else [])
+        if k < active or k == N:  # the intervals of length > 0 and the terminal term
+            M = rng.normal(size=(len(z), len(z)))
+            H[np.ix_(z, z)] = M @ M.T + 0.5 * np.eye(len(z))
+        else:
+            H[z, z] = 1e-7  # the regularisation's shift only
+    A = np.zeros((n_g, n_w))
+    for k in range(N):
+        rows = list(range(k * nx, (k + 1) * nx))
+        A[np.ix_(rows, x(k + 1))] = np.eye(nx)
+        if k < active:
+            A[np.ix_(rows, x(k) + u(k))] = -rng.normal(size=(nx, nx + nu))
+        else:  # the skip branch: exactly -I on the state, 0 on the excitation
+            A[np.ix_(rows, x(k))] = -np.eye(nx)
+    h_sp = ca.sparsify(ca.DM(H)).sparsity()
+    a_pattern = A.copy()
+    for k in range(active, N):  # the excitations' structural zeros of the skip branch
+        a_pattern[k * nx:(k + 1) * nx, u(k)] = 1.0
+    a_sp = ca.sparsify(ca.DM(a_pattern)).sparsity()
+
+    def nonzeros(M, pattern):  # M's entries at the pattern's nonzeros (column-major)
+        colind, row = pattern.colind(), pattern.row()
+        return np.array([M[row[e], c] for c in range(n_w) for e in range(colind[c],
+                                                                       colind[c + 1])])
+
+    h_nz, a_nz = nonzeros(H, h_sp), nonzeros(A, a_sp)
+    grad, b = rng.normal(size=n_w), rng.normal(size=n_g)
+    chain = [i for k in range(active + 1, N) for i in x(k)]
+    grad[chain] = 0.0  # the length-0 intervals' states between node `active` and N: no cost
+    lbx, ubx = np.full(n_w, -1e3), np.full(n_w, 1e3)
+    fixed = x(0) + [x(active)[0]] + [i for k in range(active, N) for i in u(k)]
+    values = rng.normal(size=len(fixed))
+    lbx[fixed] = ubx[fixed] = values
+    # the full QP's KKT system with the fixed variables as equalities
+    E = np.eye(n_w)[fixed]
+    K = np.block([[H, A.T, E.T], [A, np.zeros((n_g, n_g + len(fixed)))],
+                  [E, np.zeros((len(fixed), n_g + len(fixed)))]])
+    sol = np.linalg.solve(K, np.concatenate([-grad, b, values]))
+    d_ref, lam_ref, mu_ref = sol[:n_w], sol[n_w:n_w + n_g], sol[n_w + n_g:]
+
+    qp = StageQP(h_sp, a_sp, N, nx, nu, {"error_on_fail": False})
+    d, lam_g, lam_x, stats = qp.solve(h_nz, grad, a_nz, b, lbx, ubx, active)
+    assert stats["success"]
+    scale = np.abs(d_ref).max()
+    np.testing.assert_allclose(d, d_ref, atol=1e-6 * scale)
+    np.testing.assert_allclose(lam_g, lam_ref, atol=1e-5 * np.abs(lam_ref).max())
+    np.testing.assert_allclose(lam_x[fixed], mu_ref, atol=1e-5 * np.abs(mu_ref).max())
+    with pytest.raises(ParameterError, match=r"active intervals must lie in \[1, 5\], got 0"):
+        qp.solve(h_nz, grad, a_nz, b, lbx, ubx, 0)
+    if chain:
+        grad[chain[0]] = 1.0
+        with pytest.raises(ParameterError, match="no cost on the states of nodes"):
+            qp.solve(h_nz, grad, a_nz, b, lbx, ubx, active)
+    coupled = H.copy()
+    coupled[u(0)[0], u(1)[0]] = coupled[u(1)[0], u(0)[0]] = 0.1  # a smoothness term's entry
+    with pytest.raises(ParameterError, match="Hessian of blocks per stage"):
+        StageQP(ca.sparsify(ca.DM(coupled)).sparsity(), a_sp, N, nx, nu, {})
+
+
+def test_the_real_time_iteration_with_hpipm_follows_the_one_with_osqp():
+    """On the reach without a smoothness term (which couples stages), the real-time
+    iteration with HPIPM on the stage-ordered QP gives the closed loop of the one with osqp
+    on the whole QP (the same SQP steps, to the QP solvers' tolerances); with the smoothness
+    term HPIPM is refused, naming the fix."""
+    options = {**OPTIONS, "smoothness_weight": 0.0}
+    runs = {}
+    for qp in ("osqp", "hpipm"):
+        mpc = MPC(MPCOptions(solver="rti", qp_solver=qp, substeps=2))
+        runs[qp] = closed_loop(mpc, "reach", [INSTANCE], task_options=options)
+        assert runs[qp].metrics[0]["success"] == 1.0
+        if qp == "hpipm":  # HPIPM's status 0: solved (1: its iteration limit)
+            assert mpc.statuses.count("0") >= 0.9 * len(mpc.statuses), mpc.statuses
+    np.testing.assert_allclose(runs["hpipm"].trajectories[0].x, runs["osqp"].trajectories[0].x,
+                               atol=1e-5)
+    assert runs["hpipm"].metrics[0]["objective"] == pytest.approx(
+        runs["osqp"].metrics[0]["objective"], rel=1e-4)
+    with pytest.raises(ParameterError, match="smoothness term couples consecutive excitations"):
+        closed_loop(MPC(MPCOptions(solver="rti", qp_solver="hpipm", substeps=2)), "reach",
+                    [INSTANCE], task_options=OPTIONS)

@@ -52,8 +52,8 @@ def add_parser(sub: Any) -> argparse.ArgumentParser:
                         "(default: one per control interval)")
     parser.add_argument("--mpc-solver", default="ipopt",
                         help="ipopt (default: warm-started Ipopt at every step) or rti")
-    parser.add_argument("--qp-solver", default="osqp", help="QP solver of rti: osqp (default) or "
-                        "qrqp")
+    parser.add_argument("--qp-solver", default="osqp", help="QP solver of rti: osqp (default), "
+                        "hpipm (the QP in stage order; not with a smoothness term) or qrqp")
     parser.add_argument("--mpc-substeps", type=integer(1, 1000), default=2,
                         help="RK4 substeps of the MPC's prediction per control interval (2)")
     parser.add_argument("--compiled", action="store_true",

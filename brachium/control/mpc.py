@@ -59,12 +59,15 @@ from brachium.tasks import Task
 from brachium.tasks.metrics import bound_scale
 
 SOLVERS = ("ipopt", "rti")
-QP_SOLVERS = ("qrqp", "osqp")
+QP_SOLVERS = ("qrqp", "osqp", "hpipm")
 #: osqp's iteration limit in a real-time iteration (its default is 4000): the steps whose QP
 #: does not converge (a few per episode) then cost 20 ms instead of 160 ms on the arm's
 #: point-to-point; the closed-loop objective changes in the 7th digit there and by 0.006 %
 #: on the elbow reach (docs/compare.md)
 OSQP_MAX_ITER = 200
+
+#: HPIPM's settings in a real-time iteration (``--qp-solver hpipm``, docs/compare.md)
+HPIPM_OPTIONS = {"mode": "balance"}
 
 
 @dataclass(frozen=True)
@@ -269,7 +272,9 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
                        "error_on_fail": False},
               "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
                                 "max_iter": OSQP_MAX_ITER},
-                       "error_on_fail": False, "warm_start_primal": True}}[options.qp_solver]
+                       "error_on_fail": False, "warm_start_primal": True},
+              "hpipm": {"hpipm": dict(HPIPM_OPTIONS), "error_on_fail": False}
+              }[options.qp_solver]
         solver = RealTimeIteration(nlp.staged, options.qp_solver, qp, options.compiled)
     return _Problem(nlp.nodes, nlp.interval_s, solver, first, model.nx, model.nu,
                     int(P.shape[0]), nlp.x_scale, int(g.numel()))
@@ -536,5 +541,5 @@ class MPC:
         return excitation_action(out[:, muscles])
 
 
-__all__ = ["MPC", "OSQP_MAX_ITER", "QP_SOLVERS", "SOLVERS", "MPCOptions", "build_problem",
-           "interval_function"]
+__all__ = ["HPIPM_OPTIONS", "MPC", "OSQP_MAX_ITER", "QP_SOLVERS", "SOLVERS", "MPCOptions",
+           "build_problem", "interval_function"]

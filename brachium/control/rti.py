@@ -31,6 +31,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from brachium.control.buffered import Buffered
+from brachium.control.stage_qp import StageQP
 from brachium.errors import ParameterError
 
 #: the smallest Gershgorin bound of the regularised Hessian (CasADi's convexify_margin)
@@ -192,7 +194,8 @@ class RealTimeIteration:
 
     Args:
         nlp: the NLP with its stages.
-        qp_solver: ``osqp`` or ``qrqp`` (a CasADi ``conic`` plugin).
+        qp_solver: ``osqp`` or ``qrqp`` (a CasADi ``conic`` plugin on the whole QP), or
+            ``hpipm`` (on the QP in stage order, :class:`brachium.control.stage_qp.StageQP`).
         qp_options: the plugin's options.
         use_compiled: evaluate the QP's matrices as compiled C.
     """
@@ -202,8 +205,19 @@ class RealTimeIteration:
         fn = qp_function(nlp)
         self.function = (compiled(fn) if use_compiled else None) or fn
         self.backend = "c" if self.function is not fn else "casadi"
-        self.qp = ca.conic("mpc_rti", qp_solver, {"h": fn.sparsity_out("hess_l"),
-                                                   "a": fn.sparsity_out("jac_g")}, qp_options)
+        self._data = Buffered(self.function)
+        self.stage_qp: StageQP | None = None
+        if qp_solver == "hpipm":
+            nx, nu = nlp.ws.shape[0], nlp.wu.shape[0]
+            self.stage_qp = StageQP(fn.sparsity_out("hess_l"), fn.sparsity_out("jac_g"),
+                                    nlp.wu.shape[1], nx, nu, qp_options)
+            self._lengths = Buffered(ca.Function("mpc_lengths", [nlp.p], [nlp.stage_args[1]],
+                                                 ["p"], ["h"]))
+        else:
+            self.qp = ca.conic("mpc_rti", qp_solver, {"h": fn.sparsity_out("hess_l"),
+                                                       "a": fn.sparsity_out("jac_g")},
+                               qp_options)
+            self._solve = Buffered(self.qp)
         self._stats: dict[str, Any] = {"return_status": "unknown"}
 
     def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
@@ -215,15 +229,23 @@ class RealTimeIteration:
             raise ParameterError(f"the real-time iteration solves g(w, p) = 0 only, got "
                                  f"lbg={lbg}, ubg={ubg}")
         w = np.asarray(x0, dtype=float).ravel()
-        f, grad_f, g, jac_g, hess_l = self.function(w, p, lam_g0)
-        g = np.asarray(g).ravel()
-        sol = self.qp(h=hess_l, g=grad_f, a=jac_g, lba=-g, uba=-g,
-                      lbx=np.asarray(lbx) - w, ubx=np.asarray(ubx) - w, lam_x0=lam_x0,
-                      lam_a0=lam_g0)
-        self._stats = {"return_status": str(self.qp.stats().get("return_status", "unknown")),
-                       "success": bool(self.qp.stats().get("success", False))}
-        return {"x": w + np.asarray(sol["x"]).ravel(), "lam_g": sol["lam_a"],
-                "lam_x": sol["lam_x"], "f": f}
+        data = self._data(w=w, p=p, lam_g=lam_g0)
+        g = data["g"]
+        lbx, ubx = np.asarray(lbx, dtype=float).ravel(), np.asarray(ubx, dtype=float).ravel()
+        if self.stage_qp is not None:
+            active = int(np.count_nonzero(self._lengths(p=p)["h"] > 0))
+            d, lam_g, lam_x, stats = self.stage_qp.solve(
+                data["hess_l"], data["grad_f"], data["jac_g"], -g, lbx - w, ubx - w, active)
+            self._stats = {"return_status": str(stats.get("return_status", "unknown")),
+                           "success": bool(stats.get("success", False))}
+            return {"x": w + d, "lam_g": lam_g, "lam_x": lam_x, "f": float(data["f"][0])}
+        sol = self._solve(h=data["hess_l"], g=data["grad_f"], a=data["jac_g"], lba=-g,
+                          uba=-g, lbx=lbx - w, ubx=ubx - w, lam_x0=lam_x0, lam_a0=lam_g0)
+        stats = self._solve.stats()
+        self._stats = {"return_status": str(stats.get("return_status", "unknown")),
+                       "success": bool(stats.get("success", False))}
+        return {"x": w + sol["x"], "lam_g": sol["lam_a"].copy(),
+                "lam_x": sol["lam_x"].copy(), "f": float(data["f"][0])}
 
     def stats(self) -> dict[str, Any]:
         """The last QP's ``return_status`` and ``success``."""
