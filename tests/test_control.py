@@ -346,11 +346,14 @@ def test_the_stage_ordered_qp_solves_the_mpcs_qp(active):
         StageQP(ca.sparsify(ca.DM(coupled)).sparsity(), a_sp, N, nx, nu, {})
 
 
-def test_the_real_time_iteration_with_hpipm_follows_the_one_with_osqp():
+def test_the_real_time_iteration_with_hpipm_follows_the_one_with_osqp(monkeypatch):
     """On the reach without a smoothness term (which couples stages), the real-time
     iteration with HPIPM on the stage-ordered QP gives the closed loop of the one with osqp
-    on the whole QP (the same SQP steps, to the QP solvers' tolerances); with the smoothness
-    term HPIPM is refused, naming the fix."""
+    on the whole QP (the same SQP steps, to the QP solvers' tolerances); an HPIPM stopped at
+    one iteration fails every QP, and its osqp fallback then gives osqp's closed loop
+    exactly; with the smoothness term HPIPM is refused, naming the fix."""
+    from brachium.control import mpc as mpc_module
+
     options = {**OPTIONS, "smoothness_weight": 0.0}
     runs = {}
     for qp in ("osqp", "hpipm"):
@@ -363,6 +366,11 @@ def test_the_real_time_iteration_with_hpipm_follows_the_one_with_osqp():
                                atol=1e-5)
     assert runs["hpipm"].metrics[0]["objective"] == pytest.approx(
         runs["osqp"].metrics[0]["objective"], rel=1e-4)
+    monkeypatch.setitem(mpc_module.HPIPM_OPTIONS, "iter_max", 1)
+    mpc = MPC(MPCOptions(solver="rti", qp_solver="hpipm", substeps=2))
+    failing = closed_loop(mpc, "reach", [INSTANCE], task_options=options)
+    assert all(s.startswith("1; osqp: ") for s in mpc.statuses[1:]), mpc.statuses
+    np.testing.assert_array_equal(failing.trajectories[0].x, runs["osqp"].trajectories[0].x)
     with pytest.raises(ParameterError, match="smoothness term couples consecutive excitations"):
         closed_loop(MPC(MPCOptions(solver="rti", qp_solver="hpipm", substeps=2)), "reach",
                     [INSTANCE], task_options=OPTIONS)

@@ -21,12 +21,15 @@ Solvers (``MPCOptions.solver``):
 - ``rti``: a real-time iteration (Diehl et al. 2005; acados' SQP_RTI): one full SQP step per
   control interval from the shifted previous solution, no line search, the exact Hessian of
   the Lagrangian regularised to be convex (a Gershgorin bound, ``sqpmethod``'s
-  ``regularize``) and the QP solved by ``osqp`` (default) or ``qrqp`` (CasADi's active-set
+  ``regularize``) and the QP solved by ``osqp`` (default), ``qrqp`` (CasADi's active-set
   solver; on the 0.5 s elbow reach its steps leave the nominal objective 16 % above the
-  optimum and some take seconds, docs/compare.md). The QP's matrices come stage by stage
-  from one mapped SX function of the interval (:mod:`brachium.control.rti`), evaluated once
-  per step: the step of CasADi's ``sqpmethod`` with ``max_iter`` 1 (same iterates), at a
-  fraction of its derivative evaluations' time.
+  optimum and some take seconds, docs/compare.md) or ``hpipm`` on the QP in stage order
+  (:mod:`brachium.control.stage_qp`, with osqp where HPIPM fails; faster on the nominal arm,
+  but it held 24 of 50 hand pulses where osqp holds 47, docs/compare.md). The QP's
+  matrices come stage by stage from one mapped SX function of the interval
+  (:mod:`brachium.control.rti`), evaluated once per step: the step of CasADi's
+  ``sqpmethod`` with ``max_iter`` 1 (same iterates), at a fraction of its derivative
+  evaluations' time.
 
 Either way the first solve of an episode runs Ipopt to convergence (the nominal optimum of the
 whole task from the start state) and its time is the reset's, not a step's; a later reset
@@ -268,14 +271,17 @@ def build_problem(task: Task, options: MPCOptions, control_dt: float) -> _Proble
         solver = _nlpsol("mpc", w, P, cost, g, {**common, "ipopt": warm},
                          options.compiled)
     else:
+        osqp = {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
+                         "max_iter": OSQP_MAX_ITER},
+                "error_on_fail": False, "warm_start_primal": True}
         qp = {"qrqp": {"print_iter": False, "print_header": False, "print_info": False,
                        "error_on_fail": False},
-              "osqp": {"osqp": {"verbose": False, "eps_abs": 1e-6, "eps_rel": 1e-6,
-                                "max_iter": OSQP_MAX_ITER},
-                       "error_on_fail": False, "warm_start_primal": True},
+              "osqp": osqp,
               "hpipm": {"hpipm": dict(HPIPM_OPTIONS), "error_on_fail": False}
               }[options.qp_solver]
-        solver = RealTimeIteration(nlp.staged, options.qp_solver, qp, options.compiled)
+        fallback = ("osqp", osqp) if options.qp_solver == "hpipm" else None
+        solver = RealTimeIteration(nlp.staged, options.qp_solver, qp, options.compiled,
+                                   fallback)
     return _Problem(nlp.nodes, nlp.interval_s, solver, first, model.nx, model.nu,
                     int(P.shape[0]), nlp.x_scale, int(g.numel()))
 

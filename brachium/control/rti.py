@@ -17,9 +17,12 @@ cost and end state depend only on its own node's state and excitations (6 variab
 elbow, 8 on the arm), so its gradient, Jacobian and the Hessian of its Lagrangian are small
 dense blocks of one SX function, mapped over the intervals and scattered into the sparse
 matrices; the couplings (the smoothness term, the terminal costs) are differentiated on the
-MX graph, where they are a few nodes' worth. On the 0.5 s elbow reach (50 nodes) the whole
-QP's data take 1.7 ms, against 3.3 ms for the MX graph's Hessian and 1.2 ms for each of
-``sqpmethod``'s two Jacobians (compiled, least of 300 calls; docs/compare.md).
+MX graph, where they are a few nodes' worth. An interval of length 0 (past the task's end,
+where the horizon has shrunk) takes a branch that skips the RK4 (:func:`skip_function`), so a
+step evaluates only the intervals it has left; the function and the QP solver are called on
+numpy buffers (:class:`brachium.control.buffered.Buffered`). On the 0.5 s elbow reach (50
+nodes) the whole QP's data take 1.7 ms, against 3.3 ms for the MX graph's Hessian and 1.2 ms
+for each of ``sqpmethod``'s two Jacobians (compiled, least of 300 calls; docs/compare.md).
 """
 
 from __future__ import annotations
@@ -198,14 +201,20 @@ class RealTimeIteration:
             ``hpipm`` (on the QP in stage order, :class:`brachium.control.stage_qp.StageQP`).
         qp_options: the plugin's options.
         use_compiled: evaluate the QP's matrices as compiled C.
+        fallback: with ``hpipm``, the plugin and options that solve the whole QP where
+            HPIPM does not succeed (its status not 0: after a large perturbation its
+            interior point can stop at its iteration limit with multipliers of 1e6 and
+            more, which would enter the next Hessian; docs/compare.md).
     """
 
     def __init__(self, nlp: StagedNLP, qp_solver: str, qp_options: dict[str, Any],
-                 use_compiled: bool) -> None:
+                 use_compiled: bool, fallback: tuple[str, dict[str, Any]] | None = None
+                 ) -> None:
         fn = qp_function(nlp)
         self.function = (compiled(fn) if use_compiled else None) or fn
         self.backend = "c" if self.function is not fn else "casadi"
         self._data = Buffered(self.function)
+        self.fallback_name = None if fallback is None else fallback[0]
         self.stage_qp: StageQP | None = None
         if qp_solver == "hpipm":
             nx, nu = nlp.ws.shape[0], nlp.wu.shape[0]
@@ -213,10 +222,11 @@ class RealTimeIteration:
                                     nlp.wu.shape[1], nx, nu, qp_options)
             self._lengths = Buffered(ca.Function("mpc_lengths", [nlp.p], [nlp.stage_args[1]],
                                                  ["p"], ["h"]))
-        else:
-            self.qp = ca.conic("mpc_rti", qp_solver, {"h": fn.sparsity_out("hess_l"),
-                                                       "a": fn.sparsity_out("jac_g")},
-                               qp_options)
+        whole = (qp_solver, qp_options) if self.stage_qp is None else fallback
+        self._solve: Buffered | None = None
+        if whole is not None:
+            self.qp = ca.conic("mpc_rti", whole[0], {"h": fn.sparsity_out("hess_l"),
+                                                      "a": fn.sparsity_out("jac_g")}, whole[1])
             self._solve = Buffered(self.qp)
         self._stats: dict[str, Any] = {"return_status": "unknown"}
 
@@ -238,12 +248,15 @@ class RealTimeIteration:
                 data["hess_l"], data["grad_f"], data["jac_g"], -g, lbx - w, ubx - w, active)
             self._stats = {"return_status": str(stats.get("return_status", "unknown")),
                            "success": bool(stats.get("success", False))}
-            return {"x": w + d, "lam_g": lam_g, "lam_x": lam_x, "f": float(data["f"][0])}
+            if self._stats["success"] or self._solve is None:
+                return {"x": w + d, "lam_g": lam_g, "lam_x": lam_x, "f": float(data["f"][0])}
         sol = self._solve(h=data["hess_l"], g=data["grad_f"], a=data["jac_g"], lba=-g,
                           uba=-g, lbx=lbx - w, ubx=ubx - w, lam_x0=lam_x0, lam_a0=lam_g0)
         stats = self._solve.stats()
-        self._stats = {"return_status": str(stats.get("return_status", "unknown")),
-                       "success": bool(stats.get("success", False))}
+        status = str(stats.get("return_status", "unknown"))
+        if self.stage_qp is not None:  # the fallback's status after the stage QP's
+            status = f"{self._stats['return_status']}; {self.fallback_name}: {status}"
+        self._stats = {"return_status": status, "success": bool(stats.get("success", False))}
         return {"x": w + sol["x"], "lam_g": sol["lam_a"].copy(),
                 "lam_x": sol["lam_x"].copy(), "f": float(data["f"][0])}
 
