@@ -5,7 +5,8 @@ into the disk cache; ``--cases reach`` for the elbow only). Every case is a clos
 (:func:`brachium.control.closed_loop`) of the MPC on the nominal plant at a 10 ms control
 interval, with a horizon that shrinks to the task's end (one node per control interval), a
 real-time iteration per step (one SQP step, the QP's matrices from the mapped stage function
-of :mod:`brachium.control.rti` compiled to C, ``osqp``; ``--qp-solver qrqp``), and 2 RK4
+of :mod:`brachium.control.rti` compiled to C, ``osqp``; ``--qp-solver qrqp`` or ``hpipm``,
+the latter only without a smoothness term, i.e. not on the elbow reach), and 2 RK4
 substeps per interval in the prediction (the plant takes the environments' 10).
 Lines:
 
