@@ -17,9 +17,12 @@ cost and end state depend only on its own node's state and excitations (6 variab
 elbow, 8 on the arm), so its gradient, Jacobian and the Hessian of its Lagrangian are small
 dense blocks of one SX function, mapped over the intervals and scattered into the sparse
 matrices; the couplings (the smoothness term, the terminal costs) are differentiated on the
-MX graph, where they are a few nodes' worth. On the 0.5 s elbow reach (50 nodes) the whole
-QP's data take 1.7 ms, against 3.3 ms for the MX graph's Hessian and 1.2 ms for each of
-``sqpmethod``'s two Jacobians (compiled, least of 300 calls; docs/compare.md).
+MX graph, where they are a few nodes' worth. An interval of length 0 (past the task's end,
+where the horizon has shrunk) takes a branch that skips the RK4 (:func:`skip_function`), so a
+step evaluates only the intervals it has left; the function and the QP solver are called on
+numpy buffers (:class:`brachium.control.buffered.Buffered`). On the 0.5 s elbow reach (50
+nodes) the whole QP's data take 1.7 ms, against 3.3 ms for the MX graph's Hessian and 1.2 ms
+for each of ``sqpmethod``'s two Jacobians (compiled, least of 300 calls; docs/compare.md).
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from brachium.control.buffered import Buffered
+from brachium.control.stage_qp import StageQP
 from brachium.errors import ParameterError
 
 #: the smallest Gershgorin bound of the regularised Hessian (CasADi's convexify_margin)
@@ -91,6 +96,21 @@ def stage_function(nlp: StagedNLP) -> ca.Function:
                        ["ws", "u", "t0", "h", "c", "lam"], ["end", "cost", "grad", "jac", "hess"])
 
 
+def skip_function(nlp: StagedNLP) -> ca.Function:
+    """:func:`stage_function`'s outputs for an interval of length 0 (past the task's end,
+    where the horizon has shrunk), without evaluating the dynamics: the end state is the
+    start state, no cost, the Jacobian ``[I 0]`` and no curvature; what the RK4 of length 0
+    gives exactly, at none of its price."""
+    nx, nu = nlp.ws.shape[0], nlp.wu.shape[0]
+    nc = nlp.stage_args[2].shape[0]
+    ws, u = ca.SX.sym("ws", nx), ca.SX.sym("u", nu)
+    t0, h, c, lam = ca.SX.sym("t0"), ca.SX.sym("h"), ca.SX.sym("c", nc), ca.SX.sym("lam", nx)
+    jac = ca.horzcat(ca.SX.eye(nx), ca.SX(nx, nu))
+    return ca.Function("mpc_stage_skip", [ws, u, t0, h, c, lam],
+                       [ws, ca.SX(1, 1), ca.SX(nx + nu, 1), jac, ca.SX(nx + nu, nx + nu)],
+                       ["ws", "u", "t0", "h", "c", "lam"], ["end", "cost", "grad", "jac", "hess"])
+
+
 def _scatter(blocks: ca.MX, rows: Sequence[Sequence[int]], cols: Sequence[Sequence[int]],
              shape: tuple[int, int]) -> ca.MX:
     """The sparse (shape) MX with block k of the dense ``blocks`` (r, c · K) at the rows
@@ -119,9 +139,13 @@ def qp_function(nlp: StagedNLP) -> ca.Function:
     nu = wu.shape[0]
     n_w, n_g = nlp.w.shape[0], nx * nodes
     lam_g = ca.MX.sym("lam_g", n_g)
-    stage = stage_function(nlp).map(nodes)
+    # an interval of length 0 (past the task's end) takes the skip branch: a shrinking
+    # horizon evaluates only the intervals it has left
+    stage = ca.Function.conditional("mpc_stage_or_skip", [skip_function(nlp)],
+                                    stage_function(nlp)).map(nodes)
     starts, h, c = nlp.stage_args
-    end, cost, grad, jac, hess = stage(ws[:, :-1], wu, starts, h, c, ca.reshape(lam_g, nx, nodes))
+    end, cost, grad, jac, hess = stage(h > 0, ws[:, :-1], wu, starts, h, c,
+                                       ca.reshape(lam_g, nx, nodes))
     z_index = [[k * nx + i for i in range(nx)]
                + [nx * (nodes + 1) + k * nu + j for j in range(nu)] for k in range(nodes)]
     f = ca.sum2(cost) + nlp.rest
@@ -173,18 +197,37 @@ class RealTimeIteration:
 
     Args:
         nlp: the NLP with its stages.
-        qp_solver: ``osqp`` or ``qrqp`` (a CasADi ``conic`` plugin).
+        qp_solver: ``osqp`` or ``qrqp`` (a CasADi ``conic`` plugin on the whole QP), or
+            ``hpipm`` (on the QP in stage order, :class:`brachium.control.stage_qp.StageQP`).
         qp_options: the plugin's options.
         use_compiled: evaluate the QP's matrices as compiled C.
+        fallback: with ``hpipm``, the plugin and options that solve the whole QP where
+            HPIPM does not succeed (its status not 0: after a large perturbation its
+            interior point can stop at its iteration limit with multipliers of 1e6 and
+            more, which would enter the next Hessian; docs/compare.md).
     """
 
     def __init__(self, nlp: StagedNLP, qp_solver: str, qp_options: dict[str, Any],
-                 use_compiled: bool) -> None:
+                 use_compiled: bool, fallback: tuple[str, dict[str, Any]] | None = None
+                 ) -> None:
         fn = qp_function(nlp)
         self.function = (compiled(fn) if use_compiled else None) or fn
         self.backend = "c" if self.function is not fn else "casadi"
-        self.qp = ca.conic("mpc_rti", qp_solver, {"h": fn.sparsity_out("hess_l"),
-                                                   "a": fn.sparsity_out("jac_g")}, qp_options)
+        self._data = Buffered(self.function)
+        self.fallback_name = None if fallback is None else fallback[0]
+        self.stage_qp: StageQP | None = None
+        if qp_solver == "hpipm":
+            nx, nu = nlp.ws.shape[0], nlp.wu.shape[0]
+            self.stage_qp = StageQP(fn.sparsity_out("hess_l"), fn.sparsity_out("jac_g"),
+                                    nlp.wu.shape[1], nx, nu, qp_options)
+            self._lengths = Buffered(ca.Function("mpc_lengths", [nlp.p], [nlp.stage_args[1]],
+                                                 ["p"], ["h"]))
+        whole = (qp_solver, qp_options) if self.stage_qp is None else fallback
+        self._solve: Buffered | None = None
+        if whole is not None:
+            self.qp = ca.conic("mpc_rti", whole[0], {"h": fn.sparsity_out("hess_l"),
+                                                      "a": fn.sparsity_out("jac_g")}, whole[1])
+            self._solve = Buffered(self.qp)
         self._stats: dict[str, Any] = {"return_status": "unknown"}
 
     def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray,
@@ -196,15 +239,26 @@ class RealTimeIteration:
             raise ParameterError(f"the real-time iteration solves g(w, p) = 0 only, got "
                                  f"lbg={lbg}, ubg={ubg}")
         w = np.asarray(x0, dtype=float).ravel()
-        f, grad_f, g, jac_g, hess_l = self.function(w, p, lam_g0)
-        g = np.asarray(g).ravel()
-        sol = self.qp(h=hess_l, g=grad_f, a=jac_g, lba=-g, uba=-g,
-                      lbx=np.asarray(lbx) - w, ubx=np.asarray(ubx) - w, lam_x0=lam_x0,
-                      lam_a0=lam_g0)
-        self._stats = {"return_status": str(self.qp.stats().get("return_status", "unknown")),
-                       "success": bool(self.qp.stats().get("success", False))}
-        return {"x": w + np.asarray(sol["x"]).ravel(), "lam_g": sol["lam_a"],
-                "lam_x": sol["lam_x"], "f": f}
+        data = self._data(w=w, p=p, lam_g=lam_g0)
+        g = data["g"]
+        lbx, ubx = np.asarray(lbx, dtype=float).ravel(), np.asarray(ubx, dtype=float).ravel()
+        if self.stage_qp is not None:
+            active = int(np.count_nonzero(self._lengths(p=p)["h"] > 0))
+            d, lam_g, lam_x, stats = self.stage_qp.solve(
+                data["hess_l"], data["grad_f"], data["jac_g"], -g, lbx - w, ubx - w, active)
+            self._stats = {"return_status": str(stats.get("return_status", "unknown")),
+                           "success": bool(stats.get("success", False))}
+            if self._stats["success"] or self._solve is None:
+                return {"x": w + d, "lam_g": lam_g, "lam_x": lam_x, "f": float(data["f"][0])}
+        sol = self._solve(h=data["hess_l"], g=data["grad_f"], a=data["jac_g"], lba=-g,
+                          uba=-g, lbx=lbx - w, ubx=ubx - w, lam_x0=lam_x0, lam_a0=lam_g0)
+        stats = self._solve.stats()
+        status = str(stats.get("return_status", "unknown"))
+        if self.stage_qp is not None:  # the fallback's status after the stage QP's
+            status = f"{self._stats['return_status']}; {self.fallback_name}: {status}"
+        self._stats = {"return_status": status, "success": bool(stats.get("success", False))}
+        return {"x": w + sol["x"], "lam_g": sol["lam_a"].copy(),
+                "lam_x": sol["lam_x"].copy(), "f": float(data["f"][0])}
 
     def stats(self) -> dict[str, Any]:
         """The last QP's ``return_status`` and ``success``."""
@@ -212,4 +266,4 @@ class RealTimeIteration:
 
 
 __all__ = ["CONVEXIFY_MARGIN", "RealTimeIteration", "StagedNLP", "qp_function",
-           "stage_function"]
+           "skip_function", "stage_function"]
