@@ -321,3 +321,91 @@ def test_hold_initial_policy_starts_at_rest(loop):
     assert drift(theta) < 0.75 * drift(theta0)
     with pytest.raises(brachium.errors.UnknownOptionError, match="initial_policy"):
         plan(ELBOW, hp={"initial_policy": "ocp"})
+
+
+@pytest.fixture(scope="module")
+def residual_loop() -> ClosedLoop:
+    return ClosedLoop(make_config("reach", **SHORT), hidden=(6,), residual=True)
+
+
+def test_residual_policy_holds_at_zero_change(residual_loop):
+    """``policy_output: residual`` with the last layer at zero: the excitation equals the
+    observed activation to 1e-12 (numpy, on sampled observations) and along the graph's whole
+    episode (the activations are at rest, so the last excitation is the start's activation);
+    a change δ of ±1 gives full and zero excitation."""
+    from brachium.rl.apg.policy import residual_excitation, zero_residual
+
+    loop = residual_loop
+    model = loop.model
+    col = [2 * len(model.coordinates) + j for j in range(len(model.activation_states))]
+    assert loop.arch.residual == tuple(col)
+    theta = zero_residual(loop.arch, initial_parameters(loop.arch, np.random.default_rng(0)))
+    obs, _ = loop.hold_pairs(np.random.default_rng(0), 256)
+    u = (forward_numpy(loop.arch, theta, obs) + 1) / 2
+    np.testing.assert_allclose(u, obs[:, col], rtol=0, atol=1e-12)
+    x0, c = loop.instances(loop.sample(np.random.default_rng(4), 4))
+    _, _, s_end = loop.compiled("forward", 4).rows(theta, x0, c, _w(loop))
+    u_end = s_end[:, slice(*loop._layout["u"])][:, list(loop.muscles)]
+    np.testing.assert_allclose(u_end, x0[:, list(model.activation_states)], rtol=0,
+                               atol=1e-12)
+    a = np.array([0.0, 0.03, 0.5])
+    np.testing.assert_allclose(residual_excitation(np.ones(3), a), 1.0, atol=1e-15)
+    np.testing.assert_allclose(residual_excitation(-np.ones(3), a), 0.0, atol=1e-15)
+    np.testing.assert_allclose(residual_excitation(np.full(3, 0.5), a), (1 + a) / 2)
+
+
+def test_residual_gradient_and_environment(residual_loop):
+    """The residual policy's gradient against central differences (random direction and
+    single coordinates), and its episodes in the graph against the environments'."""
+    loop = residual_loop
+    theta = _theta(loop, 2)
+    theta[loop.arch.slices()[-1][1]] = 0.0  # changes of both signs (not every muscle off)
+    x0, c = loop.instances(loop.sample(np.random.default_rng(7), 2))
+    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
+    _, grad = gradient.rows(theta, x0, c, _w(loop))
+    grad = grad.ravel()
+
+    def f(th: np.ndarray) -> float:
+        return float(forward.rows(th, x0, c, _w(loop))[0].ravel()[0])
+
+    v = np.random.default_rng(3).standard_normal(theta.size)
+    v /= np.linalg.norm(v)
+    eps = 1e-6
+    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
+        float(grad @ v), rel=1e-5)
+    for i in (0, theta.size // 2, theta.size - 1):
+        e = np.zeros(theta.size)
+        e[i] = eps
+        assert (f(theta + e) - f(theta - e)) / (2 * eps) == pytest.approx(
+            grad[i], rel=1e-4, abs=1e-8 * np.abs(grad).max())
+    options = loop.sample(np.random.default_rng(5), 2)
+    x0, c = loop.instances(options)
+    _, _, s_end = forward.rows(theta, x0, c, _w(loop))
+    policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
+                           algo="apg")
+    trajs = rollout(policy, options)
+    assert np.ptp(trajs[0].u) > 1e-2  # excitations that vary
+    np.testing.assert_allclose(s_end[:, : loop.model.nx], [t.x[-1] for t in trajs], rtol=0,
+                               atol=1e-5)
+
+
+def test_residual_run_loads_and_refusals(tmp_path):
+    """A residual run stores and reloads its residual indices; ``--init-from`` refuses it,
+    as do the hold start and the sigmoid map with a residual output, before any work."""
+    hp = {**TINY, "n_iterations": 2, "policy_output": "residual"}
+    run = train(ELBOW, algo="apg", out=tmp_path / "res", seed=1, hp=hp, progress=False,
+                **SHORT)
+    arch = load_policy(run).model.arch
+    assert arch.residual == (2, 3) and arch.n_act == 2
+    with pytest.raises(brachium.errors.ParameterError, match="residual"):
+        train(ELBOW, algo="ppo", out=tmp_path / "ppo", timesteps=128, init_from=run,
+              progress=False, action_map="linear", **SHORT)
+    assert not (tmp_path / "ppo").exists()
+    with pytest.raises(brachium.errors.ParameterError, match="initial_policy='hold'"):
+        plan(ELBOW, hp={"policy_output": "residual", "initial_policy": "hold"})
+    with pytest.raises(brachium.errors.ParameterError, match="action_map='sigmoid'"):
+        train(ELBOW, algo="apg", out=tmp_path / "sig", hp=hp, progress=False,
+              action_map="sigmoid", **SHORT)
+    assert not (tmp_path / "sig").exists()
+    with pytest.raises(brachium.errors.UnknownOptionError, match="policy_output"):
+        plan(ELBOW, hp={"policy_output": "rate"})

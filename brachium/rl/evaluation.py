@@ -115,8 +115,9 @@ def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
                                "resume it)")
     config = json.loads((run_dir / "config.json").read_text())
     with np.load(run_dir / POLICY_FILE) as data:
+        residual = tuple(int(i) for i in data["residual"]) if "residual" in data.files else ()
         arch = Architecture(int(data["n_obs"]), tuple(int(h) for h in data["hidden"]),
-                            int(data["n_act"]))
+                            int(data["n_act"]), residual)
         theta = data["theta"].copy()
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
     env_config = environment_config(env_id, options)

@@ -40,6 +40,13 @@ def apg_parameters(run_dir: str | Path) -> tuple[Architecture, np.ndarray, dict[
         raise ParameterError(f"--init-from {run_dir}: not a run of --algo {ALGO} "
                              "(its config.json names another algorithm, or there is none)")
     policy = load_apg_policy(run_dir)
+    if policy.model.arch.residual:
+        raise ParameterError(
+            f"--init-from {run_dir}: the apg policy is residual (policy_output=residual: "
+            f"u = a + max(d, 0)(1 - a) + min(d, 0) a, a the observed activation), which SB3's "
+            f"actor (action_net(policy_net(obs)), Linear and tanh layers) cannot represent: "
+            f"it has no path from the observation to the action besides the MLP; start PPO "
+            f"from an apg run with policy_output=action")
     return policy.model.arch, policy.model.theta, dict(policy.config)
 
 

@@ -108,6 +108,9 @@ class ClosedLoop:
         weights: the constraint terms' weights.
         expand: expand the closed-loop step into one scalar (SX) expression before
             compiling (faster code, minutes of compilation; default False).
+        residual: the policy outputs a bounded change of each muscle's excitation from its
+            observed activation (:func:`brachium.rl.apg.policy.residual_excitation`)
+            instead of the action; needs activation dynamics and the ``linear`` action map.
 
     Attributes:
         arch: the policy's layer sizes.
@@ -118,7 +121,8 @@ class ClosedLoop:
     """
 
     def __init__(self, config: EnvConfig, hidden: Sequence[int] = (32, 32),
-                 weights: LossWeights = LossWeights(), expand: bool = False) -> None:
+                 weights: LossWeights = LossWeights(), expand: bool = False,
+                 residual: bool = False) -> None:
         check_differentiable(config)
         self.config, self.weights = config, weights
         self.expand = expand
@@ -162,7 +166,8 @@ class ClosedLoop:
         self.n_instance = len(task.instance_names)
         self.observation = self._observation_function()
         self.n_obs = self.observation.size1_out(0)
-        self.arch = Architecture(self.n_obs, tuple(int(h) for h in hidden), len(self.muscles))
+        self.arch = Architecture(self.n_obs, tuple(int(h) for h in hidden), len(self.muscles),
+                                 self._residual_index() if residual else ())
         self._start_outputs = self._start_function()
         self.episode = self._episode_function()
         self._compiled: dict[tuple[str, int, int | None], CompiledFunction] = {}
@@ -176,6 +181,24 @@ class ClosedLoop:
         if task.reference is not None:
             names += ["hand_x", "hand_y"]
         return tuple(dict.fromkeys(names))
+
+    def _residual_index(self) -> tuple[int, ...]:
+        """The observation index of each muscle's activation (the entries after the
+        coordinates and the speeds, :meth:`_observation_function`), for a residual policy;
+        ParameterError where the residual is not defined."""
+        model = self.model
+        if len(model.activation_states) != len(self.muscles):
+            raise ParameterError(
+                f"a residual policy (policy_output=residual) needs one activation state per "
+                f"muscle in the observation; model {model.name!r} has "
+                f"{len(model.activation_states)} for {len(self.muscles)} muscles")
+        if self.config.action_map != "linear":
+            raise ParameterError(
+                f"a residual policy (policy_output=residual) gives the action of the linear "
+                f"map (a = 2u - 1); action_map={self.config.action_map!r} is not supported, "
+                f"use action_map='linear'")
+        first = len(model.coordinates) + len(model.speeds)
+        return tuple(first + j for j in range(len(model.activation_states)))
 
     def part(self, s: Any, name: str) -> Any:
         """The block ``name`` (x, u, y, r, h) of a carried state ``s``."""

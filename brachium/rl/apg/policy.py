@@ -7,13 +7,21 @@ lies in (−1, 1), the ``continuous`` action space of the environments (excitati
 u = (a + 1) / 2). :func:`forward_numpy` and :func:`forward_casadi` evaluate the same formula,
 so the policy trained through the CasADi graph (:mod:`brachium.rl.apg.graph`) acts identically
 in the environments (:class:`MLPPolicy`).
+
+A **residual** policy (``Architecture.residual``: the observation entries holding each
+muscle's current activation) reads the last tanh layer as a bounded change δ ∈ (−1, 1) of the
+excitation from the current activation a (:func:`residual_excitation`): u = a + δ (1 − a) for
+δ ≥ 0, u = a + δ a for δ < 0, so u ∈ [0, 1] without a clip, δ = 0 holds the activation
+exactly (u = a: the activation dynamics are at rest), and raising a muscle that is off keeps
+a gradient of order one (the flat end of the tanh is not where the muscle's hold sits).
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -29,6 +37,16 @@ class Architecture:
     n_obs: int
     hidden: tuple[int, ...]
     n_act: int
+    #: residual policy: the observation index of each action's current activation (empty:
+    #: the output is the action itself)
+    residual: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        if self.residual and (len(self.residual) != self.n_act
+                              or not all(0 <= i < self.n_obs for i in self.residual)):
+            raise ParameterError(f"a residual policy needs one observation index in [0, "
+                                 f"{self.n_obs}) per action ({self.n_act}), got "
+                                 f"{self.residual}")
 
     @property
     def sizes(self) -> tuple[int, ...]:
@@ -84,13 +102,36 @@ def initial_parameters(arch: Architecture, rng: np.random.Generator,
     return theta
 
 
+def residual_excitation(delta: Any, a: Any, fmax: Callable[[Any, Any], Any] = np.maximum,
+                        fmin: Callable[[Any, Any], Any] = np.minimum) -> Any:
+    """The excitation u of a residual policy's output δ ∈ (−1, 1) from the current activation
+    a ∈ [0, 1]: u = a + max(δ, 0) (1 − a) + min(δ, 0) a (δ the fraction of the way to full
+    excitation, or to zero); ``fmax``/``fmin`` numpy's or CasADi's, so that both evaluate
+    this one formula."""
+    return a + fmax(delta, 0.0) * (1.0 - a) + fmin(delta, 0.0) * a
+
+
+def zero_residual(arch: Architecture, theta: np.ndarray) -> np.ndarray:
+    """``theta`` with the last layer's weights and biases set to zero: a residual policy that
+    holds every activation exactly (δ = 0 whatever the observation)."""
+    w, b, _, _ = arch.slices()[-1]
+    theta = np.array(theta, dtype=float)
+    theta[w], theta[b] = 0.0, 0.0
+    return theta
+
+
 def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.ndarray:
-    """Actions (n, n_act) in (−1, 1) for observations (n, n_obs) (float64)."""
-    h = np.asarray(obs, dtype=float)
+    """Actions (n, n_act) in [−1, 1] for observations (n, n_obs) (float64): the last tanh
+    layer itself, or for a residual policy the ``linear`` map's action 2u − 1 of
+    :func:`residual_excitation`."""
+    obs = np.asarray(obs, dtype=float)
+    h = obs
     layers = arch.slices()
     for w, b, n_out, n_in in layers:
         W = theta[w].reshape((n_out, n_in), order="F")
         h = np.tanh(h @ W.T + theta[b])
+    if arch.residual:
+        return 2.0 * residual_excitation(h, obs[:, list(arch.residual)]) - 1.0
     return h
 
 
@@ -102,6 +143,9 @@ def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
     error)."""
     from scipy.optimize import minimize
 
+    if arch.residual:
+        raise ParameterError("fit_parameters fits the plain MLP's tanh output; a residual "
+                             "policy starts from zero_residual instead")
     obs, actions = np.asarray(obs, dtype=float), np.asarray(actions, dtype=float)
     if obs.shape[0] != actions.shape[0] or obs.shape[1:] != (arch.n_obs,) \
             or actions.shape[1:] != (arch.n_act,) or not len(obs):
@@ -137,11 +181,15 @@ def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
 
 def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
                    ) -> ca.MX | ca.SX:
-    """The action (n_act × 1) of observation ``obs`` (n_obs × 1), symbolic."""
+    """The action (n_act × 1) of observation ``obs`` (n_obs × 1), symbolic (the formula of
+    :func:`forward_numpy`)."""
     h = obs
     for w, b, n_out, n_in in arch.slices():
         W = ca.reshape(theta[w.start:w.stop], n_out, n_in)
         h = ca.tanh(ca.mtimes(W, h) + theta[b.start:b.stop])
+    if arch.residual:
+        a = ca.vertcat(*[obs[i] for i in arch.residual])
+        return 2.0 * residual_excitation(h, a, ca.fmax, ca.fmin) - 1.0
     return h
 
 
@@ -173,4 +221,4 @@ class MLPPolicy:
 
 
 __all__ = ["Architecture", "MLPPolicy", "fit_parameters", "forward_casadi", "forward_numpy",
-           "initial_parameters"]
+           "initial_parameters", "residual_excitation", "zero_residual"]

@@ -51,7 +51,7 @@ from brachium.errors import (
     unknown_option,
 )
 from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
-from brachium.rl.apg.policy import fit_parameters, initial_parameters
+from brachium.rl.apg.policy import fit_parameters, initial_parameters, zero_residual
 
 ALGO = "apg"
 #: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
@@ -59,11 +59,15 @@ KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learni
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
         "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape",
         "terminal_weight_start", "anneal_fraction", "initial_policy", "hold_pairs",
-        "hold_floor")
+        "hold_floor", "policy_output")
 #: the initial policies (``initial_policy``): ``fixed`` the excitation ``initial_excitation``
 #: whatever the observation; ``hold`` fitted to keep the current activations
 #: (:meth:`ClosedLoop.hold_pairs`)
 INITIAL_POLICIES = ("fixed", "hold")
+#: the policy's outputs (``policy_output``): ``action`` the action itself; ``residual`` a
+#: bounded change of each excitation from the observed activation, zero at the start
+#: (:func:`brachium.rl.apg.policy.residual_excitation`)
+POLICY_OUTPUTS = ("action", "residual")
 POLICY_FILE = "policy.npz"
 #: Adam's moment decay rates and ε (Kingma & Ba 2015)
 ADAM = (0.9, 0.999, 1e-8)
@@ -89,6 +93,14 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
     if "initial_policy" in hp:
         hp["initial_policy"] = check_choice("hyperparameter initial_policy",
                                             str(hp["initial_policy"]), INITIAL_POLICIES)
+    if "policy_output" in hp:
+        hp["policy_output"] = check_choice("hyperparameter policy_output",
+                                           str(hp["policy_output"]), POLICY_OUTPUTS)
+        if hp["policy_output"] == "residual" and hp.get("initial_policy", "fixed") != "fixed":
+            raise ParameterError(
+                f"hyperparameter initial_policy={hp['initial_policy']!r} fits the plain "
+                f"output; policy_output=residual starts from a zero change (the hold exact), "
+                f"so leave initial_policy out (or 'fixed')")
     if "hold_floor" in hp:
         hp["hold_floor"] = float(hp["hold_floor"])
         if not 0 < hp["hold_floor"] < 1:
@@ -157,7 +169,8 @@ def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
     hp = run["hyperparameters"]
     return ClosedLoop(config, hp["net_arch"],
                       LossWeights(hp["terminal_weight"], hp["range_weight"],
-                                  str(hp.get("terminal_shape", "quadratic"))))
+                                  str(hp.get("terminal_shape", "quadratic"))),
+                      residual=hp.get("policy_output", "action") == "residual")
 
 
 def terminal_weight(hp: Mapping[str, Any], iteration: int) -> float:
@@ -305,7 +318,9 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
     else:
         theta = initial_parameters(loop.arch, np.random.default_rng(seed),
                                    hp_["initial_excitation"], loop.config.action_map)
-        if hp_.get("initial_policy", "fixed") == "hold":
+        if loop.arch.residual:
+            theta = zero_residual(loop.arch, theta)
+        elif hp_.get("initial_policy", "fixed") == "hold":
             theta, fit_mse = fit_parameters(loop.arch, theta, *loop.hold_pairs(
                 np.random.default_rng([seed, 1]), int(hp_.get("hold_pairs", 2048)),
                 float(hp_.get("hold_floor", 0.02))))
@@ -318,7 +333,8 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
                                   "numpy": np.__version__,
                                   "casadi": __import__("casadi").__version__},
               "architecture": {"n_obs": loop.arch.n_obs, "hidden": list(loop.arch.hidden),
-                               "n_act": loop.arch.n_act, "n_params": loop.arch.n_params},
+                               "n_act": loop.arch.n_act, "n_params": loop.arch.n_params,
+                               "residual": list(loop.arch.residual)},
               "backend": gradient.backend,
               "status": {"complete": False, "interrupted": False,
                          "wall_time_s": float(status.get("wall_time_s", 0.0)),
@@ -383,7 +399,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         raise
     write_file(out / POLICY_FILE, lambda f: np.savez(
         f, theta=state["theta"], n_obs=loop.arch.n_obs, hidden=np.array(loop.arch.hidden),
-        n_act=loop.arch.n_act))
+        n_act=loop.arch.n_act, residual=np.array(loop.arch.residual, dtype=int)))
     _finish(out, config, rows, started, interrupted=False, iteration=iteration)
     return out
 
@@ -412,5 +428,5 @@ def _finish(out: Path, config: dict[str, Any], rows: list[dict[str, float]], sta
     write_json(out / "summary.json", summary)
 
 
-__all__ = ["ALGO", "KEYS", "POLICY_FILE", "closed_loop", "held", "hyperparameters",
-           "learning_rate", "plan", "train_apg"]
+__all__ = ["ALGO", "KEYS", "POLICY_FILE", "POLICY_OUTPUTS", "closed_loop", "held",
+           "hyperparameters", "learning_rate", "plan", "train_apg"]
