@@ -96,11 +96,15 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
     if "policy_output" in hp:
         hp["policy_output"] = check_choice("hyperparameter policy_output",
                                            str(hp["policy_output"]), POLICY_OUTPUTS)
-        if hp["policy_output"] == "residual" and hp.get("initial_policy", "fixed") != "fixed":
-            raise ParameterError(
-                f"hyperparameter initial_policy={hp['initial_policy']!r} fits the plain "
-                f"output; policy_output=residual starts from a zero change (the hold exact), "
-                f"so leave initial_policy out (or 'fixed')")
+        if hp["policy_output"] == "residual":
+            # the residual's start is its own (a zero change: the hold exact); the file's
+            # initial_policy is for the plain output, an explicit hold is refused
+            if str((overrides or {}).get("initial_policy", "fixed")) == "hold":
+                raise ParameterError(
+                    "hyperparameter initial_policy='hold' fits the plain output; "
+                    "policy_output=residual starts from a zero change (the hold exact), so "
+                    "leave initial_policy out")
+            hp["initial_policy"] = "fixed"
     if "hold_floor" in hp:
         hp["hold_floor"] = float(hp["hold_floor"])
         if not 0 < hp["hold_floor"] < 1:

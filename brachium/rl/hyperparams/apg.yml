@@ -27,8 +27,25 @@ default:
   # initial_policy: fixed
   # hold_pairs: 2048
   # hold_floor: 0.02
+  # policy_output: `action` (the tanh output is the action) or `residual`: a bounded change
+  # of each excitation from the observed activation, zero at the start (the hold exact, so
+  # initial_policy is not used). Measured worse on ElbowReach-v0 (docs/rl.md, "A residual
+  # output, and half the batch"; seed 0, lr 3e-3 -> 3e-4: median gap 4.2, the start's jerk
+  # not removed; lr 1e-2 diverges), and PPO cannot start from it (--init-from refuses it).
+  # policy_output: action
   eval_freq: 50             # iterations between evaluations on held-out instances
   n_eval_episodes: 32
   checkpoint_freq: 25       # iterations between checkpoints
 
-brachium/ElbowReach-v0: {}
+# ElbowReach-v0 (issue 20, docs/rl.md "A residual output, and half the batch"): half the
+# batch for twice the iterations, from the hold start. The same 9 600 episodes and CPU as the
+# default's 16 x 600 from the fixed start; the median optimality gap on the 50 unseen
+# instances of docs/compare.md GAP_POOLED (3 seeds, pooled) against 0.91 [0.79, 1.07], every
+# seed holding 100 % of 100 unseen instances. Found on seed 0 against the default: 8 x 1 200
+# from the fixed start 0.72, from the hold start 0.47; the residual output 4.2.
+brachium/ElbowReach-v0:
+  n_iterations: 1200
+  batch_size: 8
+  initial_policy: hold
+  hold_pairs: 2048
+  hold_floor: 0.02
