@@ -30,22 +30,24 @@ default:
   # policy_output: `action` (the tanh output is the action) or `residual`: a bounded change
   # of each excitation from the observed activation, zero at the start (the hold exact, so
   # initial_policy is not used). Measured worse on ElbowReach-v0 (docs/rl.md, "A residual
-  # output, and half the batch"; seed 0, lr 3e-3 -> 3e-4: median gap 4.2, the start's jerk
+  # output, and smaller batches"; seed 0, lr 3e-3 -> 3e-4: median gap 4.2, the start's jerk
   # not removed; lr 1e-2 diverges), and PPO cannot start from it (--init-from refuses it).
   # policy_output: action
   eval_freq: 50             # iterations between evaluations on held-out instances
   n_eval_episodes: 32
   checkpoint_freq: 25       # iterations between checkpoints
 
-# ElbowReach-v0 (issue 20, docs/rl.md "A residual output, and half the batch"): half the
-# batch for twice the iterations, from the hold start. The same 9 600 episodes and CPU as the
-# default's 16 x 600 from the fixed start; the median optimality gap on the 50 unseen
-# instances of docs/compare.md GAP_POOLED (3 seeds, pooled) against 0.91 [0.79, 1.07], every
-# seed holding 100 % of 100 unseen instances. Found on seed 0 against the default: 8 x 1 200
-# from the fixed start 0.72, from the hold start 0.47; the residual output 4.2.
+# ElbowReach-v0 (issue 20, docs/rl.md "A residual output, and smaller batches"): a quarter of
+# the batch for four times the iterations, from the hold start: the same 9 600 episodes and
+# about the CPU of the default's 16 x 600 from the fixed start (143 s against 124-134 s). On
+# the 50 unseen instances of docs/compare.md the median optimality gap is 0.56 [0.45, 0.78]
+# (3 seeds pooled) against 0.91 [0.79, 1.07], every seed holding 100 % of 100 unseen
+# instances. Found on seed 0 (median gap): the residual output 4.2; batch 8 x 1 200 from the
+# fixed start 0.72, from the hold start 0.47 (3 seeds: 0.59 [0.50, 0.79]); 4 x 2 400 from the
+# hold start 0.43.
 brachium/ElbowReach-v0:
-  n_iterations: 1200
-  batch_size: 8
+  n_iterations: 2400
+  batch_size: 4
   initial_policy: hold
   hold_pairs: 2048
   hold_floor: 0.02
