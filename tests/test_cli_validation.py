@@ -147,6 +147,8 @@ CASES = [
     ("tr-hp-empty", [*TRAIN, "--hp", "gamma="], "--hp gamma"),
     ("tr-hp-arch", [*TRAIN, "--hp", "policy_kwargs={net_arch: [0]}"], "--hp policy_kwargs"),
     ("tr-hp-unknown", [*TRAIN, "--hp", "n_stepz=3"], "n_steps"),
+    ("tr-hp-normalize-key", [*TRAIN, "--hp", "normalize={norm_obs:false}"],
+     "--hp normalize has the key 'norm_obs:false'"),
     ("tr-option-nan", [*TRAIN, "--option", "target_deg=nan"], "--option: target_deg"),
     ("tr-option-range", [*TRAIN, "--option", "target_deg=1000"], "--option: target_deg"),
     ("tr-option-empty", [*TRAIN, "--option", "target_deg="], "--option target_deg"),

@@ -177,7 +177,10 @@ def test_every_algorithm_trains_saves_and_reloads(runs, name):
     policy = load_policy(path)
     assert policy.env_id == ELBOW and policy.family == "reach"
     assert policy.env_options["action_mode"] == CASES[name][1]
-    assert (policy.vecnormalize is not None) == (CASES[name][0] == "ppo")
+    # a VecNormalize is saved and reloaded exactly when the run normalised (PPO: observations
+    # and rewards; SAC on the elbow: rewards only, its sac.yml entry; DQN: neither)
+    assert (policy.vecnormalize is not None) == (CASES[name][0] in ("ppo", "sac"))
+    assert (policy.vecnormalize is not None) == bool(config["hyperparameters"]["normalize"])
     obs = np.array([ElbowReachEnv(action_mode=CASES[name][1], duration=0.5).reset(seed=s)[0]
                     for s in range(5)])
     venv = model.get_vec_normalize_env()

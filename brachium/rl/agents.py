@@ -279,8 +279,19 @@ def _ent_coef(value: Any) -> str | None:
     return _real(0, 1e6)(value)
 
 
+#: the keys a ``normalize`` mapping may hold: VecNormalize's own arguments (``gamma`` is the
+#: agent's)
+NORMALIZE_KEYS = ("norm_obs", "norm_reward", "clip_obs", "clip_reward", "epsilon")
+
+
 def _normalize(value: Any) -> str | None:
-    return None if isinstance(value, bool | Mapping) else "must be true, false or a mapping"
+    if not isinstance(value, bool | Mapping):
+        return "must be true, false or a mapping"
+    unknown = [k for k in value if k not in NORMALIZE_KEYS] if isinstance(value, Mapping) else []
+    if unknown:  # e.g. {norm_obs:false} without a space is YAML's key 'norm_obs:false'
+        return (f"has the key {unknown[0]!r}; allowed: {', '.join(NORMALIZE_KEYS)} "
+                "(YAML needs a space after the colon: {norm_obs: false})")
+    return None
 
 
 def _policy_kwargs(value: Any) -> str | None:

@@ -20,5 +20,21 @@ default:
   bc_lr: !!float 1e-3
   bc_batch_size: 256
 
+# ElbowReach-v0: the PPO entry's task (reward=ocp, sigmoid map, final-state weight 5); [64, 64]
+# networks, 8 rows and 4 gradient steps per call (one update per 2 transitions), rewards (not
+# observations) normalised, the entropy coefficient learnt from 0.1, the learning rate decayed
+# linearly from 1e-3 to 0 over the 120 000 transitions (docs/rl.md, "Measured: PPO on
+# ArmReach-v0, SAC on ElbowReach-v0": with gamma 0.99 held 95/73/62 % on seeds 0-2); gamma 0.98
+# as the tuned PPO entry, found by hand on seeds 1 and 2 (docs/rl.md, "SAC on ElbowReach-v0 over
+# five seeds").
 brachium/ElbowReach-v0:
-  n_timesteps: !!float 5e4
+  n_envs: 8
+  n_timesteps: 120000
+  env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
+  normalize: {norm_obs: false}
+  policy_kwargs: {net_arch: [64, 64]}
+  learning_rate: lin_1e-3
+  buffer_size: 200000
+  gradient_steps: 4
+  gamma: 0.98
+  ent_coef: auto_0.1
