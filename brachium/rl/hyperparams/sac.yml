@@ -25,8 +25,11 @@ default:
 # observations) normalised, the entropy coefficient learnt from 0.1, the learning rate decayed
 # linearly from 1e-3 to 0 over the 120 000 transitions (docs/rl.md, "Measured: PPO on
 # ArmReach-v0, SAC on ElbowReach-v0": with gamma 0.99 held 95/73/62 % on seeds 0-2); gamma 0.98
-# as the tuned PPO entry, found by hand on seeds 1 and 2 (docs/rl.md, "SAC on ElbowReach-v0 over
-# five seeds").
+# as the tuned PPO entry, found by hand (docs/rl.md, "SAC on ElbowReach-v0 over five seeds"):
+# held at the end on 100 unseen instances 49/87/98 % on seeds 0-2, effort 3.1/12.3/2.05x the
+# OCP's, 445-503 s of CPU per seed. Misses issue 19's SAC target (>= 95 % for each seed): the
+# seeds settle on different strategies (late at the ends of the range, or co-contracting);
+# batch 1024 with one gradient step per 8 transitions (180 000) gave 77/58 % on seeds 0-1.
 brachium/ElbowReach-v0:
   n_envs: 8
   n_timesteps: 120000
