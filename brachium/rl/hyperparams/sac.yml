@@ -29,7 +29,8 @@ default:
 # held at the end on 100 unseen instances 49/87/98 % on seeds 0-2, effort 3.1/12.3/2.05x the
 # OCP's, 445-503 s of CPU per seed. Misses issue 19's SAC target (>= 95 % for each seed): the
 # seeds settle on different strategies (late at the ends of the range, or co-contracting);
-# batch 1024 with one gradient step per 8 transitions (180 000) gave 77/58 % on seeds 0-1.
+# batch 1024 with one gradient step per 8 transitions (180 000) gave 77/58 % on seeds 0-1,
+# terminal_weight 20 and target_entropy -6 46 % and 27 % on seed 0.
 brachium/ElbowReach-v0:
   n_envs: 8
   n_timesteps: 120000
