@@ -64,6 +64,9 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
 
+    def __reduce__(self) -> tuple:  # pickled by its signal, not its message (pool workers)
+        return type(self), (self.signum,), self.__dict__
+
 
 def unknown_option(kind: str, value: object, accepted: Iterable[str]) -> UnknownOptionError:
     """Build the error for an unknown option string, with a "did you mean" suggestion."""

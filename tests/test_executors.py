@@ -22,6 +22,7 @@ from test_cli_validation import default_sigint
 
 from brachium.compare.executors import Runner, parse_executor
 from brachium.compare.pool import WorkerDied, WorkerPool
+from brachium.errors import Interrupted
 
 REPO = str(Path(__file__).resolve().parents[1])
 
@@ -167,3 +168,29 @@ def test_terminate_stops_a_running_job_at_once(when, monkeypatch):
     assert time.monotonic() - start < 10
     with pytest.raises(RuntimeError, match="after its shutdown"):
         pool.submit(pow, 2, 2)
+
+
+def test_interrupt_lets_running_jobs_stop_themselves_and_kills_the_rest():
+    """interrupt() sends SIGTERM to the running workers: a job in Python code gets brachium's
+    Interrupted (pickled back with its signal), so it can finalise what it writes; a job that
+    does not return (here a C call that does not look at signals) is killed once the grace
+    period is over."""
+    pool = Runner(parse_executor("local:2")).executor
+    for job in [pool.submit(time.sleep, 0.5) for _ in range(2)]:  # both workers started
+        job.result(timeout=60)
+    polite = pool.submit(time.sleep, 60)
+    stubborn = pool.submit(os.system, "sleep 20")
+    while not (polite.running() and stubborn.running()):
+        time.sleep(0.01)
+    time.sleep(0.5)  # inside the jobs
+    start = time.monotonic()
+    pool.interrupt(grace_s=3.0)
+    elapsed = time.monotonic() - start
+    with pytest.raises(Interrupted) as raised:
+        polite.result(timeout=1)
+    assert raised.value.signum == signal.SIGTERM
+    with pytest.raises(WorkerDied):
+        stubborn.result(timeout=1)
+    assert 3.0 <= elapsed < 15
+    with pytest.raises(ValueError, match="grace_s must be >= 0 seconds, got -1"):
+        WorkerPool(1, None).interrupt(grace_s=-1)

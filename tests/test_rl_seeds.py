@@ -6,16 +6,23 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 
 import numpy as np
 import pytest
 import torch as th
+from test_cli_validation import default_sigint, subprocess_env
 
 from brachium.cli.compare import add_compare_arguments
 from brachium.cli.compare import run as run_compare
 from brachium.cli.evaluate import add_evaluate_arguments, run_evaluate
 from brachium.cli.train import add_train_arguments, run_train
 from brachium.rl.evaluation import evaluate_runs, run_directories
+from brachium.rl.training import latest_checkpoint
 from brachium.statistics import iqm
 from brachium.trajectory import Trajectory
 
@@ -164,3 +171,44 @@ def test_effort_ratio_to_the_optima_of_a_compare_directory(seeds, tmp_path):
                                                         rel=1e-9)
     result = json.loads((out / "metrics.json").read_text())
     assert result["across_runs"]["effort_ratio"]["n"] == 2
+
+
+@pytest.mark.parametrize(("to", "signum"), [("parent", signal.SIGTERM),
+                                             ("group", signal.SIGINT)])
+def test_an_interrupted_run_of_seeds_finalises_every_seed(tmp_path, to, signum):
+    """SIGTERM to the command only (``timeout``, a batch system) or Ctrl-C to its whole
+    process group (a terminal): each seed's worker is interrupted as a single run would be,
+    so every seed ends marked interrupted with its checkpoint, and the command says so."""
+    out = tmp_path / "ppo"
+    argv = [sys.executable, "-c", "import sys; from brachium.cli import main; sys.exit(main())",
+            "train", ELBOW, "--algo", "ppo", "--seeds", "0-1", "--executor", "local:2", *TINY,
+            "--timesteps", "10000000", "--hp", "checkpoint_freq=128", "--out", str(out)]
+    process = subprocess.Popen(argv, env=subprocess_env(), stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint,
+                               start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not all(latest_checkpoint(out / f"seed-{k}") for k in (0, 1)):
+            assert process.poll() is None, process.communicate()[1]
+            assert time.monotonic() < deadline, "no checkpoint of both seeds in 240 s"
+            time.sleep(0.5)
+        if to == "parent":
+            process.send_signal(signum)
+        else:
+            os.killpg(process.pid, signum)
+        _, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+    assert process.returncode == 128 + signum, err
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and not summary["in_progress"]
+    for k in (0, 1):
+        run = json.loads((out / f"seed-{k}" / "summary.json").read_text())
+        assert run["interrupted"] and not run["complete"] and not run["in_progress"], run
+        status = json.loads((out / f"seed-{k}" / "config.json").read_text())["status"]
+        assert status["interrupted"] and not status["complete"]
+        steps, _ = latest_checkpoint(out / f"seed-{k}")
+        assert steps >= 128
+        assert summary["state"][str(k)] == f"interrupted (checkpoint at {steps} timesteps)"

@@ -170,11 +170,20 @@ def run_train_seeds(args: argparse.Namespace) -> int:
             for seed in seeds:
                 state[str(seed)] = _one_seed(train, args.env, jobs[seed])
         else:
-            with Runner(executor) as runner:
-                futures = {seed: runner.executor.submit(_one_seed, train, args.env, jobs[seed])
-                           for seed in seeds}
+            runner = Runner(executor)
+            futures = {seed: runner.executor.submit(_one_seed, train, args.env, jobs[seed])
+                       for seed in seeds}
+            try:
                 for seed in seeds:
-                    state[str(seed)] = futures[seed].result()
+                    state[str(seed)] = _outcome(futures[seed])
+            except BaseException:  # Ctrl-C, SIGTERM: the running seeds finalise, then we say
+                runner.close(cancel=True)  # what each one kept
+                with interrupts.shielded():
+                    for seed in seeds:
+                        state.setdefault(str(seed), _outcome(futures[seed], stopped=True))
+                    run.summary(state=state)
+                raise
+            runner.close()
         failed = {k: v for k, v in state.items() if v != "complete"}
         for seed, message in failed.items():
             print(f"brachium train: seed {seed}: {message}", file=sys.stderr)
@@ -192,6 +201,27 @@ def run_train_seeds(args: argparse.Namespace) -> int:
     if run.exit_code:
         return run.exit_code
     return 1 if any(v != "complete" for v in state.values()) else 0
+
+
+def _outcome(future: Any, stopped: bool = False) -> str:
+    """A seed's state from its executor future: ``complete``, ``error: ...``, and once the
+    command was stopped (``stopped``) ``interrupted`` (with the checkpoint kept) or ``not
+    started``."""
+    if stopped and future.cancelled():
+        return "not started"
+    if stopped and not future.done():
+        return "interrupted (its worker did not stop in time)"
+    error = future.exception()  # waits; a signal to this process propagates from here
+    if error is None:
+        return future.result()
+    if isinstance(error, KeyboardInterrupt):  # the seed's own interrupt, from its worker
+        checkpoint = getattr(error, "checkpoint", None)
+        return ("interrupted" if checkpoint is None
+                else f"interrupted (checkpoint at {checkpoint} timesteps)")
+    if stopped:  # its worker was stopped (killed after the grace period, or as it started)
+        return f"interrupted ({type(error).__name__}: {' '.join(str(error).split())})"
+    # e.g. its worker died: that seed fails, the others go on
+    return f"error: {type(error).__name__}: {' '.join(str(error).split())}"
 
 
 def _one_seed(train: Any, env_id: str, job: dict[str, Any]) -> str:

@@ -97,11 +97,14 @@ class Runner:
         return self._client.get_executor(pure=False)
 
     def close(self, cancel: bool = False) -> None:
-        """Shut the executor down; ``cancel`` drops the jobs that have not finished (and
-        stops the pool's workers at once)."""
+        """Shut the executor down; ``cancel`` drops the jobs that have not started and
+        interrupts the running ones: the pool's workers get SIGTERM, so that a job finalises
+        what it writes as an interrupted command would (a training run keeps its checkpoint),
+        and are killed if still running after :data:`~brachium.compare.pool.INTERRUPT_GRACE_S`
+        seconds."""
         if isinstance(self.executor, WorkerPool):
             if cancel:
-                self.executor.terminate()  # the running jobs too
+                self.executor.interrupt()
             else:
                 self.executor.shutdown()
         else:

@@ -10,6 +10,13 @@ end of that pipe (or the worker's sentinel): the job running there fails with
 :class:`WorkerDied` (a :class:`~concurrent.futures.process.BrokenProcessPool`, so callers that
 retry broken pools retry it), a new worker is started for the next job, and the other workers
 go on.
+
+A job runs in its worker as a command runs in its own process: under
+:func:`brachium.interrupts.handling_interrupts`, so SIGINT or SIGTERM raises
+:class:`~brachium.errors.Interrupted` in it and a run directory it writes is finalised as
+interrupted (a training run saves its checkpoint). :meth:`WorkerPool.interrupt` uses that: it
+sends SIGTERM to the running workers and waits for their jobs to end before it kills what is
+left, so that Ctrl-C on ``train --seeds`` leaves every seed resumable and marked interrupted.
 """
 
 from __future__ import annotations
@@ -17,7 +24,10 @@ from __future__ import annotations
 import atexit
 import collections
 import concurrent.futures as cf
+import os
+import signal
 import threading
+import time
 import traceback
 import weakref
 from concurrent.futures.process import BrokenProcessPool
@@ -25,8 +35,12 @@ from dataclasses import dataclass, field
 from multiprocessing.connection import Connection, Pipe, wait
 from typing import Any
 
-#: seconds a worker gets to exit after it was told to, before it is terminated
+from brachium import interrupts
+
+#: seconds a worker gets to exit after it was told to, before it is killed
 EXIT_GRACE_S = 5.0
+#: seconds :meth:`WorkerPool.interrupt` waits for interrupted jobs to finalise, by default
+INTERRUPT_GRACE_S = 60.0
 
 _live: weakref.WeakSet[WorkerPool] = weakref.WeakSet()
 
@@ -65,7 +79,8 @@ def _serve(conn: Connection) -> None:
             return
         fn, args, kwargs = item
         try:
-            answer: tuple[bool, Any] = (True, fn(*args, **kwargs))
+            with interrupts.handling_interrupts():  # SIGINT/SIGTERM: Interrupted in the job
+                answer: tuple[bool, Any] = (True, fn(*args, **kwargs))
         except BaseException as exc:  # the job's error is its result
             answer = (False, (exc, "".join(traceback.format_exception(exc))))
         try:
@@ -97,6 +112,7 @@ class WorkerPool(cf.Executor):
     _lock: threading.Lock = field(default_factory=threading.Lock, init=False)
     _closing: bool = field(default=False, init=False)
     _terminating: bool = field(default=False, init=False)
+    _interrupt_by: float | None = field(default=None, init=False)
     _thread: threading.Thread | None = field(default=None, init=False)
 
     def __post_init__(self) -> None:
@@ -135,13 +151,27 @@ class WorkerPool(cf.Executor):
             thread.join()
 
     def terminate(self) -> None:
-        """Shut down, cancel what has not started and terminate the running workers (their
-        jobs fail with :class:`WorkerDied`)."""
+        """Shut down, cancel what has not started and kill the running workers (their jobs
+        fail with :class:`WorkerDied`)."""
         with self._lock:
-            self._terminating = True  # the pool's thread terminates its workers, also one
-        self.shutdown(wait=False, cancel_futures=True)  # it was starting for a job just taken
+            self._terminating = True  # the pool's thread kills its workers, also one it
+        self.shutdown(wait=False, cancel_futures=True)  # was starting for a job just taken
         if self._thread is not None:
             self._thread.join(EXIT_GRACE_S)
+
+    def interrupt(self, grace_s: float = INTERRUPT_GRACE_S) -> None:
+        """Shut down, cancel what has not started and send SIGTERM to the running workers:
+        each job gets :class:`~brachium.errors.Interrupted` (and finalises what it writes, as
+        the command would); those still running after ``grace_s`` seconds are killed."""
+        if grace_s < 0:
+            raise ValueError(f"grace_s must be >= 0 seconds, got {grace_s}")
+        with self._lock:
+            self._interrupt_by = time.monotonic() + grace_s
+        self.shutdown(wait=False, cancel_futures=True)
+        if self._thread is not None:
+            self._thread.join(grace_s + EXIT_GRACE_S)
+        if self._thread is not None and self._thread.is_alive():  # e.g. a worker's start
+            self.terminate()
 
     def _wake(self) -> None:
         try:
@@ -208,6 +238,9 @@ class WorkerPool(cf.Executor):
         except (EOFError, OSError):  # the worker ended inside its message
             self._lost(worker)
             return
+        except Exception as exc:  # a whole message that does not unpickle here
+            ok, value = False, (RuntimeError(f"the job's result could not be read back: "
+                                             f"{exc!r}"), "")
         future, worker.future = worker.future, None
         if future is None:
             return
@@ -223,17 +256,28 @@ class WorkerPool(cf.Executor):
                                                              for w in self._pool)
 
     def _run(self) -> None:
+        signalled: set[int] = set()
         try:
             while True:
                 self._dispatch()
                 if self._terminating:
                     for worker in self._pool:
-                        worker.process.terminate()
+                        worker.process.kill()
                 if self._finished():
                     return
                 busy = [w for w in self._pool if w.future is not None]
+                timeout = None
+                if self._interrupt_by is not None and not self._terminating:
+                    for worker in busy:
+                        if worker.process.pid not in signalled:
+                            signalled.add(worker.process.pid)
+                            _signal(worker.process.pid, signal.SIGTERM)
+                    timeout = max(0.0, self._interrupt_by - time.monotonic())
+                    if timeout == 0.0:
+                        self._terminating = True
+                        continue
                 ready = wait([self._wake_reader, *(w.conn for w in busy),
-                              *(w.process.sentinel for w in self._pool)])
+                              *(w.process.sentinel for w in self._pool)], timeout)
                 while self._wake_reader.poll():
                     self._wake_reader.recv_bytes()
                 for worker in busy:
@@ -269,12 +313,20 @@ class WorkerPool(cf.Executor):
                 pass
         for worker in pool:
             worker.process.join(EXIT_GRACE_S)
-            if worker.process.exitcode is None:
-                worker.process.terminate()
+            if worker.process.exitcode is None:  # SIGTERM would only interrupt its job
+                worker.process.kill()
                 worker.process.join()
             worker.conn.close()
             if worker.future is not None and not worker.future.done():
                 worker.future.set_exception(WorkerDied("the pool was stopped"))
+
+
+def _signal(pid: int, signum: int) -> None:
+    """Send ``signum`` to ``pid`` if it still exists."""
+    try:
+        os.kill(pid, signum)
+    except ProcessLookupError:
+        pass
 
 
 @atexit.register

@@ -88,6 +88,9 @@ class TrainingInterrupted(Interrupted):
         self.checkpoint = checkpoint
         self.run_directory = out  # the run writer has said what it kept there
 
+    def __reduce__(self) -> tuple:  # back from a pool worker (train --seeds)
+        return type(self), (self.signum, self.out, self.checkpoint), self.__dict__
+
 
 def _versions() -> dict[str, str]:
     import gymnasium
