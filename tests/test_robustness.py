@@ -48,6 +48,11 @@ def test_the_suite_writes_its_table_timing_and_report(suite):
     assert 0 < timing["mpc"]["median_s"] <= timing["mpc"]["p95_s"] <= timing["mpc"]["max_s"]
     assert (suite / "report.md").read_text().count("figures/") == 2
     assert (suite / "report.html").exists()
+    summary = json.loads((suite / "summary.json").read_text())
+    cpu = [json.loads(p.read_text())["cpu_s"] for p in (suite / "points").glob("*.json")]
+    assert len(cpu) == 8 and min(cpu) > 0  # each job's CPU seconds, and their sum
+    assert summary["jobs_cpu_s"] == pytest.approx(sum(cpu), rel=1e-12)
+    assert summary["wall_s"] > 0
 
 
 def test_a_rerun_resumes_with_nothing_to_do(suite, capsys):

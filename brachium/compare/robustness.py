@@ -189,7 +189,7 @@ def run_job(job: RobustnessJob) -> dict[str, Any]:
     """One job in a worker: the closed-loop run of its controller under its perturbation on
     every instance, scored. Returns the sweep executor's result (``record``, no
     trajectory)."""
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     optima = [Trajectory.load(path) for path in job.optima]
     controller = make_controller(job.controller, optima, job.mpc)
     instances = [dict(items) for items in job.instances]
@@ -217,7 +217,8 @@ def run_job(job: RobustnessJob) -> dict[str, Any]:
                      "effort": m.get("effort", math.nan), "objective": m["objective"]})
     record = {**job.point.row(), "status": "ok", "error": "", "rows": rows,
               "step_times_s": [float(v) for v in result.step_times_s],
-              "reset_time_s": result.reset_time_s, "wall_s": time.perf_counter() - start}
+              "reset_time_s": result.reset_time_s, "wall_s": time.perf_counter() - start,
+              "cpu_s": time.process_time() - cpu}
     return {"record": record, "trajectory": None, "interrupted": False}
 
 
@@ -393,7 +394,9 @@ def run_robustness(*, task: str = "reach", controllers: Sequence[str] = ("open-l
                 for row in r["rows"]]
         timing = timing_of(records, control_dt)
         write_results(run, rows, timing)
-        run.summary(jobs=total, stored=len(records), computed=computed, failed=failed)
+        run.summary(jobs=total, stored=len(records), computed=computed, failed=failed,
+                    jobs_cpu_s=sum(float(r.get("cpu_s", 0.0)) for r in records),
+                    wall_s=time.perf_counter() - started)
         if interrupted is not None:
             raise interrupted
         write_report(run, rows, timing, settings, grid)
