@@ -167,7 +167,7 @@ def _columns(rows: np.ndarray) -> ca.DM:
     an argument of one column for every column of the others)."""
     if len(rows) and (rows == rows[0]).all():
         return _column(rows[0].tobytes())
-    return ca.DM(rows.T)
+    return ca.DM(rows.T.tolist())
 
 
 @lru_cache(maxsize=32)
@@ -180,7 +180,8 @@ def _accelerations_rows(model: Model, x: np.ndarray, u: np.ndarray, p: np.ndarra
                         ) -> np.ndarray:
     """q'' (k, n_speeds) of the rows of ``x``, ``u``, ``p``: one call of the model's own
     dynamics (speed rows), evaluated column by column."""
-    out = _layout(model).accelerations(ca.DM(x.T), _columns(u), _columns(p))
+    # a DM from nested lists: the same floats, in half the time of one from an array
+    out = _layout(model).accelerations(ca.DM(x.T.tolist()), _columns(u), _columns(p))
     return np.asarray(out).T.reshape(len(x), -1)
 
 
@@ -244,9 +245,14 @@ def _optimal_faces(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
     gradient = point + np.einsum("kmn,km->kn", weighted,
                                  np.einsum("kmn,kn->km", weighted, point) - target)
     at_zero = free[lower][best] == 0
-    optimal = np.isfinite(cost[rows, best]) & np.all(~at_zero | (gradient > 0), axis=1)
+    least = cost[rows, best]
+    optimal = np.isfinite(least) & np.all(~at_zero | (gradient > 0), axis=1)
     out = lower[best]
-    again = np.flatnonzero(~optimal)
+    # A face with a variable at 1 costs at least 1 (|a|² >= 1; the computed cost too, a sum of
+    # non-negative floats one of which is 1.0), so a row whose best face without one costs
+    # less is that face whatever the test says (the enumeration of every face would return
+    # it: its costs of these faces are the same floats, row by row and face by face).
+    again = np.flatnonzero(~optimal & ~(least < 1.0))
     if len(again):
         out[again] = np.argmin(_face_minimisers(weighted[again], target[again], free,
                                                 upper)[1], 1)
@@ -272,8 +278,7 @@ def _bounded_least_squares(lhs: np.ndarray, rhs: np.ndarray) -> np.ndarray:
         if len(columns) == n:  # the unbounded solution is feasible (lsq_linear's first solve)
             out[group] = _lstsq(lhs[group], rhs[group], -1.0)
         else:                  # bvls's solve on the free columns, the others at their bound
-            bound = rhs[group] - np.array([a.dot(x) for a, x in zip(lhs[group], out[group],
-                                                                     strict=True)])
+            bound = rhs[group] - np.matmul(lhs[group], out[group][..., None])[..., 0]
             out[np.ix_(group, columns)] = _lstsq(lhs[group][:, :, columns], bound, None)
     return np.clip(out, 0.0, 1.0) + 0.0  # inside the bounds as bvls keeps them, no -0.0
 
@@ -342,8 +347,8 @@ def _gauss_newton(model: Model, x: np.ndarray, p: np.ndarray, tolerance: float, 
         # min |a|² + W² |jac (a_new - a) + acc|², 0 <= a_new <= 1 (as hold_posture writes it)
         lhs = np.concatenate([MATCH_WEIGHT * jac, np.broadcast_to(np.eye(n), (len(jac), n, n))],
                              axis=1)
-        rhs = np.array([np.concatenate([MATCH_WEIGHT * (j @ ai - ci), np.zeros(n)])
-                        for j, ai, ci in zip(jac, ar, accr, strict=True)])
+        rhs = np.concatenate([MATCH_WEIGHT * (np.matmul(jac, ar[..., None])[..., 0] - accr),
+                              np.zeros((len(jac), n))], axis=1)
         a_new = _bounded_least_squares(lhs, rhs)
         converged = np.max(np.abs(a_new - ar), 1) < 1e-10
         if affine:  # the step solved the problem

@@ -51,7 +51,7 @@ class CompiledFunction:
         if len(inputs) != len(kernel.inputs):
             raise ParameterError(f"{self.function.name()} takes {len(kernel.inputs)} inputs, "
                                  f"got {len(inputs)}")
-        if not self._lock.acquire(blocking=False):
+        if not self._lock.acquire(False):
             raise RuntimeError("CompiledFunction called from two threads at once")
         try:
             for i, (buf, value) in enumerate(zip(kernel.inputs, inputs, strict=True)):
@@ -108,7 +108,7 @@ class CompiledRows:
         preallocated buffers (no copy). With the SIMD kernel only rows ``[begin, end)``, and with
         ``scalar`` by its scalar code, row by row (bit for bit the scalar function's); without
         it every row."""
-        if not self._lock.acquire(blocking=False):
+        if not self._lock.acquire(False):
             raise RuntimeError("CompiledRows called from two threads at once")
         try:
             if self._simd is None:
@@ -123,7 +123,7 @@ class CompiledRows:
         if self._simd is None:
             return self._fallback.rows(*inputs)
         bufs = self._simd.buffers(self.n)
-        if not self._lock.acquire(blocking=False):
+        if not self._lock.acquire(False):
             raise RuntimeError("CompiledRows called from two threads at once")
         try:
             for buf, value in zip(bufs.inputs, inputs, strict=True):

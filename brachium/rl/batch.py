@@ -28,6 +28,16 @@ _TERMS = len(INFO_HEAD)  # where the per-step terms start in a row of `info`
 _VALID = INFO_HEAD.index("valid_action")
 
 
+def _terms_dict(keys: tuple[str, ...]) -> Callable[[list[float]], dict[str, float]]:
+    """``values -> {keys[j]: values[_TERMS + j]}`` (a row of ``info_values`` as a list): one
+    dict display compiled for the batch's term names, as :mod:`dataclasses` compiles its
+    methods (a third of the time of ``dict(zip(...))``, a single environment's every step)."""
+    items = ", ".join(f"{key!r}: values[{_TERMS + j}]" for j, key in enumerate(keys))
+    namespace: dict[str, Any] = {}
+    exec(f"def terms(values):\n    return {{{items}}}\n", namespace)
+    return namespace["terms"]
+
+
 @dataclass
 class Episodes:
     """The episodes of every row of a :class:`Batch`, from their start to their end
@@ -137,9 +147,11 @@ class Batch:
         self.obs = np.zeros((n, self._obs_out.shape[1]), dtype=np.float32)
         self.reward = self.info_values[:, 0]
         self._valid = self.info_values[:, _VALID]
+        self._values = self.info_values[0]  # the first row's (a single environment's)
         self.instances: list[dict[str, Any]] = [{} for _ in range(n)]
         self._episode = slice(parts[EPISODE[0]].start, parts[EPISODE[-1]].stop)
         self._term_keys = self.info_names[_TERMS:]
+        self._terms = _terms_dict(self._term_keys)
         mode, k = self.config.action_mode, self.control.n_actions
         self._action_what = {"continuous": f"a continuous action has {k} finite entries "
                                            "(clipped to [-1, 1])",
@@ -279,22 +291,15 @@ class Batch:
 
     def observe_rows(self, rows: np.ndarray) -> None:
         """Compute the observations of ``rows`` from their state into :attr:`obs`: one compiled
-        call per run of consecutive rows, by the scalar code (bit for bit a single
-        environment's)."""
-        rows = np.sort(rows)
-        if not len(rows):
+        call by the scalar code (bit for bit a single environment's) on the rows gathered
+        into the first rows of the observer's buffers."""
+        k = len(rows)
+        if not k:
             return
-        if rows[-1] - rows[0] == len(rows) - 1:  # one run (a single environment's row)
-            runs = [(int(rows[0]), int(rows[-1]) + 1)]
-        else:
-            cuts = np.flatnonzero(np.diff(rows) > 1) + 1
-            runs = list(zip(rows[np.r_[0, cuts]].tolist(),
-                            (rows[np.r_[cuts - 1, -1]] + 1).tolist(), strict=True))
-        for lo, hi in runs:
-            self._oz[lo:hi] = self.z[lo:hi]
-            self._oc[lo:hi] = self.c[lo:hi]
-            self._observer.evaluate(lo, hi, scalar=True)
-            self.obs[lo:hi] = self._observer.outputs[0][lo:hi]
+        self._oz[:k] = self.z[rows]
+        self._oc[:k] = self.c[rows]
+        self._observer.evaluate(0, k, scalar=True)
+        self.obs[rows] = self._observer.outputs[0][:k]
 
     def observe(self, rows: np.ndarray) -> np.ndarray:
         """The current observations of ``rows`` (len(rows), n_obs), float32 (a copy)."""
@@ -330,13 +335,31 @@ class Batch:
         """
         self._set_actions(actions)
         self.step_fn.evaluate()
-        if (self.info_values[0, _VALID] == 0.0) if self.n == 1 else not self._valid.all():
-            i = int(np.flatnonzero(self._valid == 0.0)[0])
-            where = f" (row {i})" if self.n > 1 else ""
-            raise ParameterError(f"action {self._a[i].tolist()}{where} refused: "
-                                 f"{self._action_what}")
+        if not self._valid.all():
+            self._refuse_actions()
         self.z[...] = self._z_next
         self.obs[...] = self._obs_out
+
+    def advance_row(self, action: Any) -> list[float]:
+        """:meth:`advance` of a one-row batch (a single environment's step): the same
+        operations, returning the row's :attr:`info_values` as a list (one conversion, from
+        which the caller reads the reward, the flags and the terms)."""
+        self._set_actions(action)
+        self.step_fn.evaluate()
+        values = self._values.tolist()
+        if values[_VALID] == 0.0:
+            self._refuse_actions()
+        self.z[...] = self._z_next
+        self.obs[...] = self._obs_out
+        return values
+
+    def _refuse_actions(self) -> None:
+        """Raise the ParameterError of the first row whose action the compiled step refused
+        (the step is then not taken: no row changes)."""
+        i = int(np.flatnonzero(self._valid == 0.0)[0])
+        where = f" (row {i})" if self.n > 1 else ""
+        raise ParameterError(f"action {self._a[i].tolist()}{where} refused: "
+                             f"{self._action_what}")
 
     @property
     def terminated(self) -> np.ndarray:
@@ -352,8 +375,7 @@ class Batch:
         """The ``info`` dict of one row from its :attr:`info_values` (as a list): the per-step
         terms (``level="terms"``) and, at the end of an episode, ``is_success`` (and the
         circle's ``rms_tracking_error_m``)."""
-        info = dict(zip(self._term_keys, values[_TERMS:], strict=True)) if level == "terms" \
-            else {}
+        info = self._terms(values) if level == "terms" else {}
         if done:
             self.end_of_episode(values, info)
         return info

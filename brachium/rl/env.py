@@ -85,6 +85,7 @@ class BrachiumEnv(gym.Env):
         self.info_level = self.config.info_level or "terms"
         self.batch = Batch(self.config, 1, backend)
         self._row = np.array([0])
+        self._obs = self.batch.obs[0]  # the row's observation, overwritten by every step
         self.action_space = action_space(self.batch)
         self.observation_space = observation_space(self.batch)
         self.render_mode = render_mode
@@ -114,11 +115,10 @@ class BrachiumEnv(gym.Env):
     def step(self, action: Any) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """One control interval with ``action``."""
         batch = self.batch
-        batch.advance(action)
-        values = batch.info_values[0].tolist()
+        values = batch.advance_row(action)
         terminated, truncated = values[1] != 0.0, values[2] != 0.0
         info = batch.info(values, terminated or truncated, self.info_level)
-        return batch.obs[0].copy(), values[0], terminated, truncated, info
+        return self._obs.copy(), values[0], terminated, truncated, info
 
 
 __all__ = ["LOOKAHEAD", "OBS_BOUND", "BrachiumEnv", "action_space", "observation_space"]

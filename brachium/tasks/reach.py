@@ -119,12 +119,18 @@ def sample_rows(rngs: Sequence[np.random.Generator], model: Model,
     """:func:`sample` for each generator with its ``fixed`` options (the joint range read
     once)."""
     lo, hi = joint_range_deg(model)
+    lo, hi = lo + MARGIN_DEG, hi - MARGIN_DEG
     out = []
     for rng, keep in zip(rngs, fixed, strict=True):
+        if keep.get("initial_deg") is None and keep.get("target_deg") is None:
+            # both drawn: one call of two draws, the same floats as two calls in turn
+            initial, target = rng.uniform(lo, hi, 2).tolist()
+            out.append({"initial_deg": initial, "target_deg": target})
+            continue
         row = {}
         for key in ("initial_deg", "target_deg"):
             row[key] = float(keep[key]) if keep.get(key) is not None else \
-                float(rng.uniform(lo + MARGIN_DEG, hi - MARGIN_DEG))
+                float(rng.uniform(lo, hi))
         out.append(row)
     return out
 
