@@ -28,6 +28,13 @@ _TERMS = len(INFO_HEAD)  # where the per-step terms start in a row of `info`
 _VALID = INFO_HEAD.index("valid_action")
 
 
+def _one_run(rows: np.ndarray | slice) -> np.ndarray | slice:
+    """One row as a slice (indexing by it is a view, not numpy's gather and scatter: a single
+    environment's reset), other rows as they are."""
+    return slice(int(rows[0]), int(rows[0]) + 1) if not isinstance(rows, slice) and \
+        len(rows) == 1 else rows
+
+
 def _terms_dict(keys: tuple[str, ...]) -> Callable[[list[float]], dict[str, float]]:
     """``values -> {keys[j]: values[_TERMS + j]}`` (a row of ``info_values`` as a list): one
     dict display compiled for the batch's term names, as :mod:`dataclasses` compiles its
@@ -274,6 +281,7 @@ class Batch:
     def _start_rows(self, rows: np.ndarray, x0: np.ndarray, c: np.ndarray) -> None:
         """Put ``rows`` at the start of an episode: states ``x0``, instances ``c``, zero
         episode counters and held controls, the delay history at ``x0``; and observe them."""
+        rows = _one_run(rows)
         self.c[rows] = c
         self.z[rows, self._episode] = 0.0
         self.u[rows] = 0.0
@@ -289,11 +297,12 @@ class Batch:
         if observe:
             self.observe_rows(np.array([i]))
 
-    def observe_rows(self, rows: np.ndarray) -> None:
+    def observe_rows(self, rows: np.ndarray | slice) -> None:
         """Compute the observations of ``rows`` from their state into :attr:`obs`: one compiled
         call by the scalar code (bit for bit a single environment's) on the rows gathered
         into the first rows of the observer's buffers."""
-        k = len(rows)
+        rows = _one_run(rows)
+        k = rows.stop - rows.start if isinstance(rows, slice) else len(rows)
         if not k:
             return
         self._oz[:k] = self.z[rows]

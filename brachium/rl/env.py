@@ -32,7 +32,7 @@ gym = require_extra("gymnasium", "rl", feature="the brachium environments")
 OBS_BOUND = 1000.0
 #: episodes a single environment draws and starts ahead at once (its start states are one
 #: batched static optimisation; a reset alone costs milliseconds, a step microseconds)
-LOOKAHEAD = 64
+LOOKAHEAD = 256
 
 
 def action_space(batch: Batch) -> gym.spaces.Space:

@@ -36,9 +36,6 @@ NAME = "point-to-point"
 INSTANCE = ("target_x", "target_y")
 SHOULDER_RANGE_DEG = (10.0, 80.0)
 ELBOW_RANGE_DEG = (30.0, 120.0)
-#: the lower and the upper ends of the shoulder's and the elbow's range [deg]
-_LOW_DEG = np.array([SHOULDER_RANGE_DEG[0], ELBOW_RANGE_DEG[0]])
-_HIGH_DEG = np.array([SHOULDER_RANGE_DEG[1], ELBOW_RANGE_DEG[1]])
 TOLERANCE_M = 0.01
 SPEED_TOLERANCE = 0.1
 #: default weight of the squared hand acceleration ∫ |d²hand/dt²|² dt [m²/s³]
@@ -140,8 +137,8 @@ def sample_rows(rngs: Sequence[np.random.Generator], model: Model,
                 row[key] = tuple(float(v) for v in keep[key])
                 continue
             row[key] = None
-            # shoulder then elbow angle: one call, the same floats as two calls in turn
-            joints.append(np.radians(rng.uniform(_LOW_DEG, _HIGH_DEG)))
+            joints.append(np.radians([rng.uniform(*SHOULDER_RANGE_DEG),
+                                      rng.uniform(*ELBOW_RANGE_DEG)]))
             drawn.append((i, key))
         out.append(row)
     if drawn:
