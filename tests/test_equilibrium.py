@@ -98,3 +98,39 @@ def test_one_exact_step_where_the_accelerations_are_affine() -> None:
     assert held.sum() >= 20 and np.any(a2[held] > 0.01)
     assert np.max(np.abs(a1[held] - a2[held])) < 1e-12
     assert np.max(np.abs(acc1[held])) < 1e-8
+
+
+def test_faces_kept_without_the_enumeration_are_its_own(monkeypatch) -> None:
+    # The arm's problems (weighted Jacobian of order 1e8): where the optimality test of the
+    # best face without an upper bound fails but that face costs < 1, _optimal_faces keeps it
+    # without enumerating every face; the enumeration picks the same face
+    problems = []
+    original = equilibrium._optimal_faces
+
+    def spy(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
+        problems.append((weighted, target))
+        return original(weighted, target)
+
+    monkeypatch.setattr(equilibrium, "_optimal_faces", spy)
+    model = arm_model()
+    rng = np.random.default_rng(11)
+    x = np.tile(model.x0, (300, 1))
+    x[:, list(model.coordinates)] = np.radians(rng.uniform([10, 30], [80, 120], (300, 2)))
+    hold_postures(model, x, rest_parameters(model), controls=False)
+    weighted, target = (np.concatenate(v) for v in zip(*problems, strict=True))
+    n = weighted.shape[2]
+    free, upper = equilibrium._faces(n)
+    lower = equilibrium._lower_faces(n)
+    a, cost = equilibrium._face_minimisers(weighted, target, free[lower], upper[lower])
+    rows = np.arange(len(a))
+    best = np.argmin(cost, 1)
+    point = a[rows, best]
+    gradient = point + np.einsum("kmn,km->kn", weighted,
+                                 np.einsum("kmn,kn->km", weighted, point) - target)
+    failed = ~np.all((free[lower][best] != 0) | (gradient > 0), axis=1)
+    kept = failed & (cost[rows, best] < 1.0)
+    assert kept.sum() >= 30  # the case occurs
+    every = np.argmin(equilibrium._face_minimisers(weighted, target, free, upper)[1], 1)
+    got = original(weighted, target)
+    assert np.array_equal(got, every)
+    assert np.array_equal(got[kept], lower[best[kept]])

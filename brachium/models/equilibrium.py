@@ -234,7 +234,8 @@ def _optimal_faces(weighted: np.ndarray, target: np.ndarray) -> np.ndarray:
     face minimiser of least cost (the optimum of a strictly convex problem over a box is the
     minimiser on the face whose relative interior holds it). The 2^n faces without an upper
     bound first; a row whose best of them fails the optimality test (a gradient component
-    < 0 on a variable at 0) is enumerated over all 3^n."""
+    < 0 on a variable at 0) and costs 1 or more (what any face with a variable at 1 costs at
+    least) is enumerated over all 3^n."""
     n = weighted.shape[2]
     free, upper = _faces(n)
     lower = _lower_faces(n)
