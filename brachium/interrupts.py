@@ -34,6 +34,7 @@ class _State:
         self.received: list[int] = []
         self.deferred = 0
         self.shielded = 0
+        self.once = False
 
 
 _state = _State()
@@ -41,7 +42,8 @@ _state = _State()
 
 def _handler(signum: int, frame: FrameType | None) -> None:
     _state.received.append(signum)
-    if _state.shielded or (_state.deferred and len(_state.received) == 1):
+    if _state.shielded or (_state.deferred and len(_state.received) == 1) or \
+            (_state.once and len(_state.received) > 1):
         return
     raise Interrupted(signum)
 
@@ -57,8 +59,13 @@ def exit_code(signum: int) -> int:
 
 
 @contextlib.contextmanager
-def handling_interrupts() -> Iterator[None]:
+def handling_interrupts(once: bool = False) -> Iterator[None]:
     """Install the recording handler for SIGINT and SIGTERM; restore the previous ones after.
+
+    ``once``: only the first signal raises, later ones are only recorded (a pool's worker:
+    a terminal's Ctrl-C and the parent's SIGTERM both arrive, and the second must not cut
+    the finalising of what the first interrupted; the parent kills a worker that does not
+    stop).
 
     A signal that is ignored when the command starts (``SIG_IGN``: SIGINT of a background job
     started by a non-interactive shell, ``nohup``) stays ignored, as Python itself does for
@@ -69,13 +76,16 @@ def handling_interrupts() -> Iterator[None]:
         return
     previous = {s: signal.getsignal(s) for s in SIGNALS
                 if signal.getsignal(s) is not signal.SIG_IGN}
+    outer_once = _state.once
     _state.received.clear()
     _state.deferred = _state.shielded = 0
+    _state.once = once
     for s in previous:
         signal.signal(s, _handler)
     try:
         yield
     finally:
+        _state.once = outer_once
         for s, h in previous.items():
             signal.signal(s, h)
 

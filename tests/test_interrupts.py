@@ -119,3 +119,38 @@ def test_interrupt_keeps_the_previous_result(command, signum, point, previous, t
     if (kept[0] / "trajectory.json").exists():  # what was computed, marked incomplete
         traj = Trajectory.load(kept[0] / "trajectory")
         assert not traj.complete and traj.metadata["run_id"] == summary["run_id"]
+
+
+ONCE = '''
+import os, signal, sys, time
+from brachium import interrupts
+from brachium.errors import Interrupted
+
+raised = []
+with interrupts.handling_interrupts(once=sys.argv[1] == "once"):
+    try:
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(5)
+    except Interrupted as first:
+        raised.append(first.signum)
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # a second signal while finalising
+            time.sleep(0.2)
+        except Interrupted as second:
+            raised.append(second.signum)
+    print(raised, interrupts.received(), len(interrupts._state.received))
+print(interrupts._state.once)
+'''
+
+
+@pytest.mark.parametrize("mode", ["once", "every"])
+def test_once_lets_only_the_first_signal_raise(mode):
+    """A pool worker's jobs run with ``once``: the first signal raises, a second one (the
+    terminal's Ctrl-C beside the parent's SIGTERM) is recorded without cutting the
+    finalising; without ``once`` every signal raises."""
+    result = subprocess.run([sys.executable, "-c", ONCE, mode], capture_output=True,
+                            text=True, timeout=60, env=subprocess_env(),
+                            preexec_fn=default_sigint)
+    assert result.returncode == 0, result.stderr
+    raised = "[15]" if mode == "once" else "[15, 2]"
+    assert result.stdout.split("\n")[:2] == [f"{raised} 15 2", "False"]

@@ -79,7 +79,7 @@ def _serve(conn: Connection) -> None:
             return
         fn, args, kwargs = item
         try:
-            with interrupts.handling_interrupts():  # SIGINT/SIGTERM: Interrupted in the job
+            with interrupts.handling_interrupts(once=True):  # a signal: Interrupted in it
                 answer: tuple[bool, Any] = (True, fn(*args, **kwargs))
         except BaseException as exc:  # the job's error is its result
             answer = (False, (exc, "".join(traceback.format_exception(exc))))
