@@ -408,4 +408,163 @@ def test_residual_run_loads_and_refusals(tmp_path):
               action_map="sigmoid", **SHORT)
     assert not (tmp_path / "sig").exists()
     with pytest.raises(brachium.errors.UnknownOptionError, match="policy_output"):
-        plan(ELBOW, hp={"policy_output": "rate"})
+        plan(ELBOW, hp={"policy_output": "rates"})
+
+
+#: the environment a rate policy acts in: the held excitations observed
+RATE_ENV = {**SHORT, "observe_excitation": True}
+
+
+@pytest.fixture(scope="module")
+def rate_loop() -> ClosedLoop:
+    # a floor far below every start activation that is not 0: the hold is exact to 1e-12
+    return ClosedLoop(make_config("reach", **RATE_ENV), hidden=(6,), rate=(0.5, 1e-13))
+
+
+def test_rate_policy_holds_at_zero_change(rate_loop):
+    """``policy_output: rate`` with the last layer at zero: at t = 0 the excitation is the
+    observed activation, later the observed previous excitation (to 1e-12, numpy); along the
+    graph's episode the excitations stay at the start's activations and the arm at its start
+    (the start states hold the posture); δ = ±1 moves the excitation's logit by ±s."""
+    from brachium.rl.apg.policy import rate_excitation, zero_residual
+
+    loop = rate_loop
+    model, rt = loop.model, loop.arch.rate
+    act = [2 * len(model.coordinates) + j for j in range(len(model.activation_states))]
+    prev = [act[-1] + 1 + j for j in range(len(loop.muscles))]
+    assert rt.start == tuple(act) and rt.previous == tuple(prev) and rt.time == loop.n_obs - 1
+    theta = zero_residual(loop.arch, initial_parameters(loop.arch, np.random.default_rng(0)))
+    x0, c = loop.instances(loop.sample(np.random.default_rng(4), 6))
+    obs = np.array([np.asarray(loop.observation(loop._start_outputs(x, cc), cc, 0.0)).ravel()
+                    for x, cc in zip(x0, c, strict=True)])
+    u = (forward_numpy(loop.arch, theta, obs) + 1) / 2
+    a0 = x0[:, list(model.activation_states)]
+    assert (a0 == 0).any() and (a0 > 0.005).any()  # an inactive and an active muscle
+    np.testing.assert_allclose(u, np.maximum(a0, 1e-13), rtol=0, atol=1e-12)
+    later = obs.copy()
+    later[:, rt.time] = 0.3
+    later[:, prev] = np.random.default_rng(1).uniform(0.0, 0.6, (len(obs), len(prev)))
+    u = (forward_numpy(loop.arch, theta, later) + 1) / 2
+    np.testing.assert_allclose(u, np.maximum(later[:, prev], 1e-13), rtol=0, atol=1e-12)
+    _, _, s_end = loop.compiled("forward", 6).rows(theta, x0, c, _w(loop))
+    u_end = s_end[:, slice(*loop._layout["u"])][:, list(loop.muscles)]
+    np.testing.assert_allclose(u_end, np.maximum(a0, 1e-13), rtol=0, atol=1e-12)
+    np.testing.assert_allclose(s_end[:, : model.nx], x0, rtol=0, atol=1e-10)
+    r = np.array([1e-3, 0.05, 0.5, 0.9])
+    logit = lambda v: np.log(v / (1 - v))  # noqa: E731
+    for d in (-1.0, 0.4, 1.0):
+        v = rate_excitation(np.full(4, d), r, r, np.ones(4), 0.5, 1e-13)
+        np.testing.assert_allclose(logit(v) - logit(r), 0.5 * d, rtol=1e-9)
+
+
+def test_rate_gradient_and_environment(rate_loop):
+    """The rate policy's gradient against central differences (random direction and single
+    coordinates), and its episodes in the graph against the environments' (which observe
+    the held excitations)."""
+    loop = ClosedLoop(rate_loop.config, hidden=(6,), rate=(0.5, 1e-3))
+    theta = _theta(loop, 2)
+    theta[loop.arch.slices()[-1][1]] = 0.0  # changes of both signs
+    x0, c = loop.instances(loop.sample(np.random.default_rng(7), 2))
+    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
+    _, grad = gradient.rows(theta, x0, c, _w(loop))
+    grad = grad.ravel()
+
+    def f(th: np.ndarray) -> float:
+        return float(forward.rows(th, x0, c, _w(loop))[0].ravel()[0])
+
+    v = np.random.default_rng(3).standard_normal(theta.size)
+    v /= np.linalg.norm(v)
+    eps = 1e-6
+    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
+        float(grad @ v), rel=1e-5)
+    for i in (0, theta.size // 2, theta.size - 1):
+        e = np.zeros(theta.size)
+        e[i] = eps
+        assert (f(theta + e) - f(theta - e)) / (2 * eps) == pytest.approx(
+            grad[i], rel=1e-4, abs=1e-8 * np.abs(grad).max())
+    options = loop.sample(np.random.default_rng(5), 3)
+    x0, c = loop.instances(options)
+    _, _, s_end = forward.rows(theta, x0[:2], c[:2], _w(loop))
+    policy = TrainedPolicy(ELBOW, dict(RATE_ENV), loop.task, "reach",
+                           MLPPolicy(loop.arch, theta), algo="apg")
+    trajs = rollout(policy, options[:2])
+    assert np.ptp(trajs[0].u) > 1e-2  # excitations that vary
+    # a ramp, not a jump: no step changes an excitation's odds by more than e^s
+    u = np.clip(trajs[0].u[:, list(loop.muscles)], 1e-3, 1 - 1e-3)
+    assert np.abs(np.diff(np.log(u / (1 - u)), axis=0)).max() <= 0.5 + 1e-4
+    # the environments observe the previous excitation in float32, and the rate policy
+    # builds on it step after step (an integrator), so the rounding accumulates: 1.4e-5 rad/s
+    # on a 3 rad/s swing after 20 steps, against 1e-5 for the plain output
+    np.testing.assert_allclose(s_end[:, : loop.model.nx], [t.x[-1] for t in trajs], rtol=0,
+                               atol=4e-5)
+    from brachium.rl.batch import Batch
+
+    batch = Batch(loop.config, 3)
+    batch.reset_rows(np.arange(3), [np.random.default_rng(0)] * 3, options)
+    obs = np.array([np.asarray(loop.observation(loop._start_outputs(x, cc), cc, 0.0)).ravel()
+                    for x, cc in zip(x0, c, strict=True)])
+    np.testing.assert_allclose(obs, batch.observe(np.arange(3)), rtol=0, atol=1e-6)
+
+
+def test_rate_run_loads_and_refusals(tmp_path):
+    """A rate run records observe_excitation in its environment options and reloads its
+    rate output; ``--init-from`` refuses it, as do an environment without the observed
+    excitations, the hold start, the sigmoid map and a rate_step out of range, before any
+    work."""
+    hp = {**TINY, "n_iterations": 2, "policy_output": "rate", "rate_step": 0.7}
+    run = train(ELBOW, algo="apg", out=tmp_path / "rate", seed=1, hp=hp, progress=False,
+                **SHORT)
+    policy = load_policy(run)
+    assert policy.env_options["observe_excitation"] is True
+    rt = policy.model.arch.rate
+    assert rt is not None and rt.step == 0.7 and rt.previous == (4, 5) and rt.time == 8
+    with pytest.raises(brachium.errors.ParameterError, match="rate"):
+        train(ELBOW, algo="ppo", out=tmp_path / "ppo", timesteps=128, init_from=run,
+              progress=False, action_map="linear", **SHORT)
+    assert not (tmp_path / "ppo").exists()
+    with pytest.raises(brachium.errors.ParameterError, match="observe_excitation"):
+        plan(ELBOW, hp=hp, observe_excitation=False)
+    with pytest.raises(brachium.errors.ParameterError, match="observe_excitation"):
+        ClosedLoop(make_config("reach", **SHORT), hidden=(6,), rate=(0.5, 1e-3))
+    with pytest.raises(brachium.errors.ParameterError, match="initial_policy='hold'"):
+        plan(ELBOW, hp={"policy_output": "rate", "initial_policy": "hold"})
+    with pytest.raises(brachium.errors.ParameterError, match="rate_step"):
+        plan(ELBOW, hp={"policy_output": "rate", "rate_step": 0})
+    with pytest.raises(brachium.errors.ParameterError, match="action_map='sigmoid'"):
+        train(ELBOW, algo="apg", out=tmp_path / "sig", hp=hp, progress=False,
+              action_map="sigmoid", **SHORT)
+    assert not (tmp_path / "sig").exists()
+    with pytest.raises(brachium.errors.ParameterError, match="observe_excitation"):
+        make_config("reach", observe_excitation="yes")
+
+
+def test_jerk_scale_is_the_task_with_a_larger_jerk_weight():
+    """``jerk_scale_start``: the loss with the jerk's multiplier m equals the loss of the task
+    whose jerk weight is m times larger (an independent graph), while the ``objective``
+    output stays the task's own; the schedule runs from the start value to 1."""
+    from brachium.rl.apg.training import hyperparameters, jerk_scale
+
+    short = {"duration": 0.2, "jerk_weight": 1e-6, "final_rest_weight": 0.0}
+    scaled = ClosedLoop(make_config("reach", **short), hidden=(6,), scaled_terms=("jerk",))
+    heavy = ClosedLoop(make_config("reach", **{**short, "jerk_weight": 1e-5}), hidden=(6,))
+    plain = ClosedLoop(make_config("reach", **short), hidden=(6,))
+    theta = _theta(plain, 4)
+    x0, c = plain.instances(plain.sample(np.random.default_rng(2), 3))
+    f_scaled = scaled.compiled("forward", 3)
+    loss10, ep10, _ = f_scaled.rows(theta, x0, c, np.array([0.1, 10.0]))
+    loss1, _, _ = f_scaled.rows(theta, x0, c, np.array([0.1, 1.0]))
+    loss_h, ep_h, _ = heavy.compiled("forward", 3).rows(theta, x0, c, np.atleast_1d(0.1))
+    loss_p, ep_p, _ = plain.compiled("forward", 3).rows(theta, x0, c, np.atleast_1d(0.1))
+    assert float(loss10[0, 0]) == pytest.approx(float(loss_h[0, 0]), rel=1e-10)
+    np.testing.assert_allclose(ep10[:, 0], ep_h[:, 0], rtol=1e-10)  # per-episode losses
+    assert float(loss1[0, 0]) == pytest.approx(float(loss_p[0, 0]), rel=1e-12)
+    np.testing.assert_allclose(ep10[:, 1], ep_p[:, 1], rtol=1e-12)  # the task's objective
+    assert float(loss10[0, 0]) > 1.05 * float(loss1[0, 0])  # the jerk matters here
+    with pytest.raises(brachium.errors.ParameterError, match="running cost term"):
+        ClosedLoop(make_config("reach", **short), hidden=(6,), scaled_terms=("jerks",))
+    hp = hyperparameters(ELBOW, {"jerk_scale_start": 30.0, "n_iterations": 100,
+                                 "anneal_fraction": 0.5})
+    assert jerk_scale(hp, 0) == pytest.approx(30.0)
+    assert jerk_scale(hp, 25) == pytest.approx(30.0**0.5)
+    assert jerk_scale(hp, 50) == jerk_scale(hp, 99) == pytest.approx(1.0)
+    assert jerk_scale(hyperparameters(ELBOW), 0) == 1.0

@@ -82,6 +82,7 @@ def _plant_config(family: str, controller: Controller, task_options: Mapping[str
     return make_config(family, action_mode=controller.action_mode,
                        action_map=controller.action_map, control_dt=control_dt,
                        substep_dt=wanted.get("substep_dt"), terminate_on_success=False,
+                       observe_excitation=bool(wanted.get("observe_excitation", False)),
                        **options)
 
 

@@ -73,6 +73,10 @@ class EnvConfig:
             own γ).
         shaping_weight: the weight of the ``ocp`` reward's shaping potential (0: none).
         terminal_weight: the weight of the ``ocp`` reward's final-state error.
+        observe_excitation: append the held excitations (the previous step's controls, 0 at
+            a reset) to the observation also with activation dynamics (where the
+            observation otherwise holds the activations only): what a policy whose output
+            is the excitation's change needs (``--algo apg``, ``policy_output=rate``).
     """
 
     family: str
@@ -88,6 +92,7 @@ class EnvConfig:
     discount: float = 0.99
     shaping_weight: float = SHAPING_WEIGHT
     terminal_weight: float = TERMINAL_WEIGHT
+    observe_excitation: bool = False
 
 
 def make_config(family_name: str, *, action_mode: str = "continuous", reward: str = "task",
@@ -95,7 +100,8 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
                 terminate_on_success: bool | None = None, action_map: str = "linear",
                 info_level: str | None = None, discount: float = 0.99,
                 shaping_weight: float = SHAPING_WEIGHT,
-                terminal_weight: float = TERMINAL_WEIGHT, **options: Any) -> EnvConfig:
+                terminal_weight: float = TERMINAL_WEIGHT, observe_excitation: bool = False,
+                **options: Any) -> EnvConfig:
     """Validate options into an :class:`EnvConfig` (clear errors naming the option).
 
     Args:
@@ -113,6 +119,8 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
         discount: the agent's γ for the ``ocp`` reward's shaping, in (0, 1].
         shaping_weight: the ``ocp`` reward's shaping weight, >= 0.
         terminal_weight: the ``ocp`` reward's final-state weight, >= 0.
+        observe_excitation: the held excitations in the observation (a bool; see
+            :class:`EnvConfig`).
         **options: the family builder's options (instance options among them are fixed).
     """
     fam = family(family_name)
@@ -126,6 +134,9 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
                              f"action_mode={action_mode!r} has its own excitations")
     if terminate_on_success is None:
         terminate_on_success = reward not in FULL_HORIZON
+    if not isinstance(observe_excitation, bool | np.bool_):
+        raise ParameterError(f"observe_excitation must be True or False, got "
+                             f"{observe_excitation!r}")
     if not isinstance(terminate_on_success, bool | np.bool_):
         raise ParameterError(f"terminate_on_success must be True or False, got "
                              f"{terminate_on_success!r}")
@@ -156,12 +167,12 @@ def make_config(family_name: str, *, action_mode: str = "continuous", reward: st
                                  [*accepted, "action_mode", "reward", "control_dt",
                                   "substep_dt", "terminate_on_success", "action_map",
                                   "info_level", "discount", "shaping_weight",
-                                  "terminal_weight"])
+                                  "terminal_weight", "observe_excitation"])
     fixed = {k: options.pop(k) for k in list(options) if k in fam.instance_options}
     return EnvConfig(family_name, action_mode, reward, control_dt, substep_dt,
                      tuple(sorted(fixed.items())), tuple(sorted(options.items())),
                      bool(terminate_on_success), action_map, info_level, float(discount),
-                     float(shaping_weight), float(terminal_weight))
+                     float(shaping_weight), float(terminal_weight), bool(observe_excitation))
 
 
 def substeps_of(config: EnvConfig, model: Model) -> int:

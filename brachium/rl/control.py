@@ -161,12 +161,14 @@ class ControlStep:
 
     def observation(self, x: Any, u: Any, y: Any, r: Any, t: Any, c: Any) -> Any:
         """The observation of a row (every entry of order one): coordinates [rad], speeds / 10
-        [rad/s], activations, tendon forces, the held excitations (``increment`` mode, or
-        without activation dynamics), the target or the reference, the time fraction."""
+        [rad/s], activations, tendon forces, the held excitations (``increment`` mode,
+        ``observe_excitation``, or without activation dynamics), the target or the
+        reference, the time fraction."""
         m, task = self.model, self.task
         parts = [x[i] for i in m.coordinates] + [x[i] / 10.0 for i in m.speeds]
         parts += [x[i] for i in m.activation_states] + [x[i] for i in m.tendon_states]
-        if self.config.action_mode == "increment" or not m.activation_states:
+        if self.config.action_mode == "increment" or not m.activation_states \
+                or self.config.observe_excitation:
             parts += [u[i] for i in self.muscles]
         target = task.target
         if target is not None:

@@ -47,6 +47,12 @@ def apg_parameters(run_dir: str | Path) -> tuple[Architecture, np.ndarray, dict[
             f"actor (action_net(policy_net(obs)), Linear and tanh layers) cannot represent: "
             f"it has no path from the observation to the action besides the MLP; start PPO "
             f"from an apg run with policy_output=action")
+    if policy.model.arch.rate is not None:
+        raise ParameterError(
+            f"--init-from {run_dir}: the apg policy outputs the excitation's rate "
+            f"(policy_output=rate: the change of its logit from the previous excitation), "
+            f"which SB3's actor (action_net(policy_net(obs)), Linear and tanh layers) cannot "
+            f"represent; start PPO from an apg run with policy_output=action")
     return policy.model.arch, policy.model.theta, dict(policy.config)
 
 

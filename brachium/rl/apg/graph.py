@@ -38,7 +38,7 @@ import numpy as np
 
 from brachium.errors import ParameterError
 from brachium.models.rows import CompiledFunction
-from brachium.rl.apg.policy import Architecture, forward_casadi
+from brachium.rl.apg.policy import Architecture, RateOutput, forward_casadi
 from brachium.rl.config import EnvConfig, substeps_of
 from brachium.rl.step import references, step_function
 from brachium.tasks import Family, Task, family
@@ -111,6 +111,14 @@ class ClosedLoop:
         residual: the policy outputs a bounded change of each muscle's excitation from its
             observed activation (:func:`brachium.rl.apg.policy.residual_excitation`)
             instead of the action; needs activation dynamics and the ``linear`` action map.
+        rate: ``(step, floor)`` of a rate policy (:class:`brachium.rl.apg.policy.
+            RateOutput`: the change of each excitation's logit from the previous step's
+            excitation, which the observation must hold: ``observe_excitation``); None: not
+            a rate policy. Needs activation dynamics and the ``linear`` action map.
+        scaled_terms: running cost terms (by name, e.g. ``("jerk",)``) whose weights in the
+            *loss* are multiplied by inputs of the loss functions (the ``w`` input is then
+            w_T followed by one multiplier per term), so that a continuation schedule needs
+            no recompilation; the ``objective`` output keeps the task's weights.
 
     Attributes:
         arch: the policy's layer sizes.
@@ -122,7 +130,8 @@ class ClosedLoop:
 
     def __init__(self, config: EnvConfig, hidden: Sequence[int] = (32, 32),
                  weights: LossWeights = LossWeights(), expand: bool = False,
-                 residual: bool = False) -> None:
+                 residual: bool = False, rate: tuple[float, float] | None = None,
+                 scaled_terms: Sequence[str] = ()) -> None:
         check_differentiable(config)
         self.config, self.weights = config, weights
         self.expand = expand
@@ -144,6 +153,12 @@ class ClosedLoop:
         self.running = [t for t in task.terms if t.integrand is not None]
         self.final = [t for t in task.terms if t.terminal is not None]
         self.rate_weight = float(sum(t.weight for t in task.terms if t.control_rate))
+        names = [t.name for t in self.running]
+        for name in scaled_terms:
+            if name not in names:
+                raise ParameterError(f"scaled_terms: {name!r} is not a running cost term of "
+                                     f"the task; it has {names}")
+        self.scaled_terms = tuple(scaled_terms)
         self.delay_steps = 0
         if task.exo_delay > 0:
             m = task.exo_delay / self.dt
@@ -166,8 +181,11 @@ class ClosedLoop:
         self.n_instance = len(task.instance_names)
         self.observation = self._observation_function()
         self.n_obs = self.observation.size1_out(0)
+        if residual and rate is not None:
+            raise ParameterError("a policy output is either residual or rate, not both")
         self.arch = Architecture(self.n_obs, tuple(int(h) for h in hidden), len(self.muscles),
-                                 self._residual_index() if residual else ())
+                                 self._residual_index() if residual else (),
+                                 self._rate_output(*rate) if rate is not None else None)
         self._start_outputs = self._start_function()
         self.episode = self._episode_function()
         self._compiled: dict[tuple[str, int, int | None], CompiledFunction] = {}
@@ -189,16 +207,30 @@ class ClosedLoop:
         model = self.model
         if len(model.activation_states) != len(self.muscles):
             raise ParameterError(
-                f"a residual policy (policy_output=residual) needs one activation state per "
-                f"muscle in the observation; model {model.name!r} has "
+                f"a residual or rate policy (policy_output=residual, rate) needs one "
+                f"activation state per muscle in the observation; model {model.name!r} has "
                 f"{len(model.activation_states)} for {len(self.muscles)} muscles")
         if self.config.action_map != "linear":
             raise ParameterError(
-                f"a residual policy (policy_output=residual) gives the action of the linear "
-                f"map (a = 2u - 1); action_map={self.config.action_map!r} is not supported, "
+                f"a residual or rate policy (policy_output=residual, rate) gives the action "
+                f"of the linear map (a = 2u - 1); action_map={self.config.action_map!r} is "
+                f"not supported, "
                 f"use action_map='linear'")
         first = len(model.coordinates) + len(model.speeds)
         return tuple(first + j for j in range(len(model.activation_states)))
+
+    def _rate_output(self, step: float, floor: float) -> RateOutput:
+        """The observation entries of a rate policy (the held excitations after the
+        activations and tendon states, :meth:`_observation_function`; the activations; the
+        time fraction, last); ParameterError where it is not defined."""
+        if not self.config.observe_excitation:
+            raise ParameterError("a rate policy (policy_output=rate) needs the previous "
+                                 "excitations in the observation: environment option "
+                                 "observe_excitation=True")
+        start = self._residual_index()  # one activation per muscle, the linear map
+        first = start[-1] + 1 + len(self.model.tendon_states)
+        return RateOutput(tuple(first + j for j in range(len(self.muscles))), start,
+                          self.n_obs - 1, float(step), float(floor))
 
     def part(self, s: Any, name: str) -> Any:
         """The block ``name`` (x, u, y, r, h) of a carried state ``s``."""
@@ -215,7 +247,8 @@ class ClosedLoop:
         take = lambda v, idx: ca.vertcat(*[v[i] for i in idx])  # noqa: E731
         parts = [take(x, model.coordinates), take(x, model.speeds) / 10.0,
                  take(x, model.activation_states), take(x, model.tendon_states)]
-        if self.config.action_mode == "increment" or not model.activation_states:
+        if self.config.action_mode == "increment" or not model.activation_states \
+                or self.config.observe_excitation:
             parts.append(take(u, self.muscles))
         target = task.target
         if target is not None:
@@ -281,8 +314,10 @@ class ClosedLoop:
         return total
 
     def _loop_step(self) -> ca.Function:
-        """``(s, theta, c, k) -> (s_next, cost, excess)``: one control interval of the closed
-        loop; ``cost`` the weighted running cost over it, ``excess`` ∫ range excess² dt."""
+        """``(s, theta, c, k[, scale]) -> (s_next, cost, excess[, cost_loss])``: one control
+        interval of the closed loop; ``cost`` the weighted running cost over it, ``excess``
+        ∫ range excess² dt; with :attr:`scaled_terms`, ``cost_loss`` the running cost with
+        those terms' weights multiplied by ``scale``."""
         model, nd = self.model, len(self.delay_states)
         s = ca.MX.sym("s", self.n_state)
         theta = ca.MX.sym("theta", self.arch.n_params)
@@ -299,9 +334,15 @@ class ClosedLoop:
         x1, q, y1, r1 = self.step(self.part(s, "x"), u, ca.DM(self.p0), t, c, d)
         w = ca.DM([term.weight for term in self.running])
         cost = ca.dot(w, q) if self.running else ca.MX(0)
+        scale = ca.MX.sym("scale", len(self.scaled_terms))
+        cost_loss = cost
+        for i, name in enumerate(self.scaled_terms):
+            j = [term.name for term in self.running].index(name)
+            cost_loss = cost_loss + (scale[i] - 1.0) * self.running[j].weight * q[j]
         if self.rate_weight:
-            cost = cost + self.rate_weight * ca.if_else(
+            rate = self.rate_weight * ca.if_else(
                 k > 0.5, ca.sumsqr(u - self.part(s, "u")) / self.dt, 0)
+            cost, cost_loss = cost + rate, cost_loss + rate
         coords = [x1[i] for i in model.coordinates]
         lo, hi = self.task.lower, self.task.upper
         excess = sum(ca.fmax(q_ - hi[i], 0) ** 2 + ca.fmax(lo[i] - q_, 0) ** 2
@@ -309,31 +350,46 @@ class ClosedLoop:
         newest = [x1[j] for j in self.delay_states]
         h1 = ca.vertcat(*([h[nd:]] if self.delay_steps else []), *newest) if nd else h
         s1 = ca.vertcat(x1, u, y1, r1, h1)
+        if self.scaled_terms:
+            return ca.Function("apg_loop_step", [s, theta, c, k, scale],
+                               [s1, cost, excess, cost_loss],
+                               ["s", "theta", "c", "k", "scale"],
+                               ["s_next", "cost", "excess", "cost_loss"])
         return ca.Function("apg_loop_step", [s, theta, c, k], [s1, cost, excess],
                            ["s", "theta", "c", "k"], ["s_next", "cost", "excess"])
 
     def _episode_function(self, horizon: int | None = None) -> ca.Function:
-        """``(theta, x0, c, w_T) -> (loss, objective, terminal, excess, s_T)`` of one episode
-        of ``horizon`` control steps (default: the task's duration); ``w_T`` the terminal
-        weight (an input, so that a schedule needs no recompilation)."""
+        """``(theta, x0, c, w) -> (loss, objective, terminal, excess, s_T)`` of one episode
+        of ``horizon`` control steps (default: the task's duration); ``w`` the terminal
+        weight w_T, then the multipliers of :attr:`scaled_terms` (inputs, so that a schedule
+        needs no recompilation)."""
         n = self.n_steps if horizon is None else horizon
         step = self._loop_step().expand() if self.expand else self._loop_step()
         loop = step.mapaccum("apg_loop", n, [0], [0])
         theta = ca.MX.sym("theta", self.arch.n_params)
         x0 = ca.MX.sym("x0", self.model.nx)
         c = ca.MX.sym("c", self.n_instance)
-        w_t = ca.MX.sym("w_T")
+        w_in = ca.MX.sym("w_T", 1 + len(self.scaled_terms))
+        w_t = w_in[0] if self.scaled_terms else w_in
         s0 = self._start_outputs(x0, c)
         ks = ca.DM(np.arange(n, dtype=float)).T
-        ss, costs, excess = loop(s0, theta, c, ks)
+        if self.scaled_terms:
+            ss, costs, excess, costs_loss = loop(s0, theta, c, ks, w_in[1:])
+        else:
+            ss, costs, excess = loop(s0, theta, c, ks)
+            costs_loss = costs
         s_end = ss[:, -1]
-        objective = ca.sum2(costs) + self._final_cost(s_end, c)
+        final = self._final_cost(s_end, c)
+        objective = ca.sum2(costs) + final
         terminal = self._terminal(s_end, c)
         rng = ca.sum2(excess)
         shaped = terminal if self.weights.terminal_shape == "quadratic" else \
             ca.log1p(terminal)
-        loss = objective + w_t * shaped + self.weights.joint_range * rng
-        return ca.Function("apg_episode", [theta, x0, c, w_t],
+        # without scaled terms the loss is the objective itself (the graph, and so the
+        # compiled code and its cache, as before scaled terms existed)
+        running = objective if not self.scaled_terms else ca.sum2(costs_loss) + final
+        loss = running + w_t * shaped + self.weights.joint_range * rng
+        return ca.Function("apg_episode", [theta, x0, c, w_in],
                            [loss, objective, terminal, rng, s_end],
                            ["theta", "x0", "c", "w_T"],
                            ["loss", "objective", "terminal", "excess", "s_end"])
@@ -345,13 +401,14 @@ class ClosedLoop:
         """``(forward, gradient)`` on a batch of ``n`` instances: ``forward(theta, X0, C, w_T)
         -> (loss, per-episode [loss; objective; terminal; excess], S_T)`` and
         ``gradient(theta, X0, C, w_T) -> (loss, dloss/dtheta)``; X0 (nx × n), C
-        (n_instance × n), w_T the terminal weight."""
+        (n_instance × n), w_T the terminal weight (then the multipliers of
+        :attr:`scaled_terms`)."""
         episode = self.episode if horizon is None else self._episode_function(horizon)
         mapped = episode.map(n, "serial")
         theta = ca.MX.sym("theta", self.arch.n_params)
         X0 = ca.MX.sym("X0", self.model.nx, n)
         C = ca.MX.sym("C", self.n_instance, n)
-        w_t = ca.MX.sym("w_T")
+        w_t = ca.MX.sym("w_T", 1 + len(self.scaled_terms))
         loss_i, obj_i, term_i, exc_i, s_end = mapped(theta, X0, C, w_t)
         loss = ca.sum2(loss_i) / n
         parts = ca.vertcat(loss_i, obj_i, term_i, exc_i)

@@ -14,6 +14,15 @@ excitation from the current activation a (:func:`residual_excitation`): u = a + 
 δ ≥ 0, u = a + δ a for δ < 0, so u ∈ [0, 1] without a clip, δ = 0 holds the activation
 exactly (u = a: the activation dynamics are at rest), and raising a muscle that is off keeps
 a gradient of order one (the flat end of the tanh is not where the muscle's hold sits).
+
+A **rate** policy (``Architecture.rate``, :class:`RateOutput`) reads it as the change of each
+excitation's logit from the previous step's excitation u⁻ (observed: the environments'
+``observe_excitation``): logit(u) = logit(r) + s δ, r = max(u⁻, floor) (at the episode's first
+step, t = 0, where no excitation is held yet, the observed activation instead, which the
+start's holding excitation equals), so u = r / (r + (1 − r) e^(−s δ)) (:func:`rate_excitation`).
+The excitation then moves by at most a factor e^s of its odds per control step, from where it
+is: δ = 0 holds the previous excitation (and, from the start states, which hold the posture,
+the start's activations exactly), and a move of several steps is a ramp instead of a jump.
 """
 
 from __future__ import annotations
@@ -31,6 +40,38 @@ from brachium.rl.imitation import continuous_action
 
 
 @dataclass(frozen=True)
+class RateOutput:
+    """Where a rate policy finds its reference excitation, and its limits
+    (:func:`rate_excitation`).
+
+    Attributes:
+        previous: the observation index of each action's held (previous) excitation.
+        start: the observation index of each action's activation (the reference at t = 0).
+        time: the observation index of the time fraction t / T.
+        step: s, the largest change of the excitation's logit per control step (-).
+        floor: the reference excitation is kept in [floor, 1 - floor], so that the logit
+            stays finite and a muscle that is off keeps a gradient (-).
+    """
+
+    previous: tuple[int, ...]
+    start: tuple[int, ...]
+    time: int
+    step: float = 1.0
+    floor: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not 0 < self.step <= 20:
+            raise ParameterError(f"rate_step must lie in (0, 20] (the logit's change per "
+                                 f"control step), got {self.step}")
+        if not 0 < self.floor < 0.5:
+            raise ParameterError(f"rate_floor must lie in (0, 0.5), got {self.floor}")
+        if len(self.previous) != len(self.start):
+            raise ParameterError(f"a rate output needs one previous excitation and one "
+                                 f"activation per action, got {self.previous} and "
+                                 f"{self.start}")
+
+
+@dataclass(frozen=True)
 class Architecture:
     """The layer sizes of an MLP: ``n_obs`` inputs, ``hidden`` widths, ``n_act`` outputs."""
 
@@ -40,8 +81,17 @@ class Architecture:
     #: residual policy: the observation index of each action's current activation (empty:
     #: the output is the action itself)
     residual: tuple[int, ...] = ()
+    #: rate policy: where its reference excitation is observed (None: not a rate policy)
+    rate: RateOutput | None = None
 
     def __post_init__(self) -> None:
+        if self.rate is not None:
+            idx = (*self.rate.previous, *self.rate.start, self.rate.time)
+            if self.residual or len(self.rate.previous) != self.n_act \
+                    or not all(0 <= i < self.n_obs for i in idx):
+                raise ParameterError(f"a rate policy needs no residual and observation "
+                                     f"indices in [0, {self.n_obs}) for each of its "
+                                     f"{self.n_act} actions, got {self.rate}")
         if self.residual and (len(self.residual) != self.n_act
                               or not all(0 <= i < self.n_obs for i in self.residual)):
             raise ParameterError(f"a residual policy needs one observation index in [0, "
@@ -111,9 +161,25 @@ def residual_excitation(delta: Any, a: Any, fmax: Callable[[Any, Any], Any] = np
     return a + fmax(delta, 0.0) * (1.0 - a) + fmin(delta, 0.0) * a
 
 
+def rate_excitation(delta: Any, previous: Any, start: Any, tau: Any, step: float,
+                    floor: float, where: Callable[[Any, Any, Any], Any] = np.where,
+                    fmax: Callable[[Any, Any], Any] = np.maximum,
+                    fmin: Callable[[Any, Any], Any] = np.minimum,
+                    exp: Callable[[Any], Any] = np.exp) -> Any:
+    """The excitation u of a rate policy's output δ ∈ (−1, 1): logit(u) = logit(r) + s δ with
+    the reference r the previous excitation (``previous``) or, at t = 0 (``tau``, the time
+    fraction, is 0: the environments hold no excitation yet), the activation (``start``),
+    kept in [floor, 1 − floor]; u = r / (r + (1 − r) e^(−s δ)). ``where``, ``fmax``,
+    ``fmin``, ``exp`` numpy's or CasADi's, so that both evaluate this one formula."""
+    r = where(tau > 0, previous, start)
+    r = fmin(fmax(r, floor), 1.0 - floor)
+    return r / (r + (1.0 - r) * exp(-step * delta))
+
+
 def zero_residual(arch: Architecture, theta: np.ndarray) -> np.ndarray:
     """``theta`` with the last layer's weights and biases set to zero: a residual policy that
-    holds every activation exactly (δ = 0 whatever the observation)."""
+    holds every activation exactly, a rate policy that holds its reference excitation (δ = 0
+    whatever the observation)."""
     w, b, _, _ = arch.slices()[-1]
     theta = np.array(theta, dtype=float)
     theta[w], theta[b] = 0.0, 0.0
@@ -132,6 +198,10 @@ def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.
         h = np.tanh(h @ W.T + theta[b])
     if arch.residual:
         return 2.0 * residual_excitation(h, obs[:, list(arch.residual)]) - 1.0
+    if arch.rate is not None:
+        rt = arch.rate
+        return 2.0 * rate_excitation(h, obs[:, list(rt.previous)], obs[:, list(rt.start)],
+                                     obs[:, [rt.time]], rt.step, rt.floor) - 1.0
     return h
 
 
@@ -143,9 +213,9 @@ def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
     error)."""
     from scipy.optimize import minimize
 
-    if arch.residual:
+    if arch.residual or arch.rate is not None:
         raise ParameterError("fit_parameters fits the plain MLP's tanh output; a residual "
-                             "policy starts from zero_residual instead")
+                             "or rate policy starts from zero_residual instead")
     obs, actions = np.asarray(obs, dtype=float), np.asarray(actions, dtype=float)
     if obs.shape[0] != actions.shape[0] or obs.shape[1:] != (arch.n_obs,) \
             or actions.shape[1:] != (arch.n_act,) or not len(obs):
@@ -190,6 +260,12 @@ def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
     if arch.residual:
         a = ca.vertcat(*[obs[i] for i in arch.residual])
         return 2.0 * residual_excitation(h, a, ca.fmax, ca.fmin) - 1.0
+    if arch.rate is not None:
+        rt = arch.rate
+        pick = lambda idx: ca.vertcat(*[obs[i] for i in idx])  # noqa: E731
+        u = rate_excitation(h, pick(rt.previous), pick(rt.start), obs[rt.time], rt.step,
+                            rt.floor, ca.if_else, ca.fmax, ca.fmin, ca.exp)
+        return 2.0 * u - 1.0
     return h
 
 
@@ -220,5 +296,6 @@ class MLPPolicy:
         return (a[0] if single else a), None
 
 
-__all__ = ["Architecture", "MLPPolicy", "fit_parameters", "forward_casadi", "forward_numpy",
-           "initial_parameters", "residual_excitation", "zero_residual"]
+__all__ = ["Architecture", "MLPPolicy", "RateOutput", "fit_parameters", "forward_casadi",
+           "forward_numpy", "initial_parameters", "rate_excitation", "residual_excitation",
+           "zero_residual"]

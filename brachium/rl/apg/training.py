@@ -30,6 +30,7 @@ compare`` take the run unchanged.
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import math
 import time
@@ -59,15 +60,18 @@ KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learni
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
         "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape",
         "terminal_weight_start", "anneal_fraction", "initial_policy", "hold_pairs",
-        "hold_floor", "policy_output")
+        "hold_floor", "policy_output", "rate_step", "rate_floor", "jerk_scale_start")
 #: the initial policies (``initial_policy``): ``fixed`` the excitation ``initial_excitation``
 #: whatever the observation; ``hold`` fitted to keep the current activations
 #: (:meth:`ClosedLoop.hold_pairs`)
 INITIAL_POLICIES = ("fixed", "hold")
 #: the policy's outputs (``policy_output``): ``action`` the action itself; ``residual`` a
 #: bounded change of each excitation from the observed activation, zero at the start
-#: (:func:`brachium.rl.apg.policy.residual_excitation`)
-POLICY_OUTPUTS = ("action", "residual")
+#: (:func:`brachium.rl.apg.policy.residual_excitation`); ``rate`` the change of each
+#: excitation's logit from the previous step's excitation, zero at the start
+#: (:func:`brachium.rl.apg.policy.rate_excitation`; the environment then observes the held
+#: excitations, ``observe_excitation=True``)
+POLICY_OUTPUTS = ("action", "residual", "rate")
 POLICY_FILE = "policy.npz"
 #: Adam's moment decay rates and ε (Kingma & Ba 2015)
 ADAM = (0.9, 0.999, 1e-8)
@@ -96,15 +100,26 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
     if "policy_output" in hp:
         hp["policy_output"] = check_choice("hyperparameter policy_output",
                                            str(hp["policy_output"]), POLICY_OUTPUTS)
-        if hp["policy_output"] == "residual":
-            # the residual's start is its own (a zero change: the hold exact); the file's
-            # initial_policy is for the plain output, an explicit hold is refused
+        if hp["policy_output"] in ("residual", "rate"):
+            # the residual's and the rate's start is their own (a zero change: the hold
+            # exact); the file's initial_policy is for the plain output, an explicit hold is
+            # refused
             if str((overrides or {}).get("initial_policy", "fixed")) == "hold":
                 raise ParameterError(
-                    "hyperparameter initial_policy='hold' fits the plain output; "
-                    "policy_output=residual starts from a zero change (the hold exact), so "
-                    "leave initial_policy out")
+                    f"hyperparameter initial_policy='hold' fits the plain output; "
+                    f"policy_output={hp['policy_output']} starts from a zero change (the "
+                    f"hold exact), so leave initial_policy out")
             hp["initial_policy"] = "fixed"
+    if "rate_step" in hp:
+        hp["rate_step"] = float(hp["rate_step"])
+        if not 0 < hp["rate_step"] <= 20:
+            raise ParameterError(f"hyperparameter rate_step must lie in (0, 20] (the change "
+                                 f"of the excitation's logit per step), got {hp['rate_step']}")
+    if "rate_floor" in hp:
+        hp["rate_floor"] = float(hp["rate_floor"])
+        if not 0 < hp["rate_floor"] < 0.5:
+            raise ParameterError(f"hyperparameter rate_floor must lie in (0, 0.5), got "
+                                 f"{hp['rate_floor']}")
     if "hold_floor" in hp:
         hp["hold_floor"] = float(hp["hold_floor"])
         if not 0 < hp["hold_floor"] < 1:
@@ -112,7 +127,7 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                                  f"{hp['hold_floor']}")
     if "hold_pairs" in hp:
         hp["hold_pairs"] = check_int("hyperparameter hold_pairs", hp["hold_pairs"], low=1)
-    for key in ("terminal_weight_start", "anneal_fraction"):
+    for key in ("terminal_weight_start", "anneal_fraction", "jerk_scale_start"):
         if hp.get(key) is not None:
             hp[key] = float(hp[key])
             if hp[key] <= 0:
@@ -130,6 +145,13 @@ def plan(env_id: str, *, timesteps: int | None = None, seed: int = 0,
         raise unknown_option("environment", env_id, ENVIRONMENTS)
     params = hyperparameters(env_id, hp)
     seed = check_int("seed", seed, low=0)
+    if params.get("policy_output") == "rate":
+        # the rate policy acts on the previous excitations: the environment observes them
+        if env_options.get("observe_excitation", True) is not True:
+            raise ParameterError("policy_output=rate needs the environment option "
+                                 "observe_excitation=True (the policy acts on the previous "
+                                 f"excitations), got {env_options['observe_excitation']!r}")
+        env_options = {**env_options, "observe_excitation": True}
     config = environment_config(env_id, env_options)
     check_differentiable(config)
     if timesteps is not None:
@@ -174,7 +196,10 @@ def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
     return ClosedLoop(config, hp["net_arch"],
                       LossWeights(hp["terminal_weight"], hp["range_weight"],
                                   str(hp.get("terminal_shape", "quadratic"))),
-                      residual=hp.get("policy_output", "action") == "residual")
+                      residual=hp.get("policy_output", "action") == "residual",
+                      rate=(float(hp.get("rate_step", 1.0)), float(hp.get("rate_floor", 1e-3)))
+                      if hp.get("policy_output", "action") == "rate" else None,
+                      scaled_terms=("jerk",) if hp.get("jerk_scale_start") is not None else ())
 
 
 def terminal_weight(hp: Mapping[str, Any], iteration: int) -> float:
@@ -183,8 +208,22 @@ def terminal_weight(hp: Mapping[str, Any], iteration: int) -> float:
     then constant (without ``terminal_weight_start``: ``terminal_weight`` throughout). A small
     start lets the effort shape the early policy (the arm's passive swing, as in the OCP)
     before the final-state term takes over."""
-    w1 = float(hp["terminal_weight"])
-    w0 = hp.get("terminal_weight_start")
+    return _continuation(hp, iteration, hp.get("terminal_weight_start"),
+                         float(hp["terminal_weight"]))
+
+
+def jerk_scale(hp: Mapping[str, Any], iteration: int) -> float:
+    """The multiplier of the task's jerk weight in the loss at ``iteration``: from
+    ``jerk_scale_start`` to 1, geometric over the first ``anneal_fraction`` of the
+    iterations (a continuation: a large jerk weight first, so that the early policy learns
+    to start smoothly from the holding activations, then the task's own weight; the
+    objective reported and scored is always the task's)."""
+    return _continuation(hp, iteration, hp.get("jerk_scale_start"), 1.0)
+
+
+def _continuation(hp: Mapping[str, Any], iteration: int, w0: Any, w1: float) -> float:
+    """w0 → w1 geometric over the first ``anneal_fraction`` of ``n_iterations``, then w1
+    (w1 throughout without w0)."""
     if w0 is None or float(w0) == w1:
         return w1
     span = max(float(hp.get("anneal_fraction", 0.5)) * int(hp["n_iterations"]), 1.0)
@@ -312,7 +351,13 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
     compile_s = time.perf_counter() - t_compile
     eval_opts = loop.sample(np.random.default_rng(seed + 10_000), n_eval)
     eval_x0, eval_c = loop.instances(eval_opts)
-    w_final = hp_["terminal_weight"]
+    # the loss functions' w input: w_T, then the jerk's multiplier when it is scheduled
+    scaled = bool(loop.scaled_terms)
+
+    def weights_in(w_t: float, scale: float = 1.0) -> np.ndarray:
+        return np.array([w_t, scale]) if scaled else np.atleast_1d(w_t)
+
+    w_final = weights_in(hp_["terminal_weight"])
 
     found = _checkpoints(out)
     if found:
@@ -322,7 +367,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
     else:
         theta = initial_parameters(loop.arch, np.random.default_rng(seed),
                                    hp_["initial_excitation"], loop.config.action_map)
-        if loop.arch.residual:
+        if loop.arch.residual or loop.arch.rate is not None:
             theta = zero_residual(loop.arch, theta)
         elif hp_.get("initial_policy", "fixed") == "hold":
             theta, fit_mse = fit_parameters(loop.arch, theta, *loop.hold_pairs(
@@ -338,7 +383,9 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
                                   "casadi": __import__("casadi").__version__},
               "architecture": {"n_obs": loop.arch.n_obs, "hidden": list(loop.arch.hidden),
                                "n_act": loop.arch.n_act, "n_params": loop.arch.n_params,
-                               "residual": list(loop.arch.residual)},
+                               "residual": list(loop.arch.residual),
+                               "rate": jsonable(dataclasses.asdict(loop.arch.rate))
+                               if loop.arch.rate is not None else None},
               "backend": gradient.backend,
               "status": {"complete": False, "interrupted": False,
                          "wall_time_s": float(status.get("wall_time_s", 0.0)),
@@ -352,8 +399,7 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
     wall0 = config["status"]["wall_time_s"]
 
     def evaluate_now() -> dict[str, float]:
-        _, episodes, s_end = forward.rows(state["theta"], eval_x0, eval_c,
-                                          np.atleast_1d(w_final))
+        _, episodes, s_end = forward.rows(state["theta"], eval_x0, eval_c, w_final)
         ok = held(loop, s_end, eval_c)
         return {"eval/mean_reward": -float(np.mean(episodes[:, 0])),
                 "eval/objective": float(np.mean(episodes[:, 1])),
@@ -365,7 +411,8 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
             rng = np.random.default_rng([seed, iteration])
             x0, c = loop.instances(loop.sample(rng, batch))
             loss, grad = gradient.rows(state["theta"], x0, c,
-                                       np.atleast_1d(terminal_weight(hp_, iteration)))
+                                       weights_in(terminal_weight(hp_, iteration),
+                                                  jerk_scale(hp_, iteration)))
             grad = grad.ravel()
             norm = float(np.linalg.norm(grad))
             if not math.isfinite(norm):
@@ -385,6 +432,8 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
                    "train/terminal_weight": terminal_weight(hp_, iteration - 1),
                    "train/learning_rate": lr,
                    "rollout/ep_rew_mean": -float(loss.ravel()[0])}
+            if scaled:
+                row["train/jerk_scale"] = jerk_scale(hp_, iteration - 1)
             if t % hp_["eval_freq"] == 0 or t == run["n_iterations"]:
                 row.update(evaluate_now())
                 if progress:
@@ -403,9 +452,22 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         raise
     write_file(out / POLICY_FILE, lambda f: np.savez(
         f, theta=state["theta"], n_obs=loop.arch.n_obs, hidden=np.array(loop.arch.hidden),
-        n_act=loop.arch.n_act, residual=np.array(loop.arch.residual, dtype=int)))
+        n_act=loop.arch.n_act, residual=np.array(loop.arch.residual, dtype=int),
+        **_rate_arrays(loop.arch)))
     _finish(out, config, rows, started, interrupted=False, iteration=iteration)
     return out
+
+
+def _rate_arrays(arch: Any) -> dict[str, np.ndarray]:
+    """A rate policy's :class:`~brachium.rl.apg.policy.RateOutput` as ``policy.npz`` arrays
+    (none for the other outputs; :func:`brachium.rl.evaluation.load_apg_policy` reads
+    them)."""
+    rt = arch.rate
+    if rt is None:
+        return {}
+    return {"rate_previous": np.array(rt.previous, dtype=int),
+            "rate_start": np.array(rt.start, dtype=int), "rate_time": np.array(rt.time),
+            "rate_step": np.array(rt.step), "rate_floor": np.array(rt.floor)}
 
 
 def _finish(out: Path, config: dict[str, Any], rows: list[dict[str, float]], started: float,
@@ -433,4 +495,4 @@ def _finish(out: Path, config: dict[str, Any], rows: list[dict[str, float]], sta
 
 
 __all__ = ["ALGO", "KEYS", "POLICY_FILE", "POLICY_OUTPUTS", "closed_loop", "held",
-           "hyperparameters", "learning_rate", "plan", "train_apg"]
+           "hyperparameters", "jerk_scale", "learning_rate", "plan", "train_apg"]
