@@ -568,3 +568,59 @@ def test_jerk_scale_is_the_task_with_a_larger_jerk_weight():
     assert jerk_scale(hp, 25) == pytest.approx(30.0**0.5)
     assert jerk_scale(hp, 50) == jerk_scale(hp, 99) == pytest.approx(1.0)
     assert jerk_scale(hyperparameters(ELBOW), 0) == 1.0
+
+
+def test_ramp_in_starts_at_rest_and_has_the_gradient(tmp_path):
+    """``start_ramp_s``: whatever the parameters, the first excitation is the observed
+    activation (to 1e-12) and then approaches the plain output as 1 − e^(−t/τ); the gradient
+    equals central differences and the graph's episodes the environments'; a run reloads
+    its ramp and ``--init-from`` refuses it."""
+    from brachium.rl.apg.policy import ramp_excitation
+
+    loop = ClosedLoop(make_config("reach", **SHORT), hidden=(6,), ramp_s=0.05)
+    plain = ClosedLoop(make_config("reach", **SHORT), hidden=(6,))
+    rp = loop.arch.ramp
+    assert rp.start == (2, 3) and rp.time == loop.n_obs - 1 and rp.tau == pytest.approx(0.25)
+    theta = _theta(loop, 2)
+    x0, c = loop.instances(loop.sample(np.random.default_rng(4), 5))
+    obs = np.array([np.asarray(loop.observation(loop._start_outputs(x, cc), cc, 0.0)).ravel()
+                    for x, cc in zip(x0, c, strict=True)])
+    u0 = (forward_numpy(loop.arch, theta, obs) + 1) / 2
+    np.testing.assert_allclose(u0, x0[:, list(loop.model.activation_states)], rtol=0,
+                               atol=1e-12)
+    later = obs.copy()
+    later[:, rp.time] = 0.5  # 0.1 s = 2 tau
+    pi = (forward_numpy(plain.arch, theta, later) + 1) / 2
+    a = later[:, list(rp.start)]
+    np.testing.assert_allclose((forward_numpy(loop.arch, theta, later) + 1) / 2,
+                               a + (1 - np.exp(-2.0)) * (pi - a), rtol=0, atol=1e-12)
+    assert ramp_excitation(0.7, 0.1, 1e9, 0.25) == pytest.approx(0.7)
+    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
+    _, grad = gradient.rows(theta, x0[:2], c[:2], _w(loop))
+    grad = grad.ravel()
+
+    def f(th: np.ndarray) -> float:
+        return float(forward.rows(th, x0[:2], c[:2], _w(loop))[0].ravel()[0])
+
+    v = np.random.default_rng(3).standard_normal(theta.size)
+    v /= np.linalg.norm(v)
+    eps = 1e-6
+    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
+        float(grad @ v), rel=1e-5)
+    options = loop.sample(np.random.default_rng(5), 2)
+    x0, c = loop.instances(options)
+    _, _, s_end = forward.rows(theta, x0, c, _w(loop))
+    policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(loop.arch, theta),
+                           algo="apg")
+    np.testing.assert_allclose(s_end[:, : loop.model.nx],
+                               [t.x[-1] for t in rollout(policy, options)], rtol=0, atol=1e-5)
+    hp = {**TINY, "n_iterations": 2, "start_ramp_s": 0.05, "initial_policy": "hold"}
+    run = train(ELBOW, algo="apg", out=tmp_path / "ramp", seed=1, hp=hp, progress=False,
+                **SHORT)
+    assert load_policy(run).model.arch.ramp == rp
+    with pytest.raises(brachium.errors.ParameterError, match="ramp-in"):
+        train(ELBOW, algo="ppo", out=tmp_path / "ppo", timesteps=128, init_from=run,
+              progress=False, action_map="linear", **SHORT)
+    assert not (tmp_path / "ppo").exists()
+    with pytest.raises(brachium.errors.ParameterError, match="start_ramp_s"):
+        plan(ELBOW, hp={"start_ramp_s": -1})

@@ -104,7 +104,7 @@ def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
     """The :class:`TrainedPolicy` of a finished apg run (its ``model`` an
     :class:`~brachium.rl.apg.policy.MLPPolicy`); RunNotFoundError if it has no policy file."""
     from brachium.rl import environment_config
-    from brachium.rl.apg.policy import Architecture, MLPPolicy, RateOutput
+    from brachium.rl.apg.policy import Architecture, MLPPolicy, RampIn, RateOutput
     from brachium.rl.apg.training import ALGO, POLICY_FILE
     from brachium.tasks import family
 
@@ -120,8 +120,10 @@ def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
                           tuple(int(i) for i in data["rate_start"]), int(data["rate_time"]),
                           float(data["rate_step"]), float(data["rate_floor"])) \
             if "rate_previous" in data.files else None
+        ramp = RampIn(tuple(int(i) for i in data["ramp_start"]), int(data["ramp_time"]),
+                      float(data["ramp_tau"])) if "ramp_start" in data.files else None
         arch = Architecture(int(data["n_obs"]), tuple(int(h) for h in data["hidden"]),
-                            int(data["n_act"]), residual, rate)
+                            int(data["n_act"]), residual, rate, ramp)
         theta = data["theta"].copy()
     env_id, options = config["env_id"], dict(config.get("env_options", {}))
     env_config = environment_config(env_id, options)

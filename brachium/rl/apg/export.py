@@ -47,6 +47,12 @@ def apg_parameters(run_dir: str | Path) -> tuple[Architecture, np.ndarray, dict[
             f"actor (action_net(policy_net(obs)), Linear and tanh layers) cannot represent: "
             f"it has no path from the observation to the action besides the MLP; start PPO "
             f"from an apg run with policy_output=action")
+    if policy.model.arch.ramp is not None:
+        raise ParameterError(
+            f"--init-from {run_dir}: the apg policy has a ramp-in (start_ramp_s: its "
+            f"excitation blended with the observed activation at the start), which SB3's "
+            f"actor (action_net(policy_net(obs)), Linear and tanh layers) cannot represent; "
+            f"start PPO from an apg run without it")
     if policy.model.arch.rate is not None:
         raise ParameterError(
             f"--init-from {run_dir}: the apg policy outputs the excitation's rate "

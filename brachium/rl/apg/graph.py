@@ -38,7 +38,7 @@ import numpy as np
 
 from brachium.errors import ParameterError
 from brachium.models.rows import CompiledFunction
-from brachium.rl.apg.policy import Architecture, RateOutput, forward_casadi
+from brachium.rl.apg.policy import Architecture, RampIn, RateOutput, forward_casadi
 from brachium.rl.config import EnvConfig, substeps_of
 from brachium.rl.step import references, step_function
 from brachium.tasks import Family, Task, family
@@ -119,6 +119,9 @@ class ClosedLoop:
             *loss* are multiplied by inputs of the loss functions (the ``w`` input is then
             w_T followed by one multiplier per term), so that a continuation schedule needs
             no recompilation; the ``objective`` output keeps the task's weights.
+        ramp_s: τ [s] of a ramp-in (:class:`brachium.rl.apg.policy.RampIn`: the plain
+            output blended with the observed activations at the start); None: none. Needs
+            activation dynamics and the ``linear`` action map.
 
     Attributes:
         arch: the policy's layer sizes.
@@ -131,7 +134,7 @@ class ClosedLoop:
     def __init__(self, config: EnvConfig, hidden: Sequence[int] = (32, 32),
                  weights: LossWeights = LossWeights(), expand: bool = False,
                  residual: bool = False, rate: tuple[float, float] | None = None,
-                 scaled_terms: Sequence[str] = ()) -> None:
+                 scaled_terms: Sequence[str] = (), ramp_s: float | None = None) -> None:
         check_differentiable(config)
         self.config, self.weights = config, weights
         self.expand = expand
@@ -185,7 +188,10 @@ class ClosedLoop:
             raise ParameterError("a policy output is either residual or rate, not both")
         self.arch = Architecture(self.n_obs, tuple(int(h) for h in hidden), len(self.muscles),
                                  self._residual_index() if residual else (),
-                                 self._rate_output(*rate) if rate is not None else None)
+                                 self._rate_output(*rate) if rate is not None else None,
+                                 RampIn(self._residual_index(), self.n_obs - 1,
+                                        float(ramp_s) / task.duration)
+                                 if ramp_s is not None else None)
         self._start_outputs = self._start_function()
         self.episode = self._episode_function()
         self._compiled: dict[tuple[str, int, int | None], CompiledFunction] = {}

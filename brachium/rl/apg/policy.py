@@ -23,6 +23,12 @@ start's holding excitation equals), so u = r / (r + (1 − r) e^(−s δ)) (:fun
 The excitation then moves by at most a factor e^s of its odds per control step, from where it
 is: δ = 0 holds the previous excitation (and, from the start states, which hold the posture,
 the start's activations exactly), and a move of several steps is a ramp instead of a jump.
+
+A **ramp-in** (``Architecture.ramp``, :class:`RampIn`) blends the plain output's excitation
+π with each muscle's observed activation a at the start of the episode:
+u = a + (1 − e^(−t/τ)) (π − a) (:func:`ramp_excitation`), so that u = a at t = 0 (the start
+states hold the posture: the policy starts at rest whatever π) and the excitation can leave
+the holding activation only at the pace of τ; after a few τ it is the plain policy.
 """
 
 from __future__ import annotations
@@ -72,6 +78,27 @@ class RateOutput:
 
 
 @dataclass(frozen=True)
+class RampIn:
+    """Where a ramp-in finds the activations and the time, and its time constant
+    (:func:`ramp_excitation`).
+
+    Attributes:
+        start: the observation index of each action's activation.
+        time: the observation index of the time fraction t / T.
+        tau: τ / T, the ramp's time constant as a fraction of the episode (-).
+    """
+
+    start: tuple[int, ...]
+    time: int
+    tau: float
+
+    def __post_init__(self) -> None:
+        if not 0 < self.tau <= 10:
+            raise ParameterError(f"the ramp-in's time constant must lie in (0, 10] episode "
+                                 f"durations, got {self.tau}")
+
+
+@dataclass(frozen=True)
 class Architecture:
     """The layer sizes of an MLP: ``n_obs`` inputs, ``hidden`` widths, ``n_act`` outputs."""
 
@@ -83,8 +110,17 @@ class Architecture:
     residual: tuple[int, ...] = ()
     #: rate policy: where its reference excitation is observed (None: not a rate policy)
     rate: RateOutput | None = None
+    #: ramp-in: the start blended with the observed activations (None: none)
+    ramp: RampIn | None = None
 
     def __post_init__(self) -> None:
+        if self.ramp is not None and (self.residual or self.rate is not None
+                                      or len(self.ramp.start) != self.n_act
+                                      or not all(0 <= i < self.n_obs for i in
+                                                 (*self.ramp.start, self.ramp.time))):
+            raise ParameterError(f"a ramp-in needs the plain output and observation indices "
+                                 f"in [0, {self.n_obs}) for each of its {self.n_act} "
+                                 f"actions, got {self.ramp}")
         if self.rate is not None:
             idx = (*self.rate.previous, *self.rate.start, self.rate.time)
             if self.residual or len(self.rate.previous) != self.n_act \
@@ -176,6 +212,14 @@ def rate_excitation(delta: Any, previous: Any, start: Any, tau: Any, step: float
     return r / (r + (1.0 - r) * exp(-step * delta))
 
 
+def ramp_excitation(pi: Any, a: Any, tau_frac: Any, tau: float,
+                    exp: Callable[[Any], Any] = np.exp) -> Any:
+    """The excitation of a ramp-in: u = a + (1 − e^(−t/τ)) (π − a), π the plain output's
+    excitation, a the observed activation, ``tau_frac`` the observed time fraction t / T and
+    ``tau`` τ / T; ``exp`` numpy's or CasADi's."""
+    return a + (1.0 - exp(-tau_frac / tau)) * (pi - a)
+
+
 def zero_residual(arch: Architecture, theta: np.ndarray) -> np.ndarray:
     """``theta`` with the last layer's weights and biases set to zero: a residual policy that
     holds every activation exactly, a rate policy that holds its reference excitation (δ = 0
@@ -202,6 +246,10 @@ def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.
         rt = arch.rate
         return 2.0 * rate_excitation(h, obs[:, list(rt.previous)], obs[:, list(rt.start)],
                                      obs[:, [rt.time]], rt.step, rt.floor) - 1.0
+    if arch.ramp is not None:
+        rp = arch.ramp
+        return 2.0 * ramp_excitation((h + 1.0) / 2.0, obs[:, list(rp.start)],
+                                     obs[:, [rp.time]], rp.tau) - 1.0
     return h
 
 
@@ -213,9 +261,10 @@ def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
     error)."""
     from scipy.optimize import minimize
 
-    if arch.residual or arch.rate is not None:
+    if arch.residual or arch.rate is not None or arch.ramp is not None:
         raise ParameterError("fit_parameters fits the plain MLP's tanh output; a residual "
-                             "or rate policy starts from zero_residual instead")
+                             "or rate policy starts from zero_residual instead (a ramp-in: "
+                             "fit its plain architecture)")
     obs, actions = np.asarray(obs, dtype=float), np.asarray(actions, dtype=float)
     if obs.shape[0] != actions.shape[0] or obs.shape[1:] != (arch.n_obs,) \
             or actions.shape[1:] != (arch.n_act,) or not len(obs):
@@ -266,6 +315,10 @@ def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
         u = rate_excitation(h, pick(rt.previous), pick(rt.start), obs[rt.time], rt.step,
                             rt.floor, ca.if_else, ca.fmax, ca.fmin, ca.exp)
         return 2.0 * u - 1.0
+    if arch.ramp is not None:
+        rp = arch.ramp
+        a = ca.vertcat(*[obs[i] for i in rp.start])
+        return 2.0 * ramp_excitation((h + 1.0) / 2.0, a, obs[rp.time], rp.tau, ca.exp) - 1.0
     return h
 
 
@@ -296,6 +349,6 @@ class MLPPolicy:
         return (a[0] if single else a), None
 
 
-__all__ = ["Architecture", "MLPPolicy", "RateOutput", "fit_parameters", "forward_casadi",
-           "forward_numpy", "initial_parameters", "rate_excitation", "residual_excitation",
-           "zero_residual"]
+__all__ = ["Architecture", "MLPPolicy", "RampIn", "RateOutput", "fit_parameters",
+           "forward_casadi", "forward_numpy", "initial_parameters", "ramp_excitation",
+           "rate_excitation", "residual_excitation", "zero_residual"]

@@ -60,7 +60,8 @@ KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learni
         "max_grad_norm", "terminal_weight", "range_weight", "initial_excitation", "eval_freq",
         "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape",
         "terminal_weight_start", "anneal_fraction", "initial_policy", "hold_pairs",
-        "hold_floor", "policy_output", "rate_step", "rate_floor", "jerk_scale_start")
+        "hold_floor", "policy_output", "rate_step", "rate_floor", "jerk_scale_start",
+        "start_ramp_s")
 #: the initial policies (``initial_policy``): ``fixed`` the excitation ``initial_excitation``
 #: whatever the observation; ``hold`` fitted to keep the current activations
 #: (:meth:`ClosedLoop.hold_pairs`)
@@ -127,7 +128,8 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                                  f"{hp['hold_floor']}")
     if "hold_pairs" in hp:
         hp["hold_pairs"] = check_int("hyperparameter hold_pairs", hp["hold_pairs"], low=1)
-    for key in ("terminal_weight_start", "anneal_fraction", "jerk_scale_start"):
+    for key in ("terminal_weight_start", "anneal_fraction", "jerk_scale_start",
+                "start_ramp_s"):
         if hp.get(key) is not None:
             hp[key] = float(hp[key])
             if hp[key] <= 0:
@@ -199,7 +201,8 @@ def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
                       residual=hp.get("policy_output", "action") == "residual",
                       rate=(float(hp.get("rate_step", 1.0)), float(hp.get("rate_floor", 1e-3)))
                       if hp.get("policy_output", "action") == "rate" else None,
-                      scaled_terms=("jerk",) if hp.get("jerk_scale_start") is not None else ())
+                      scaled_terms=("jerk",) if hp.get("jerk_scale_start") is not None else (),
+                      ramp_s=hp.get("start_ramp_s"))
 
 
 def terminal_weight(hp: Mapping[str, Any], iteration: int) -> float:
@@ -370,7 +373,9 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         if loop.arch.residual or loop.arch.rate is not None:
             theta = zero_residual(loop.arch, theta)
         elif hp_.get("initial_policy", "fixed") == "hold":
-            theta, fit_mse = fit_parameters(loop.arch, theta, *loop.hold_pairs(
+            # a ramp-in's plain output is fitted (the ramp holds the start by itself)
+            theta, fit_mse = fit_parameters(dataclasses.replace(loop.arch, ramp=None),
+                                            theta, *loop.hold_pairs(
                 np.random.default_rng([seed, 1]), int(hp_.get("hold_pairs", 2048)),
                 float(hp_.get("hold_floor", 0.02))))
             status = {**status, "hold_fit_mse": fit_mse}
@@ -385,7 +390,9 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
                                "n_act": loop.arch.n_act, "n_params": loop.arch.n_params,
                                "residual": list(loop.arch.residual),
                                "rate": jsonable(dataclasses.asdict(loop.arch.rate))
-                               if loop.arch.rate is not None else None},
+                               if loop.arch.rate is not None else None,
+                               "ramp": jsonable(dataclasses.asdict(loop.arch.ramp))
+                               if loop.arch.ramp is not None else None},
               "backend": gradient.backend,
               "status": {"complete": False, "interrupted": False,
                          "wall_time_s": float(status.get("wall_time_s", 0.0)),
@@ -459,9 +466,13 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
 
 
 def _rate_arrays(arch: Any) -> dict[str, np.ndarray]:
-    """A rate policy's :class:`~brachium.rl.apg.policy.RateOutput` as ``policy.npz`` arrays
-    (none for the other outputs; :func:`brachium.rl.evaluation.load_apg_policy` reads
-    them)."""
+    """A rate policy's :class:`~brachium.rl.apg.policy.RateOutput` or a ramp-in's
+    :class:`~brachium.rl.apg.policy.RampIn` as ``policy.npz`` arrays (none for the others;
+    :func:`brachium.rl.evaluation.load_apg_policy` reads them)."""
+    rp = arch.ramp
+    if rp is not None:
+        return {"ramp_start": np.array(rp.start, dtype=int), "ramp_time": np.array(rp.time),
+                "ramp_tau": np.array(rp.tau)}
     rt = arch.rate
     if rt is None:
         return {}
