@@ -205,7 +205,8 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
     option and a run that is not apg are refused before any work."""
     from brachium.rl.apg.export import actor_arch, load_into
 
-    hp = {**TINY, "n_iterations": 2}
+    # the plain output (the ElbowReach-v0 entry's ramp-in off: --hp start_ramp_s=null)
+    hp = {**TINY, "n_iterations": 2, "start_ramp_s": None}
     source = train(ELBOW, algo="apg", out=tmp_path / "apg", seed=1, hp=hp, progress=False,
                    **SHORT)
     apg = load_policy(source).model
@@ -624,3 +625,10 @@ def test_ramp_in_starts_at_rest_and_has_the_gradient(tmp_path):
     assert not (tmp_path / "ppo").exists()
     with pytest.raises(brachium.errors.ParameterError, match="start_ramp_s"):
         plan(ELBOW, hp={"start_ramp_s": -1})
+    with pytest.raises(brachium.errors.ParameterError, match="start_ramp_s"):
+        plan(ELBOW, hp={"policy_output": "rate", "start_ramp_s": 0.1})
+    # the ElbowReach-v0 entry ships the ramp-in; null turns it off, and the outputs that
+    # start from a zero change leave the file's out
+    assert plan(ELBOW)["hyperparameters"]["start_ramp_s"] == 0.1
+    assert "start_ramp_s" not in plan(ELBOW, hp={"policy_output": "rate"})["hyperparameters"]
+    assert ClosedLoop(make_config("reach", **SHORT), hidden=(6,), ramp_s=None).arch.ramp is None

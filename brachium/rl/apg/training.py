@@ -111,6 +111,13 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                     f"policy_output={hp['policy_output']} starts from a zero change (the "
                     f"hold exact), so leave initial_policy out")
             hp["initial_policy"] = "fixed"
+            # the same for the file's ramp-in (a blend of the plain output)
+            if (overrides or {}).get("start_ramp_s") is not None:
+                raise ParameterError(
+                    f"hyperparameter start_ramp_s blends the plain output with the observed "
+                    f"activations; policy_output={hp['policy_output']} starts from a zero "
+                    f"change (the hold exact), so leave start_ramp_s out")
+            hp.pop("start_ramp_s", None)
     if "rate_step" in hp:
         hp["rate_step"] = float(hp["rate_step"])
         if not 0 < hp["rate_step"] <= 20:

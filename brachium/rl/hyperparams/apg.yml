@@ -33,6 +33,20 @@ default:
   # output, and smaller batches"; seed 0, lr 3e-3 -> 3e-4: median gap 4.2, the start's jerk
   # not removed; lr 1e-2 diverges), and PPO cannot start from it (--init-from refuses it).
   # policy_output: action
+  # ... or `rate`: the change of each excitation's logit from the previous step's excitation
+  # (observed: the environment option observe_excitation is set), logit(u) = logit(r) +
+  # rate_step * d, r the previous excitation (the activation at t = 0) kept in [rate_floor,
+  # 1 - rate_floor]; zero at the start (the hold exact). Measured worse on ElbowReach-v0
+  # (docs/rl.md, "The start's jerk"; seed 0, rate_step 0.5: median gap 1.03, the release of
+  # the holding muscle spread over five steps at the largest rate, not slowed).
+  # rate_step: 1.0
+  # rate_floor: 0.001
+  # jerk_scale_start: a continuation of the jerk term's weight in the loss, from this multiple
+  # of the task's weight to 1 over anneal_fraction of the iterations (the objective scored is
+  # the task's). Measured (seed 0): 10 -> gap 0.41 against 0.43 without, 100 -> see docs/rl.md.
+  # start_ramp_s: a ramp-in, u = a + (1 - exp(-t / start_ramp_s)) (pi - a), a the observed
+  # activation, pi the plain output's excitation: the start held whatever the policy
+  # (ElbowReach-v0 ships it, below; off by default: the arm tasks were not measured with it).
   eval_freq: 50             # iterations between evaluations on held-out instances
   n_eval_episodes: 32
   checkpoint_freq: 25       # iterations between checkpoints
@@ -45,9 +59,20 @@ default:
 # instances. Found on seed 0 (median gap): the residual output 4.2; batch 8 x 1 200 from the
 # fixed start 0.72, from the hold start 0.47 (3 seeds: 0.59 [0.50, 0.79]); 4 x 2 400 from the
 # hold start 0.43.
+#
+# Then (docs/rl.md, "The start's jerk"): a ramp-in of 0.1 s (the optimum's ramp from the hold).
+# The remaining excess was the start's jerk: the policy released the holding muscle within a
+# control step or two (the first step alone 0.27 J_floor) because every parameter acts on
+# every step and the last steps' gradient (final rest, w_T) is 1 000x the first steps', so
+# the start was learnt at a thousandth of the rate. With the ramp the start is held by
+# construction: median gap 0.27 [0.25, 0.30] pooled over 3 seeds (0.28, 0.24, 0.28; IQM 0.28
+# [0.25, 0.32]), every seed holding 100 % of the 50 and of 100 unseen instances, 106-136 s of
+# CPU. Found on seed 0 against the rate output (1.03), a smaller learning rate (0.84) and a
+# continuation of the jerk's weight (0.41), the shipped entry before giving 0.43.
 brachium/ElbowReach-v0:
   n_iterations: 2400
   batch_size: 4
   initial_policy: hold
   hold_pairs: 2048
   hold_floor: 0.02
+  start_ramp_s: 0.1
