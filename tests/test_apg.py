@@ -537,6 +537,16 @@ def test_rate_run_loads_and_refusals(tmp_path):
     assert not (tmp_path / "sig").exists()
     with pytest.raises(brachium.errors.ParameterError, match="observe_excitation"):
         make_config("reach", observe_excitation="yes")
+    # the closed-loop runner (MPC comparisons, robustness) gives the policy the same
+    # observation: its rollout equals the evaluation path's
+    from brachium.control import closed_loop
+    from brachium.control.controller import PolicyController
+
+    options = [{"initial_deg": 40.0, "target_deg": 80.0}]
+    ctrl = PolicyController(run)
+    traj = closed_loop(ctrl, "reach", options, task_options=ctrl.task_options).trajectories[0]
+    np.testing.assert_allclose(traj.x[-1], rollout(policy, options)[0].x[-1], rtol=0,
+                               atol=1e-9)
 
 
 def test_jerk_scale_is_the_task_with_a_larger_jerk_weight():
