@@ -68,7 +68,9 @@ default:
 # construction: median gap 0.27 [0.25, 0.30] pooled over 3 seeds (0.28, 0.24, 0.28; IQM 0.28
 # [0.25, 0.32]), every seed holding 100 % of the 50 and of 100 unseen instances, 106-136 s of
 # CPU. Found on seed 0 against the rate output (1.03), a smaller learning rate (0.84) and a
-# continuation of the jerk's weight (0.41), the shipped entry before giving 0.43.
+# continuation of the jerk's weight (0.41), the shipped entry before giving 0.43. A ramp of
+# 0.2 s gave 0.23 [0.20, 0.28] over 3 seeds (0.20, 0.20, 0.32), inside the intervals, with 15 %
+# more effort and a heavier tail: not shipped yet (docs/rl.md).
 brachium/ElbowReach-v0:
   n_iterations: 2400
   batch_size: 4
