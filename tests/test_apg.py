@@ -238,13 +238,82 @@ def test_ppo_starts_from_an_apg_policy(tmp_path):
     for a, b in zip(rollout(tuned, instances), rollout(start, instances), strict=True):
         assert a.u.shape == b.u.shape and np.ptp(b.u) > 1e-3  # excitations that vary
         np.testing.assert_allclose(a.u, b.u, atol=1e-5)
-    for bad, match in (({"algo": "sac"}, "only ppo"),
+    for bad, match in (({"algo": "ddqn", "action_mode": "increment"}, "only ppo, sac can"),
                        ({"duration": 0.3}, "task_options"),
                        ({"action_map": "sigmoid"}, "action_map 'linear' there, 'sigmoid' here"),
                        ({"init_from": run}, "not a run of --algo apg")):
         kwargs = {"algo": "ppo", "init_from": source, **SHORT, "action_map": "linear", **bad}
         with pytest.raises(brachium.errors.ParameterError, match=match):
             train(ELBOW, out=tmp_path / "bad", timesteps=128, progress=False, **kwargs)
+        assert not (tmp_path / "bad").exists()
+
+
+def test_sac_starts_from_an_apg_policy(tmp_path):
+    """``--init-from`` for SAC: the actor's deterministic action equals the apg policy's and
+    its noise is ``log_std_init`` in every state; with ``warmup_actions=policy`` the warm-up
+    transitions are the initial policy's (not uniform); until ``actor_starts`` only the critic
+    learns (the actor moves once it is past); a trained run acts as the apg policy when its
+    actor never started; bad warm-up settings are refused by name before any work."""
+    import torch as th
+
+    from brachium.rl.agents import WarmStartSAC
+    from brachium.rl.apg.export import actor_arch, load_into
+
+    source = train(ELBOW, algo="apg", out=tmp_path / "apg", seed=1,
+                   hp={**TINY, "n_iterations": 2}, progress=False, **SHORT)
+    apg = load_policy(source).model
+    apg = MLPPolicy(apg.arch, apg.theta + np.random.default_rng(0).normal(
+        0, 0.3, apg.theta.shape))  # actions that vary with the observation
+    kwargs = actor_arch(apg.arch, {"net_arch": [8], "log_std_init": -5.0}, "sac")
+    assert kwargs["net_arch"] == {"pi": [6], "qf": [8]} and kwargs["activation_fn"] == "tanh"
+
+    def model(actor_starts: int) -> WarmStartSAC:
+        env = brachium.rl.make_vec_env(ELBOW, 2, seed=0, action_map="linear", **SHORT)
+        sac = WarmStartSAC("MlpPolicy", env, policy_kwargs=policy_kwargs(kwargs), seed=0,
+                           device="cpu", learning_starts=60, batch_size=16, ent_coef=1e-3,
+                           warmup_actions="policy", actor_starts=actor_starts)
+        load_into(sac, apg.arch, apg.theta)
+        return sac
+
+    from brachium.rl.agents import policy_kwargs
+
+    sac = model(10**6)
+    obs = np.random.default_rng(2).normal(0, 1, (50, apg.arch.n_obs)).astype(np.float32)
+    np.testing.assert_allclose(sac.predict(obs, deterministic=True)[0], apg.predict(obs)[0],
+                               atol=1e-6)
+    _, log_std, _ = sac.actor.get_action_dist_params(th.as_tensor(obs))
+    np.testing.assert_allclose(log_std.detach().numpy(), -5.0)
+    critic = [p.detach().clone() for p in sac.critic.parameters()]
+    sac.learn(120)
+    buffer = sac.replay_buffer
+    stored = buffer.observations[:30].reshape(-1, apg.arch.n_obs)
+    taken = buffer.actions[:30].reshape(-1, apg.arch.n_act)
+    # σ = e^-5 before the tanh: every warm-up action within 0.05 of the apg policy's
+    assert np.abs(taken - apg.predict(stored)[0]).max() < 0.05
+    np.testing.assert_allclose(sac.predict(obs, deterministic=True)[0], apg.predict(obs)[0],
+                               atol=1e-6)  # the actor has not moved
+    assert max(float((a.detach() - b).abs().max()) for a, b in zip(
+        sac.critic.parameters(), critic, strict=True)) > 1e-4  # the critic has
+    moved = model(0)
+    moved.learn(120)
+    assert np.abs(moved.predict(obs, deterministic=True)[0] - apg.predict(obs)[0]).max() > 1e-4
+
+    run = train(ELBOW, algo="sac", out=tmp_path / "sac", seed=0, timesteps=96, n_envs=2,
+                hp={"learning_starts": 48, "batch_size": 16, "actor_starts": 10**6,
+                    "policy_kwargs": {"net_arch": [8], "log_std_init": -5.0}},
+                init_from=source, progress=False, action_map="linear", **SHORT)
+    config = json.loads((run / "config.json").read_text())
+    assert config["hyperparameters"]["warmup_actions"] == "policy"
+    assert config["hyperparameters"]["policy_kwargs"]["net_arch"] == {"pi": [6], "qf": [8]}
+    instances = [{"initial_deg": 40.0, "target_deg": 70.0}]
+    a, b = rollout(load_policy(run), instances)[0], rollout(load_policy(source), instances)[0]
+    np.testing.assert_allclose(a.u, b.u, atol=1e-5)
+    for hp, match in (({"warmup_actions": "random"}, "warmup_actions must be one of uniform, "
+                       "policy, got 'random'"), ({"actor_starts": -1}, "actor_starts must be "
+                                                 "an integer in \\[0, ")):
+        with pytest.raises(brachium.errors.ParameterError, match=match):
+            train(ELBOW, algo="sac", out=tmp_path / "bad", timesteps=96, hp=hp,
+                  init_from=source, progress=False, action_map="linear", **SHORT)
         assert not (tmp_path / "bad").exists()
 
 

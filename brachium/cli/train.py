@@ -6,10 +6,10 @@ to the same total). ``--teacher-ocp M`` solves the OCP of M instances drawn from
 environment's distribution (:func:`brachium.compare.teacher.teacher_demonstrations`) and
 behaviour-clones the policy on them before training; everything (every ``--hp`` and
 ``--option`` value, the seed, the algorithm against the action mode and the teacher, ``--out``)
-is validated before the first solve. ``--init-from RUN`` starts a ppo policy from the finished
-``--algo apg`` run RUN (:mod:`brachium.rl.apg.export`: the same environment and options, the
-actor's layers the apg policy's, observations not normalised). Without the ``rl`` extra the
-command says how to install it.
+is validated before the first solve. ``--init-from RUN`` starts a ppo or sac policy from the
+finished ``--algo apg`` run RUN (:mod:`brachium.rl.apg.export`: the same environment and
+options, the actor's layers the apg policy's, observations not normalised). Without the ``rl``
+extra the command says how to install it.
 
 ``--seeds 0-4`` trains one run per seed, ``OUT/seed-<K>``, each an ordinary training run
 (``evaluate`` and ``compare`` take it; a rerun resumes each where it stopped and skips the
@@ -70,7 +70,7 @@ def add_train_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--teacher-ocp", type=integer(0, 100_000), default=0, metavar="M",
                         help="behaviour-clone on M OCP solutions before training (ppo, sac)")
     parser.add_argument("--init-from", default=None, metavar="RUN",
-                        help="start the policy from a finished --algo apg run (ppo; the run's "
+                        help="start the policy from a finished --algo apg run (ppo, sac; the run's "
                              "environment and options; observations not normalised)")
     parser.add_argument("--action-mode", default=None,
                         help="continuous | increment | levels (default: the "
@@ -260,8 +260,8 @@ def run_train(args: argparse.Namespace) -> int:
                 raise ParameterError("--teacher-ocp: behaviour cloning is not implemented "
                                      "for --algo apg (ppo, sac)")
             if args.init_from:
-                raise ParameterError("--init-from starts a ppo run from an apg policy; --algo "
-                                     "apg starts from its own initial policy")
+                raise ParameterError("--init-from starts a ppo or sac run from an apg policy; "
+                                     "--algo apg starts from its own initial policy")
             apg_plan(args.env, **{k: v for k, v in settings.items()
                                   if k not in ("algo", "n_envs")})
         else:

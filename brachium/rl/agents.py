@@ -7,6 +7,11 @@ target network values it, which removes the max operator's overestimation bias. 
 is the vanilla one (its docs; issues #487 and #1737), so :class:`DoubleDQN` subclasses it and
 overrides :meth:`DoubleDQN.train`. Noorani et al. 2025 train this agent on the elbow.
 
+:class:`WarmStartSAC` is SB3's SAC (Haarnoja et al. 2018, arXiv 1812.05905) with two options
+for a run that starts from a trained policy (``--init-from``): the ``learning_starts``
+warm-up transitions collected by the initial policy instead of uniform random actions, and
+critic-only gradient steps (the actor's learning rate 0) until ``actor_starts`` transitions.
+
 Hyperparameters per (environment, algorithm) live in YAML files shipped in the package
 (``brachium/rl/hyperparams/<algo>.yml``, rl-zoo3's layout: one mapping per environment id with
 ``n_envs``, ``n_timesteps``, ``policy``, ``policy_kwargs``, ``normalize``, ``env_kwargs`` and the
@@ -95,8 +100,50 @@ class DoubleDQN(DQN):
         self.logger.record("train/loss", float(np.mean(losses)))
 
 
+#: how SAC's ``learning_starts`` warm-up transitions are chosen
+WARMUP_ACTIONS = ("uniform", "policy")
+
+
+class WarmStartSAC(SAC):
+    """SB3's SAC, with its defaults SB3's SAC exactly; for a run from a trained policy:
+
+    Args:
+        warmup_actions: ``uniform`` (SB3: the ``learning_starts`` warm-up transitions from
+            uniform random actions) or ``policy`` (from the current, i.e. initial, stochastic
+            policy: the replay holds the initial policy's transitions).
+        actor_starts: transitions before the actor's first change: until then the gradient
+            steps train the critic (and the entropy coefficient) with the actor's learning
+            rate 0, so the critic learns the initial policy's values before the actor follows
+            its gradient. 0: the actor learns from the first gradient step (SB3).
+        *args, **kwargs: those of :class:`stable_baselines3.SAC`.
+    """
+
+    def __init__(self, *args: Any, warmup_actions: str = "uniform", actor_starts: int = 0,
+                 **kwargs: Any) -> None:
+        self.warmup_actions = check_choice("warmup_actions", warmup_actions, WARMUP_ACTIONS)
+        if isinstance(actor_starts, bool) or not isinstance(actor_starts, int) or \
+                actor_starts < 0:
+            raise ParameterError(f"actor_starts must be an integer >= 0 (transitions), got "
+                                 f"{actor_starts!r}")
+        self.actor_starts = actor_starts
+        super().__init__(*args, **kwargs)
+
+    def _sample_action(self, learning_starts: int, action_noise: Any = None,
+                       n_envs: int = 1) -> tuple[np.ndarray, np.ndarray]:
+        if self.warmup_actions == "policy":
+            learning_starts = 0  # SB3 samples the policy from learning_starts on
+        return super()._sample_action(learning_starts, action_noise, n_envs)
+
+    def _update_learning_rate(self, optimizers: Any) -> None:
+        super()._update_learning_rate(optimizers)
+        if self.num_timesteps < self.actor_starts:  # the critic alone (Adam: a 0 step)
+            for group in self.actor.optimizer.param_groups:
+                group["lr"] = 0.0
+
+
 #: the algorithms by name
-ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": SAC, "dqn": DQN, "ddqn": DoubleDQN}
+ALGOS: dict[str, type[BaseAlgorithm]] = {"ppo": PPO, "sac": WarmStartSAC, "dqn": DQN,
+                                         "ddqn": DoubleDQN}
 #: the action spaces each algorithm takes
 ACCEPTS: dict[str, tuple[type[spaces.Space], ...]] = {
     "ppo": (spaces.Box, spaces.Discrete, spaces.MultiDiscrete),
@@ -326,6 +373,9 @@ HYPERPARAMETER_CHECKS: dict[str, Any] = {
     "n_eval_episodes": _whole(1, 100_000), "checkpoint_freq": _whole(1),
     "bc_epochs": _whole(0, 1_000_000), "bc_batch_size": _whole(1),
     "normalize": _normalize, "policy_kwargs": _policy_kwargs,
+    "actor_starts": _whole(0),
+    "warmup_actions": lambda v: None if v in WARMUP_ACTIONS else
+    f"must be one of {', '.join(WARMUP_ACTIONS)}",
 }
 
 
@@ -363,6 +413,7 @@ def policy_kwargs(raw: Mapping[str, Any] | None) -> dict[str, Any]:
     return out
 
 
-__all__ = ["ACCEPTS", "ALGOS", "TORCH_THREADS", "TRAIN_KEYS", "AlgorithmError", "DoubleDQN",
+__all__ = ["ACCEPTS", "ALGOS", "TORCH_THREADS", "TRAIN_KEYS", "WARMUP_ACTIONS",
+           "AlgorithmError", "DoubleDQN", "WarmStartSAC",
            "algorithm", "check_action_mode", "check_action_space", "check_hyperparameters",
            "hyperparameters", "parse_value", "policy_kwargs", "schedule", "torch_threads"]

@@ -166,7 +166,9 @@ def _init_from(run: dict[str, Any], source: Path) -> dict[str, Any]:
     environment and its options the source's (the observations must mean the same), the
     actor's ``net_arch`` the source's layers, and observations are not normalised (the source
     acts on raw ones). The environment options may differ in the reward only
-    (:data:`POLICY_FIELDS`). The run records ``init_from`` (the absolute path)."""
+    (:data:`POLICY_FIELDS`). SAC's ``warmup_actions`` default to ``policy`` (the replay's
+    first ``learning_starts`` transitions are the apg policy's, not uniform random actions).
+    The run records ``init_from`` (the absolute path)."""
     from brachium.rl.apg.export import FINE_TUNERS, actor_arch, apg_parameters
 
     if run["algo"] not in FINE_TUNERS:
@@ -186,7 +188,9 @@ def _init_from(run: dict[str, Any], source: Path) -> dict[str, Any]:
                              f"policy's observations and actions their meaning differ ({said});"
                              " give the source's values with --option")
     params = dict(run["hyperparameters"])
-    params["policy_kwargs"] = actor_arch(arch, params.get("policy_kwargs"))
+    params["policy_kwargs"] = actor_arch(arch, params.get("policy_kwargs"), run["algo"])
+    if run["algo"] == "sac":  # the warm-up transitions are the initial policy's
+        params.setdefault("warmup_actions", "policy")
     normalize = params.get("normalize", False)
     if normalize:
         params["normalize"] = {**(dict(normalize) if isinstance(normalize, Mapping) else {}),
@@ -255,7 +259,7 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
         progress: show SB3's progress bar.
         callback: an extra SB3 callback (or list of them).
         argv: the command line, recorded in ``summary.json``.
-        init_from: an apg run directory whose policy PPO starts from (``--init-from``;
+        init_from: an apg run directory whose policy PPO or SAC starts from (``--init-from``;
             :mod:`brachium.rl.apg.export`).
         **env_options: environment options (``action_mode``, ``target_deg``, ...).
 
@@ -274,8 +278,8 @@ def train(env_id: str, *, algo: str, out: str | Path, timesteps: int | None = No
         from brachium.rl.apg.training import train_apg
 
         if init_from is not None:
-            raise ParameterError("--init-from starts a ppo run from an apg policy; --algo apg "
-                                 "starts from its own initial policy")
+            raise ParameterError("--init-from starts a ppo or sac run from an apg policy; "
+                                 "--algo apg starts from its own initial policy")
         return train_apg(env_id, out=out, timesteps=timesteps, n_envs=n_envs, seed=seed, hp=hp,
                          demonstrations=demonstrations, progress=progress, callback=callback,
                          **env_options)
