@@ -252,8 +252,9 @@ def test_sac_starts_from_an_apg_policy(tmp_path):
     """``--init-from`` for SAC: the actor's deterministic action equals the apg policy's and
     its noise is ``log_std_init`` in every state; with ``warmup_actions=policy`` the warm-up
     transitions are the initial policy's (not uniform); until ``actor_starts`` only the critic
-    learns (the actor moves once it is past); a trained run acts as the apg policy when its
-    actor never started; bad warm-up settings are refused by name before any work."""
+    learns (the actor moves once it is past, at actor_learning_rate); a trained run acts as
+    the apg policy when its actor never started; bad warm-up settings are refused by name
+    before any work."""
     import torch as th
 
     from brachium.rl.agents import WarmStartSAC
@@ -267,11 +268,12 @@ def test_sac_starts_from_an_apg_policy(tmp_path):
     kwargs = actor_arch(apg.arch, {"net_arch": [8], "log_std_init": -5.0}, "sac")
     assert kwargs["net_arch"] == {"pi": [6], "qf": [8]} and kwargs["activation_fn"] == "tanh"
 
-    def model(actor_starts: int) -> WarmStartSAC:
+    def model(actor_starts: int, actor_learning_rate: float | None = None) -> WarmStartSAC:
         env = brachium.rl.make_vec_env(ELBOW, 2, seed=0, action_map="linear", **SHORT)
         sac = WarmStartSAC("MlpPolicy", env, policy_kwargs=policy_kwargs(kwargs), seed=0,
                            device="cpu", learning_starts=60, batch_size=16, ent_coef=1e-3,
-                           warmup_actions="policy", actor_starts=actor_starts)
+                           warmup_actions="policy", actor_starts=actor_starts,
+                           actor_learning_rate=actor_learning_rate)
         load_into(sac, apg.arch, apg.theta)
         return sac
 
@@ -294,9 +296,13 @@ def test_sac_starts_from_an_apg_policy(tmp_path):
                                atol=1e-6)  # the actor has not moved
     assert max(float((a.detach() - b).abs().max()) for a, b in zip(
         sac.critic.parameters(), critic, strict=True)) > 1e-4  # the critic has
-    moved = model(0)
+    assert sac.actor.optimizer.param_groups[0]["lr"] == 0.0
+    assert sac.critic.optimizer.param_groups[0]["lr"] == 3e-4  # SB3's default
+    moved = model(0, actor_learning_rate=2e-4)
     moved.learn(120)
     assert np.abs(moved.predict(obs, deterministic=True)[0] - apg.predict(obs)[0]).max() > 1e-4
+    assert moved.actor.optimizer.param_groups[0]["lr"] == 2e-4
+    assert moved.critic.optimizer.param_groups[0]["lr"] == 3e-4
 
     run = train(ELBOW, algo="sac", out=tmp_path / "sac", seed=0, timesteps=96, n_envs=2,
                 hp={"learning_starts": 48, "batch_size": 16, "actor_starts": 10**6,
@@ -310,7 +316,8 @@ def test_sac_starts_from_an_apg_policy(tmp_path):
     np.testing.assert_allclose(a.u, b.u, atol=1e-5)
     for hp, match in (({"warmup_actions": "random"}, "warmup_actions must be one of uniform, "
                        "policy, got 'random'"), ({"actor_starts": -1}, "actor_starts must be "
-                                                 "an integer in \\[0, ")):
+                                                 "an integer in \\[0, "),
+                      ({"actor_learning_rate": 0}, "actor_learning_rate must be in \\(0, 10\\]")):
         with pytest.raises(brachium.errors.ParameterError, match=match):
             train(ELBOW, algo="sac", out=tmp_path / "bad", timesteps=96, hp=hp,
                   init_from=source, progress=False, action_map="linear", **SHORT)

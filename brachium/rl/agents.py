@@ -115,17 +115,24 @@ class WarmStartSAC(SAC):
             steps train the critic (and the entropy coefficient) with the actor's learning
             rate 0, so the critic learns the initial policy's values before the actor follows
             its gradient. 0: the actor learns from the first gradient step (SB3).
+        actor_learning_rate: the actor's constant learning rate (from ``actor_starts`` on);
+            None: SB3's, the ``learning_rate`` schedule of the critics.
         *args, **kwargs: those of :class:`stable_baselines3.SAC`.
     """
 
     def __init__(self, *args: Any, warmup_actions: str = "uniform", actor_starts: int = 0,
-                 **kwargs: Any) -> None:
+                 actor_learning_rate: float | None = None, **kwargs: Any) -> None:
         self.warmup_actions = check_choice("warmup_actions", warmup_actions, WARMUP_ACTIONS)
         if isinstance(actor_starts, bool) or not isinstance(actor_starts, int) or \
                 actor_starts < 0:
             raise ParameterError(f"actor_starts must be an integer >= 0 (transitions), got "
                                  f"{actor_starts!r}")
         self.actor_starts = actor_starts
+        if actor_learning_rate is not None and (isinstance(actor_learning_rate, bool) or not (
+                isinstance(actor_learning_rate, int | float) and 0 < actor_learning_rate <= 10)):
+            raise ParameterError(f"actor_learning_rate must be a number in (0, 10] or None, "
+                                 f"got {actor_learning_rate!r}")
+        self.actor_learning_rate = actor_learning_rate
         super().__init__(*args, **kwargs)
 
     def _sample_action(self, learning_starts: int, action_noise: Any = None,
@@ -136,9 +143,12 @@ class WarmStartSAC(SAC):
 
     def _update_learning_rate(self, optimizers: Any) -> None:
         super()._update_learning_rate(optimizers)
+        rate = self.actor_learning_rate
         if self.num_timesteps < self.actor_starts:  # the critic alone (Adam: a 0 step)
+            rate = 0.0
+        if rate is not None:
             for group in self.actor.optimizer.param_groups:
-                group["lr"] = 0.0
+                group["lr"] = float(rate)
 
 
 #: the algorithms by name
@@ -373,7 +383,7 @@ HYPERPARAMETER_CHECKS: dict[str, Any] = {
     "n_eval_episodes": _whole(1, 100_000), "checkpoint_freq": _whole(1),
     "bc_epochs": _whole(0, 1_000_000), "bc_batch_size": _whole(1),
     "normalize": _normalize, "policy_kwargs": _policy_kwargs,
-    "actor_starts": _whole(0),
+    "actor_starts": _whole(0), "actor_learning_rate": _real(0, 10, low_open=True),
     "warmup_actions": lambda v: None if v in WARMUP_ACTIONS else
     f"must be one of {', '.join(WARMUP_ACTIONS)}",
 }
