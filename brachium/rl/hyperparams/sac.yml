@@ -31,6 +31,9 @@ default:
 # seeds settle on different strategies (late at the ends of the range, or co-contracting);
 # batch 1024 with one gradient step per 8 transitions (180 000) gave 77/58 % on seeds 0-1,
 # terminal_weight 20 and target_entropy -6 46 % and 27 % on seed 0.
+# Third round (docs/rl.md, "SAC, third round"): unchanged; gSDE (use_sde) held 36 % on seed 0,
+# and SAC started from the gradient-trained policy (--init-from, WarmStartSAC's critic-only
+# warm-up) does not keep it: 100 % -> 52-68 % within 40 000 transitions of its actor's updates.
 brachium/ElbowReach-v0:
   n_envs: 8
   n_timesteps: 120000
