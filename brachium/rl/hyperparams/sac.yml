@@ -33,7 +33,9 @@ default:
 # terminal_weight 20 and target_entropy -6 46 % and 27 % on seed 0.
 # Third round (docs/rl.md, "SAC, third round"): unchanged; gSDE (use_sde) held 36 % on seed 0,
 # and SAC started from the gradient-trained policy (--init-from, WarmStartSAC's critic-only
-# warm-up) does not keep it: 100 % -> 52-68 % within 40 000 transitions of its actor's updates.
+# warm-up) does not keep it: 100 % -> 52-68 % within 40 000 transitions of its actor's updates
+# at actor_learning_rate 1e-6 or more; at 1e-7 it holds 100 % on 5 seeds (the teacher's result,
+# a documented command there, not this entry).
 brachium/ElbowReach-v0:
   n_envs: 8
   n_timesteps: 120000
