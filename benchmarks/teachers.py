@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import time
 from pathlib import Path
@@ -87,7 +88,15 @@ def main(argv: list[str] | None = None) -> int:
         print(__doc__, file=sys.stderr)
         return 2
     emit(**machine_info(git=os.popen("git rev-parse --short HEAD").read().strip()))
-    train(argv[1:])
+    from brachium import interrupts
+
+    try:
+        with interrupts.handling_interrupts():  # SIGTERM: the run saved and marked interrupted
+            train(argv[1:])
+    except KeyboardInterrupt as error:
+        print(f"teachers.py: interrupted; the run is marked so and resumes ({error})",
+              file=sys.stderr)
+        return interrupts.exit_code(getattr(error, "signum", None) or signal.SIGINT)
     return 0
 
 
