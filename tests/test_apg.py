@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from typing import Any
 
 import numpy as np
 import pytest
@@ -262,7 +263,8 @@ def test_sac_starts_from_an_apg_policy(tmp_path):
     from brachium.rl.apg.export import actor_arch, load_into
 
     source = train(ELBOW, algo="apg", out=tmp_path / "apg", seed=1,
-                   hp={**TINY, "n_iterations": 2}, progress=False, **SHORT)
+                   hp={**TINY, "n_iterations": 2, "start_ramp_s": None},
+                   progress=False, **SHORT)  # SB3 cannot hold a ramp-in
     apg = load_policy(source).model
     apg = MLPPolicy(apg.arch, apg.theta + np.random.default_rng(0).normal(
         0, 0.3, apg.theta.shape))  # actions that vary with the observation
@@ -431,12 +433,10 @@ def test_residual_policy_holds_at_zero_change(residual_loop):
     np.testing.assert_allclose(residual_excitation(np.full(3, 0.5), a), (1 + a) / 2)
 
 
-def test_residual_gradient_and_environment(residual_loop):
-    """The residual policy's gradient against central differences (random direction and
-    single coordinates), and its episodes in the graph against the environments'."""
-    loop = residual_loop
-    theta = _theta(loop, 2)
-    theta[loop.arch.slices()[-1][1]] = 0.0  # changes of both signs (not every muscle off)
+def _gradient_matches_central_differences(loop: ClosedLoop, theta: np.ndarray) -> Any:
+    """Assert the compiled gradient of a 2-row loss at ``theta`` against central differences
+    (a random direction, and the first, middle and last coordinates); returns the compiled
+    forward pass."""
     x0, c = loop.instances(loop.sample(np.random.default_rng(7), 2))
     forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
     _, grad = gradient.rows(theta, x0, c, _w(loop))
@@ -455,6 +455,16 @@ def test_residual_gradient_and_environment(residual_loop):
         e[i] = eps
         assert (f(theta + e) - f(theta - e)) / (2 * eps) == pytest.approx(
             grad[i], rel=1e-4, abs=1e-8 * np.abs(grad).max())
+    return forward
+
+
+def test_residual_gradient_and_environment(residual_loop):
+    """The residual policy's gradient against central differences (random direction and
+    single coordinates), and its episodes in the graph against the environments'."""
+    loop = residual_loop
+    theta = _theta(loop, 2)
+    theta[loop.arch.slices()[-1][1]] = 0.0  # changes of both signs (not every muscle off)
+    forward = _gradient_matches_central_differences(loop, theta)
     options = loop.sample(np.random.default_rng(5), 2)
     x0, c = loop.instances(options)
     _, _, s_end = forward.rows(theta, x0, c, _w(loop))
@@ -541,24 +551,7 @@ def test_rate_gradient_and_environment(rate_loop):
     loop = ClosedLoop(rate_loop.config, hidden=(6,), rate=(0.5, 1e-3))
     theta = _theta(loop, 2)
     theta[loop.arch.slices()[-1][1]] = 0.0  # changes of both signs
-    x0, c = loop.instances(loop.sample(np.random.default_rng(7), 2))
-    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
-    _, grad = gradient.rows(theta, x0, c, _w(loop))
-    grad = grad.ravel()
-
-    def f(th: np.ndarray) -> float:
-        return float(forward.rows(th, x0, c, _w(loop))[0].ravel()[0])
-
-    v = np.random.default_rng(3).standard_normal(theta.size)
-    v /= np.linalg.norm(v)
-    eps = 1e-6
-    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
-        float(grad @ v), rel=1e-5)
-    for i in (0, theta.size // 2, theta.size - 1):
-        e = np.zeros(theta.size)
-        e[i] = eps
-        assert (f(theta + e) - f(theta - e)) / (2 * eps) == pytest.approx(
-            grad[i], rel=1e-4, abs=1e-8 * np.abs(grad).max())
+    forward = _gradient_matches_central_differences(loop, theta)
     options = loop.sample(np.random.default_rng(5), 3)
     x0, c = loop.instances(options)
     _, _, s_end = forward.rows(theta, x0[:2], c[:2], _w(loop))

@@ -50,25 +50,20 @@ def apg_parameters(run_dir: str | Path) -> tuple[Architecture, np.ndarray, dict[
         raise ParameterError(f"--init-from {run_dir}: not a run of --algo {ALGO} "
                              "(its config.json names another algorithm, or there is none)")
     policy = load_apg_policy(run_dir)
-    if policy.model.arch.residual:
-        raise ParameterError(
-            f"--init-from {run_dir}: the apg policy is residual (policy_output=residual: "
-            f"u = a + max(d, 0)(1 - a) + min(d, 0) a, a the observed activation), which SB3's "
-            f"actor (action_net(policy_net(obs)), Linear and tanh layers) cannot represent: "
-            f"it has no path from the observation to the action besides the MLP; start PPO "
-            f"from an apg run with policy_output=action")
-    if policy.model.arch.ramp is not None:
-        raise ParameterError(
-            f"--init-from {run_dir}: the apg policy has a ramp-in (start_ramp_s: its "
-            f"excitation blended with the observed activation at the start), which SB3's "
-            f"actor (action_net(policy_net(obs)), Linear and tanh layers) cannot represent; "
-            f"start PPO from an apg run without it")
-    if policy.model.arch.rate is not None:
-        raise ParameterError(
-            f"--init-from {run_dir}: the apg policy outputs the excitation's rate "
-            f"(policy_output=rate: the change of its logit from the previous excitation), "
-            f"which SB3's actor (action_net(policy_net(obs)), Linear and tanh layers) cannot "
-            f"represent; start PPO from an apg run with policy_output=action")
+    arch = policy.model.arch
+    for present, what, fix in (
+            (arch.residual, "is residual (policy_output=residual: u = a + max(d, 0)(1 - a) + "
+             "min(d, 0) a, a the observed activation): it has no path from the observation "
+             "to the action besides the MLP", "with policy_output=action"),
+            (arch.ramp is not None, "has a ramp-in (start_ramp_s: its excitation blended "
+             "with the observed activation at the start)", "without it"),
+            (arch.rate is not None, "outputs the excitation's rate (policy_output=rate: the "
+             "change of its logit from the previous excitation)", "with policy_output=action")):
+        if present:
+            raise ParameterError(
+                f"--init-from {run_dir}: the apg policy {what}, which SB3's actor "
+                f"(action_net(policy_net(obs)), Linear and tanh layers) cannot represent; "
+                f"start from an apg run {fix}")
     return policy.model.arch, policy.model.theta, dict(policy.config)
 
 
