@@ -208,20 +208,21 @@ class ClosedLoop:
 
     def _residual_index(self) -> tuple[int, ...]:
         """The observation index of each muscle's activation (the entries after the
-        coordinates and the speeds, :meth:`_observation_function`), for a residual policy;
-        ParameterError where the residual is not defined."""
+        coordinates and the speeds, :meth:`_observation_function`), for a residual, rate or
+        ramp-in policy; ParameterError where they are not defined."""
         model = self.model
         if len(model.activation_states) != len(self.muscles):
             raise ParameterError(
-                f"a residual or rate policy (policy_output=residual, rate) needs one "
-                f"activation state per muscle in the observation; model {model.name!r} has "
-                f"{len(model.activation_states)} for {len(self.muscles)} muscles")
+                f"a residual, rate or ramp-in policy (policy_output=residual, rate; "
+                f"start_ramp_s) needs one activation state per muscle in the observation; "
+                f"model {model.name!r} has {len(model.activation_states)} for "
+                f"{len(self.muscles)} muscles")
         if self.config.action_map != "linear":
             raise ParameterError(
-                f"a residual or rate policy (policy_output=residual, rate) gives the action "
-                f"of the linear map (a = 2u - 1); action_map={self.config.action_map!r} is "
-                f"not supported, "
-                f"use action_map='linear'")
+                f"a residual, rate or ramp-in policy (policy_output=residual, rate; "
+                f"start_ramp_s) gives the action of the linear map (a = 2u - 1); "
+                f"action_map={self.config.action_map!r} is not supported, use "
+                f"action_map='linear'")
         first = len(model.coordinates) + len(model.speeds)
         return tuple(first + j for j in range(len(model.activation_states)))
 

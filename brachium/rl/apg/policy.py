@@ -240,17 +240,8 @@ def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.
     for w, b, n_out, n_in in layers:
         W = theta[w].reshape((n_out, n_in), order="F")
         h = np.tanh(h @ W.T + theta[b])
-    if arch.residual:
-        return 2.0 * residual_excitation(h, obs[:, list(arch.residual)]) - 1.0
-    if arch.rate is not None:
-        rt = arch.rate
-        return 2.0 * rate_excitation(h, obs[:, list(rt.previous)], obs[:, list(rt.start)],
-                                     obs[:, [rt.time]], rt.step, rt.floor) - 1.0
-    if arch.ramp is not None:
-        rp = arch.ramp
-        return 2.0 * ramp_excitation((h + 1.0) / 2.0, obs[:, list(rp.start)],
-                                     obs[:, [rp.time]], rp.tau) - 1.0
-    return h
+    return _output(arch, h, lambda idx: obs[:, list(idx)],
+                   (np.where, np.maximum, np.minimum, np.exp))
 
 
 def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
@@ -306,19 +297,27 @@ def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
     for w, b, n_out, n_in in arch.slices():
         W = ca.reshape(theta[w.start:w.stop], n_out, n_in)
         h = ca.tanh(ca.mtimes(W, h) + theta[b.start:b.stop])
+    return _output(arch, h, lambda idx: ca.vertcat(*[obs[i] for i in idx]),
+                   (ca.if_else, ca.fmax, ca.fmin, ca.exp))
+
+
+def _output(arch: Architecture, h: Any, pick: Callable[[Sequence[int]], Any],
+            ops: tuple[Callable[..., Any], ...]) -> Any:
+    """The action from the last tanh layer ``h``: ``h`` itself, or the ``linear`` map's
+    action 2u − 1 of the residual, rate or ramp-in excitation u; ``pick(idx)`` the
+    observation entries ``idx``, ``ops`` numpy's or CasADi's (where, fmax, fmin, exp), so
+    that :func:`forward_numpy` and :func:`forward_casadi` evaluate one formula."""
+    where, fmax, fmin, exp = ops
     if arch.residual:
-        a = ca.vertcat(*[obs[i] for i in arch.residual])
-        return 2.0 * residual_excitation(h, a, ca.fmax, ca.fmin) - 1.0
+        return 2.0 * residual_excitation(h, pick(arch.residual), fmax, fmin) - 1.0
     if arch.rate is not None:
         rt = arch.rate
-        pick = lambda idx: ca.vertcat(*[obs[i] for i in idx])  # noqa: E731
-        u = rate_excitation(h, pick(rt.previous), pick(rt.start), obs[rt.time], rt.step,
-                            rt.floor, ca.if_else, ca.fmax, ca.fmin, ca.exp)
-        return 2.0 * u - 1.0
+        return 2.0 * rate_excitation(h, pick(rt.previous), pick(rt.start), pick((rt.time,)),
+                                     rt.step, rt.floor, where, fmax, fmin, exp) - 1.0
     if arch.ramp is not None:
         rp = arch.ramp
-        a = ca.vertcat(*[obs[i] for i in rp.start])
-        return 2.0 * ramp_excitation((h + 1.0) / 2.0, a, obs[rp.time], rp.tau, ca.exp) - 1.0
+        return 2.0 * ramp_excitation((h + 1.0) / 2.0, pick(rp.start), pick((rp.time,)),
+                                     rp.tau, exp) - 1.0
     return h
 
 
