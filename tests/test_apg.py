@@ -711,3 +711,70 @@ def test_ramp_in_starts_at_rest_and_has_the_gradient(tmp_path):
     assert plan(ELBOW)["hyperparameters"]["start_ramp_s"] == 0.1
     assert "start_ramp_s" not in plan(ELBOW, hp={"policy_output": "rate"})["hyperparameters"]
     assert ClosedLoop(make_config("reach", **SHORT), hidden=(6,), ramp_s=None).arch.ramp is None
+
+
+def test_a_learnt_ramp_pace_is_tau_at_zero_and_has_the_gradient(tmp_path):
+    """``start_ramp_spread``: the pace's parameters (after the MLP's) at zero give the plain
+    ramp-in to the bit; away from zero each muscle's τ_i = τ e^(s tanh(c_i + v_i · o))
+    (computed here independently), the first excitation is still the observed activation,
+    the graph's gradient with respect to the pace's parameters equals central differences,
+    and a trained run reloads its pace."""
+    loop = ClosedLoop(make_config("reach", **SHORT), hidden=(6,), ramp_s=0.05, ramp_spread=1.5)
+    fixed = ClosedLoop(make_config("reach", **SHORT), hidden=(6,), ramp_s=0.05)
+    arch, rp = loop.arch, loop.arch.ramp
+    assert arch.n_params == fixed.arch.n_params + arch.n_act * (arch.n_obs + 1)
+    theta = np.concatenate([_theta(fixed, 2), np.zeros(arch.n_params - fixed.arch.n_params)])
+    x0, c = loop.instances(loop.sample(np.random.default_rng(4), 5))
+    obs = np.array([np.asarray(loop.observation(loop._start_outputs(x, cc), cc, 0.0)).ravel()
+                    for x, cc in zip(x0, c, strict=True)])
+    later = obs.copy()
+    later[:, rp.time] = 0.5
+    np.testing.assert_array_equal(forward_numpy(arch, theta, later),
+                                  forward_numpy(fixed.arch, theta[:fixed.arch.n_mlp], later))
+    rng = np.random.default_rng(7)
+    theta[fixed.arch.n_params:] = rng.normal(0, 0.5, arch.n_params - fixed.arch.n_params)
+    u0 = (forward_numpy(arch, theta, obs) + 1) / 2
+    np.testing.assert_allclose(u0, x0[:, list(loop.model.activation_states)], rtol=0,
+                               atol=1e-12)
+    vs, cs = arch.ramp_slices()
+    V = theta[vs].reshape((arch.n_act, arch.n_obs), order="F")
+    tau_i = rp.tau * np.exp(1.5 * np.tanh(later @ V.T + theta[cs]))
+    assert np.ptp(tau_i) > 0.1 * rp.tau  # the pace differs between muscles and rows
+    plain = dataclasses.replace(fixed.arch, ramp=None)
+    pi = (forward_numpy(plain, theta[:plain.n_params], later) + 1) / 2
+    a = later[:, list(rp.start)]
+    np.testing.assert_allclose((forward_numpy(arch, theta, later) + 1) / 2,
+                               a + (1 - np.exp(-0.5 / tau_i)) * (pi - a), rtol=0, atol=1e-12)
+    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
+    _, grad = gradient.rows(theta, x0[:2], c[:2], _w(loop))
+    grad = grad.ravel()
+    v = np.zeros(theta.size)
+    v[fixed.arch.n_params:] = rng.standard_normal(theta.size - fixed.arch.n_params)
+    v /= np.linalg.norm(v)
+    assert abs(float(grad @ v)) > 1e-8  # the pace moves the loss
+
+    def f(th: np.ndarray) -> float:
+        return float(forward.rows(th, x0[:2], c[:2], _w(loop))[0].ravel()[0])
+
+    eps = 1e-6
+    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
+        float(grad @ v), rel=1e-5)
+    # the graph's episodes are the environments' under the learnt pace
+    options = loop.sample(np.random.default_rng(5), 2)
+    x0, c = loop.instances(options)
+    _, _, s_end = forward.rows(theta, x0, c, _w(loop))
+    policy = TrainedPolicy(ELBOW, dict(SHORT), loop.task, "reach", MLPPolicy(arch, theta),
+                           algo="apg")
+    np.testing.assert_allclose(s_end[:, : loop.model.nx],
+                               [t.x[-1] for t in rollout(policy, options)], rtol=0, atol=1e-5)
+    hp = {**TINY, "n_iterations": 2, "start_ramp_s": 0.05, "start_ramp_spread": 1.5,
+          "initial_policy": "hold"}
+    run = train(ELBOW, algo="apg", out=tmp_path / "pace", seed=1, hp=hp, progress=False,
+                **SHORT)
+    loaded = load_policy(run).model
+    assert loaded.arch.ramp == rp and loaded.theta.shape == (arch.n_params,)
+    assert np.any(loaded.theta[fixed.arch.n_params:] != 0)  # two Adam steps moved the pace
+    with pytest.raises(brachium.errors.ParameterError, match="start_ramp_spread"):
+        plan(ELBOW, hp={"start_ramp_spread": 6})
+    with pytest.raises(brachium.errors.ParameterError, match="start_ramp_s"):
+        plan(ELBOW, hp={"start_ramp_s": None, "start_ramp_spread": 1.0})

@@ -121,7 +121,9 @@ def load_apg_policy(run_dir: str | Path) -> TrainedPolicy:
                           float(data["rate_step"]), float(data["rate_floor"])) \
             if "rate_previous" in data.files else None
         ramp = RampIn(tuple(int(i) for i in data["ramp_start"]), int(data["ramp_time"]),
-                      float(data["ramp_tau"])) if "ramp_start" in data.files else None
+                      float(data["ramp_tau"]),
+                      float(data["ramp_spread"]) if "ramp_spread" in data.files else 0.0) \
+            if "ramp_start" in data.files else None
         arch = Architecture(int(data["n_obs"]), tuple(int(h) for h in data["hidden"]),
                             int(data["n_act"]), residual, rate, ramp)
         theta = data["theta"].copy()

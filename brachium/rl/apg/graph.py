@@ -122,6 +122,8 @@ class ClosedLoop:
         ramp_s: τ [s] of a ramp-in (:class:`brachium.rl.apg.policy.RampIn`: the plain
             output blended with the observed activations at the start); None: none. Needs
             activation dynamics and the ``linear`` action map.
+        ramp_spread: s of a ramp-in's learnt pace (:class:`brachium.rl.apg.policy.RampIn`;
+            0: the pace τ, no parameters).
 
     Attributes:
         arch: the policy's layer sizes.
@@ -134,7 +136,8 @@ class ClosedLoop:
     def __init__(self, config: EnvConfig, hidden: Sequence[int] = (32, 32),
                  weights: LossWeights = LossWeights(), expand: bool = False,
                  residual: bool = False, rate: tuple[float, float] | None = None,
-                 scaled_terms: Sequence[str] = (), ramp_s: float | None = None) -> None:
+                 scaled_terms: Sequence[str] = (), ramp_s: float | None = None,
+                 ramp_spread: float = 0.0) -> None:
         check_differentiable(config)
         self.config, self.weights = config, weights
         self.expand = expand
@@ -190,7 +193,7 @@ class ClosedLoop:
                                  self._residual_index() if residual else (),
                                  self._rate_output(*rate) if rate is not None else None,
                                  RampIn(self._residual_index(), self.n_obs - 1,
-                                        float(ramp_s) / task.duration)
+                                        float(ramp_s) / task.duration, float(ramp_spread))
                                  if ramp_s is not None else None)
         self._start_outputs = self._start_function()
         self.episode = self._episode_function()

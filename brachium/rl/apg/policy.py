@@ -28,7 +28,12 @@ A **ramp-in** (``Architecture.ramp``, :class:`RampIn`) blends the plain output's
 π with each muscle's observed activation a at the start of the episode:
 u = a + (1 − e^(−t/τ)) (π − a) (:func:`ramp_excitation`), so that u = a at t = 0 (the start
 states hold the posture: the policy starts at rest whatever π) and the excitation can leave
-the holding activation only at the pace of τ; after a few τ it is the plain policy.
+the holding activation only at the pace of τ; after a few τ it is the plain policy. With a
+**learnt pace** (``RampIn.spread`` > 0) each muscle's time constant is a function of the
+observation, ln τ_i = ln τ + s tanh(c_i + v_i · o) (:func:`ramp_time_constants`), its
+n_act × (n_obs + 1) parameters after the MLP's in θ and zero at the start (τ_i = τ): they act
+only on the ramp's first few τ, so Adam's per-parameter step size lets the start be learnt at
+the full rate however small its share of the gradient.
 """
 
 from __future__ import annotations
@@ -86,16 +91,22 @@ class RampIn:
         start: the observation index of each action's activation.
         time: the observation index of the time fraction t / T.
         tau: τ / T, the ramp's time constant as a fraction of the episode (-).
+        spread: s, the largest change of ln τ_i a learnt pace may make (0: τ for every muscle
+            and observation, no parameters; :func:`ramp_time_constants`) (-).
     """
 
     start: tuple[int, ...]
     time: int
     tau: float
+    spread: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0 < self.tau <= 10:
             raise ParameterError(f"the ramp-in's time constant must lie in (0, 10] episode "
                                  f"durations, got {self.tau}")
+        if not 0 <= self.spread <= 5:
+            raise ParameterError(f"the ramp-in's spread (start_ramp_spread, the largest "
+                                 f"change of ln tau) must lie in [0, 5], got {self.spread}")
 
 
 @dataclass(frozen=True)
@@ -140,10 +151,24 @@ class Architecture:
         return (self.n_obs, *self.hidden, self.n_act)
 
     @property
-    def n_params(self) -> int:
-        """Length of θ."""
+    def n_mlp(self) -> int:
+        """Length of the MLP's part of θ (the whole θ but for a learnt ramp pace)."""
         s = self.sizes
         return sum(s[i] * s[i + 1] + s[i + 1] for i in range(len(s) - 1))
+
+    @property
+    def n_params(self) -> int:
+        """Length of θ: the MLP's parameters, then a learnt ramp pace's."""
+        learnt = self.ramp is not None and self.ramp.spread > 0
+        return self.n_mlp + (self.n_act * (self.n_obs + 1) if learnt else 0)
+
+    def ramp_slices(self) -> tuple[slice, slice] | None:
+        """The slices of a learnt ramp pace's V (n_act × n_obs, column-major) and c (n_act)
+        in θ; None without one."""
+        if self.ramp is None or self.ramp.spread == 0:
+            return None
+        k, n = self.n_mlp, self.n_act * self.n_obs
+        return slice(k, k + n), slice(k + n, k + n + self.n_act)
 
     def slices(self) -> list[tuple[slice, slice, int, int]]:
         """Per layer: the slices of W and b in θ, and (n_out, n_in)."""
@@ -212,12 +237,22 @@ def rate_excitation(delta: Any, previous: Any, start: Any, tau: Any, step: float
     return r / (r + (1.0 - r) * exp(-step * delta))
 
 
-def ramp_excitation(pi: Any, a: Any, tau_frac: Any, tau: float,
+def ramp_excitation(pi: Any, a: Any, tau_frac: Any, tau: Any,
                     exp: Callable[[Any], Any] = np.exp) -> Any:
     """The excitation of a ramp-in: u = a + (1 − e^(−t/τ)) (π − a), π the plain output's
     excitation, a the observed activation, ``tau_frac`` the observed time fraction t / T and
-    ``tau`` τ / T; ``exp`` numpy's or CasADi's."""
+    ``tau`` τ / T (one, or one per muscle: :func:`ramp_time_constants`); ``exp`` numpy's or
+    CasADi's."""
     return a + (1.0 - exp(-tau_frac / tau)) * (pi - a)
+
+
+def ramp_time_constants(tau: float, spread: float, z: Any,
+                        exp: Callable[[Any], Any] = np.exp,
+                        tanh: Callable[[Any], Any] = np.tanh) -> Any:
+    """A learnt ramp pace's time constants τ_i = τ e^(s tanh z_i) (as fractions of the
+    episode), z_i = c_i + v_i · o the pace's linear function of the observation o: τ at
+    z = 0, within a factor e^s of it everywhere."""
+    return tau * exp(spread * tanh(z))
 
 
 def zero_residual(arch: Architecture, theta: np.ndarray) -> np.ndarray:
@@ -240,8 +275,11 @@ def forward_numpy(arch: Architecture, theta: np.ndarray, obs: np.ndarray) -> np.
     for w, b, n_out, n_in in layers:
         W = theta[w].reshape((n_out, n_in), order="F")
         h = np.tanh(h @ W.T + theta[b])
+    rs = arch.ramp_slices()
+    z = None if rs is None else \
+        obs @ theta[rs[0]].reshape((arch.n_act, arch.n_obs), order="F").T + theta[rs[1]]
     return _output(arch, h, lambda idx: obs[:, list(idx)],
-                   (np.where, np.maximum, np.minimum, np.exp))
+                   (np.where, np.maximum, np.minimum, np.exp, np.tanh), z)
 
 
 def fit_parameters(arch: Architecture, theta: np.ndarray, obs: np.ndarray,
@@ -297,17 +335,22 @@ def forward_casadi(arch: Architecture, theta: ca.MX | ca.SX, obs: ca.MX | ca.SX
     for w, b, n_out, n_in in arch.slices():
         W = ca.reshape(theta[w.start:w.stop], n_out, n_in)
         h = ca.tanh(ca.mtimes(W, h) + theta[b.start:b.stop])
+    rs = arch.ramp_slices()
+    z = None if rs is None else \
+        ca.mtimes(ca.reshape(theta[rs[0].start:rs[0].stop], arch.n_act, arch.n_obs), obs) \
+        + theta[rs[1].start:rs[1].stop]
     return _output(arch, h, lambda idx: ca.vertcat(*[obs[i] for i in idx]),
-                   (ca.if_else, ca.fmax, ca.fmin, ca.exp))
+                   (ca.if_else, ca.fmax, ca.fmin, ca.exp, ca.tanh), z)
 
 
 def _output(arch: Architecture, h: Any, pick: Callable[[Sequence[int]], Any],
-            ops: tuple[Callable[..., Any], ...]) -> Any:
+            ops: tuple[Callable[..., Any], ...], z: Any = None) -> Any:
     """The action from the last tanh layer ``h``: ``h`` itself, or the ``linear`` map's
     action 2u − 1 of the residual, rate or ramp-in excitation u; ``pick(idx)`` the
-    observation entries ``idx``, ``ops`` numpy's or CasADi's (where, fmax, fmin, exp), so
-    that :func:`forward_numpy` and :func:`forward_casadi` evaluate one formula."""
-    where, fmax, fmin, exp = ops
+    observation entries ``idx``, ``ops`` numpy's or CasADi's (where, fmax, fmin, exp, tanh),
+    ``z`` a learnt ramp pace's linear function of the observation (None: none), so that
+    :func:`forward_numpy` and :func:`forward_casadi` evaluate one formula."""
+    where, fmax, fmin, exp, tanh = ops
     if arch.residual:
         return 2.0 * residual_excitation(h, pick(arch.residual), fmax, fmin) - 1.0
     if arch.rate is not None:
@@ -316,8 +359,9 @@ def _output(arch: Architecture, h: Any, pick: Callable[[Sequence[int]], Any],
                                      rt.step, rt.floor, where, fmax, fmin, exp) - 1.0
     if arch.ramp is not None:
         rp = arch.ramp
+        tau = rp.tau if z is None else ramp_time_constants(rp.tau, rp.spread, z, exp, tanh)
         return 2.0 * ramp_excitation((h + 1.0) / 2.0, pick(rp.start), pick((rp.time,)),
-                                     rp.tau, exp) - 1.0
+                                     tau, exp) - 1.0
     return h
 
 
@@ -350,4 +394,4 @@ class MLPPolicy:
 
 __all__ = ["Architecture", "MLPPolicy", "RampIn", "RateOutput", "fit_parameters",
            "forward_casadi", "forward_numpy", "initial_parameters", "ramp_excitation",
-           "rate_excitation", "residual_excitation", "zero_residual"]
+           "ramp_time_constants", "rate_excitation", "residual_excitation", "zero_residual"]

@@ -61,7 +61,7 @@ KEYS = ("n_iterations", "batch_size", "net_arch", "learning_rate", "final_learni
         "n_eval_episodes", "checkpoint_freq", "backend", "terminal_shape",
         "terminal_weight_start", "anneal_fraction", "initial_policy", "hold_pairs",
         "hold_floor", "policy_output", "rate_step", "rate_floor", "jerk_scale_start",
-        "start_ramp_s")
+        "start_ramp_s", "start_ramp_spread")
 #: the initial policies (``initial_policy``): ``fixed`` the excitation ``initial_excitation``
 #: whatever the observation; ``hold`` fitted to keep the current activations
 #: (:meth:`ClosedLoop.hold_pairs`)
@@ -118,6 +118,7 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                     f"activations; policy_output={hp['policy_output']} starts from a zero "
                     f"change (the hold exact), so leave start_ramp_s out")
             hp.pop("start_ramp_s", None)
+            hp.pop("start_ramp_spread", None)
     if "rate_step" in hp:
         hp["rate_step"] = float(hp["rate_step"])
         if not 0 < hp["rate_step"] <= 20:
@@ -135,6 +136,16 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                                  f"{hp['hold_floor']}")
     if "hold_pairs" in hp:
         hp["hold_pairs"] = check_int("hyperparameter hold_pairs", hp["hold_pairs"], low=1)
+    if hp.get("start_ramp_spread") is not None:
+        hp["start_ramp_spread"] = float(hp["start_ramp_spread"])
+        if not 0 <= hp["start_ramp_spread"] <= 5:
+            raise ParameterError(f"hyperparameter start_ramp_spread (the largest change of "
+                                 f"the ramp-in's ln tau a learnt pace makes) must lie in "
+                                 f"[0, 5], got {hp['start_ramp_spread']}")
+        if hp.get("start_ramp_s") is None and hp["start_ramp_spread"] > 0:
+            raise ParameterError("hyperparameter start_ramp_spread learns the pace of a "
+                                 "ramp-in; give start_ramp_s (its time constant at the "
+                                 "start, s) too")
     for key in ("terminal_weight_start", "anneal_fraction", "jerk_scale_start",
                 "start_ramp_s"):
         if hp.get(key) is not None:
@@ -209,7 +220,8 @@ def closed_loop(run: Mapping[str, Any]) -> ClosedLoop:
                       rate=(float(hp.get("rate_step", 1.0)), float(hp.get("rate_floor", 1e-3)))
                       if hp.get("policy_output", "action") == "rate" else None,
                       scaled_terms=("jerk",) if hp.get("jerk_scale_start") is not None else (),
-                      ramp_s=hp.get("start_ramp_s"))
+                      ramp_s=hp.get("start_ramp_s"),
+                      ramp_spread=float(hp.get("start_ramp_spread") or 0.0))
 
 
 def terminal_weight(hp: Mapping[str, Any], iteration: int) -> float:
@@ -380,11 +392,14 @@ def train_apg(env_id: str, *, out: str | Path, timesteps: int | None = None,
         if loop.arch.residual or loop.arch.rate is not None:
             theta = zero_residual(loop.arch, theta)
         elif hp_.get("initial_policy", "fixed") == "hold":
-            # a ramp-in's plain output is fitted (the ramp holds the start by itself)
-            theta, fit_mse = fit_parameters(dataclasses.replace(loop.arch, ramp=None),
-                                            theta, *loop.hold_pairs(
+            # a ramp-in's plain output is fitted (the ramp holds the start by itself; a
+            # learnt pace's parameters, after the MLP's, stay zero: the pace τ)
+            n_mlp = loop.arch.n_mlp
+            mlp, fit_mse = fit_parameters(dataclasses.replace(loop.arch, ramp=None),
+                                          theta[:n_mlp], *loop.hold_pairs(
                 np.random.default_rng([seed, 1]), int(hp_.get("hold_pairs", 2048)),
                 float(hp_.get("hold_floor", 0.02))))
+            theta = np.concatenate([mlp, theta[n_mlp:]])
             status = {**status, "hold_fit_mse": fit_mse}
         state = {"theta": theta, "m": np.zeros_like(theta), "v": np.zeros_like(theta),
                  "iteration": 0}
@@ -479,7 +494,7 @@ def _rate_arrays(arch: Any) -> dict[str, np.ndarray]:
     rp = arch.ramp
     if rp is not None:
         return {"ramp_start": np.array(rp.start, dtype=int), "ramp_time": np.array(rp.time),
-                "ramp_tau": np.array(rp.tau)}
+                "ramp_tau": np.array(rp.tau), "ramp_spread": np.array(rp.spread)}
     rt = arch.rate
     if rt is None:
         return {}

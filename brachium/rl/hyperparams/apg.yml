@@ -47,6 +47,10 @@ default:
   # start_ramp_s: a ramp-in, u = a + (1 - exp(-t / start_ramp_s)) (pi - a), a the observed
   # activation, pi the plain output's excitation: the start held whatever the policy
   # (ElbowReach-v0 ships it, below; off by default: the arm tasks were not measured with it).
+  # start_ramp_spread: s > 0 learns the ramp's pace: each muscle's time constant
+  # tau_i = start_ramp_s * exp(s tanh(c_i + v_i . obs)), n_act x (n_obs + 1) parameters after
+  # the MLP's, zero at the start (tau_i = start_ramp_s); they act only on the ramp, so Adam
+  # learns the start at its full rate (docs/rl.md, "A learnt ramp pace"). 0 or absent: none.
   eval_freq: 50             # iterations between evaluations on held-out instances
   n_eval_episodes: 32
   checkpoint_freq: 25       # iterations between checkpoints
