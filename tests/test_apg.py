@@ -115,8 +115,8 @@ def test_training_beats_fixed_excitation_and_resumes(tmp_path):
     """A few iterations on 0.2 s reaches beat the initial (fixed 5 %) excitation on held-out
     instances; an interrupted run resumes to the same parameters as an uninterrupted one."""
     # the physiological reach needs more than the 8 of before; the fixed initial policy is
-    # what the test beats
-    hp = {**TINY, "n_iterations": 24, "initial_policy": "fixed"}
+    # what the test beats (the plain output, as the loop below: the entry's ramp-in off)
+    hp = {**TINY, "n_iterations": 24, "initial_policy": "fixed", "start_ramp_s": None}
     full = train(ELBOW, algo="apg", out=tmp_path / "full", seed=4, hp=hp, progress=False,
                  **SHORT)
     policy = load_policy(full)
@@ -694,7 +694,8 @@ def test_ramp_in_starts_at_rest_and_has_the_gradient(tmp_path):
                            algo="apg")
     np.testing.assert_allclose(s_end[:, : loop.model.nx],
                                [t.x[-1] for t in rollout(policy, options)], rtol=0, atol=1e-5)
-    hp = {**TINY, "n_iterations": 2, "start_ramp_s": 0.05, "initial_policy": "hold"}
+    hp = {**TINY, "n_iterations": 2, "start_ramp_s": 0.05, "start_ramp_spread": 0.0,
+          "initial_policy": "hold"}  # the fixed pace (the entry learns it)
     run = train(ELBOW, algo="apg", out=tmp_path / "ramp", seed=1, hp=hp, progress=False,
                 **SHORT)
     assert load_policy(run).model.arch.ramp == rp
@@ -778,3 +779,8 @@ def test_a_learnt_ramp_pace_is_tau_at_zero_and_has_the_gradient(tmp_path):
         plan(ELBOW, hp={"start_ramp_spread": 6})
     with pytest.raises(brachium.errors.ParameterError, match="start_ramp_s"):
         plan(ELBOW, hp={"start_ramp_s": None, "start_ramp_spread": 1.0})
+    with pytest.raises(brachium.errors.ParameterError, match="start_ramp_spread"):
+        plan(ELBOW, hp={"policy_output": "residual", "start_ramp_spread": 1.0})
+    # the file's pace goes with the file's ramp-in
+    hp_off = plan(ELBOW, hp={"start_ramp_s": None})["hyperparameters"]
+    assert "start_ramp_spread" not in hp_off and hp_off["start_ramp_s"] is None

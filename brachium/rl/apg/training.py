@@ -112,11 +112,13 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
                     f"hold exact), so leave initial_policy out")
             hp["initial_policy"] = "fixed"
             # the same for the file's ramp-in (a blend of the plain output)
-            if (overrides or {}).get("start_ramp_s") is not None:
+            given = [k for k in ("start_ramp_s", "start_ramp_spread")
+                     if (overrides or {}).get(k) is not None]
+            if given:
                 raise ParameterError(
-                    f"hyperparameter start_ramp_s blends the plain output with the observed "
-                    f"activations; policy_output={hp['policy_output']} starts from a zero "
-                    f"change (the hold exact), so leave start_ramp_s out")
+                    f"hyperparameter {given[0]} shapes a ramp-in, a blend of the plain output "
+                    f"with the observed activations; policy_output={hp['policy_output']} "
+                    f"starts from a zero change (the hold exact), so leave {given[0]} out")
             hp.pop("start_ramp_s", None)
             hp.pop("start_ramp_spread", None)
     if "rate_step" in hp:
@@ -142,10 +144,14 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
             raise ParameterError(f"hyperparameter start_ramp_spread (the largest change of "
                                  f"the ramp-in's ln tau a learnt pace makes) must lie in "
                                  f"[0, 5], got {hp['start_ramp_spread']}")
-        if hp.get("start_ramp_s") is None and hp["start_ramp_spread"] > 0:
-            raise ParameterError("hyperparameter start_ramp_spread learns the pace of a "
-                                 "ramp-in; give start_ramp_s (its time constant at the "
-                                 "start, s) too")
+        if hp.get("start_ramp_s") is None:
+            # a learnt pace needs the ramp-in: given without one it is refused, the file's
+            # is dropped with the file's ramp-in (--hp start_ramp_s=null)
+            if float((overrides or {}).get("start_ramp_spread") or 0.0) > 0:
+                raise ParameterError("hyperparameter start_ramp_spread learns the pace of a "
+                                     "ramp-in; give start_ramp_s (its time constant at the "
+                                     "start, s) too")
+            hp.pop("start_ramp_spread")
     for key in ("terminal_weight_start", "anneal_fraction", "jerk_scale_start",
                 "start_ramp_s"):
         if hp.get(key) is not None:

@@ -75,10 +75,22 @@ default:
 # continuation of the jerk's weight (0.41), the shipped entry before giving 0.43. A ramp of
 # 0.2 s gave 0.23 [0.20, 0.28] over 3 seeds (0.20, 0.20, 0.32), inside the intervals, with 15 %
 # more effort and a heavier tail: not shipped yet (docs/rl.md).
+#
+# Then (docs/rl.md, "A learnt ramp pace", 2026-12-25): the ramp's pace learnt per muscle and
+# observation (start_ramp_spread 1.5: tau_i within e^1.5 of 0.1 s), batch 8 and w_T 0.05.
+# On 100 fresh unseen instances (seed 2026, drawn after these settings were chosen on the
+# 50 of docs/compare.md), 5 seeds pooled: median gap 0.179 [0.165, 0.201] (per seed 0.18,
+# 0.13, 0.17, 0.19, 0.29), every seed holding 100 %, 152-169 s of CPU per run; the entry
+# before 0.226 [0.208, 0.242] on the same instances. Found on the 50 (5 seeds pooled): the
+# learnt pace alone 0.296 -> 0.224, with batch 8 0.214, and w_T 0.05 0.185; spread 1, 2, 3 on
+# seed 0: 0.24, 0.30, 0.60 (1.5: 0.23); tau 0.15 s with the pace 0.22; 4 000 iterations at
+# batch 4 on seed 3: 0.31; [64, 64] at batch 8 x 1 800 on seed 2: 0.25.
 brachium/ElbowReach-v0:
   n_iterations: 2400
-  batch_size: 4
+  batch_size: 8
+  terminal_weight: 0.05
   initial_policy: hold
   hold_pairs: 2048
   hold_floor: 0.02
   start_ramp_s: 0.1
+  start_ramp_spread: 1.5
