@@ -675,18 +675,7 @@ def test_ramp_in_starts_at_rest_and_has_the_gradient(tmp_path):
     np.testing.assert_allclose((forward_numpy(loop.arch, theta, later) + 1) / 2,
                                a + (1 - np.exp(-2.0)) * (pi - a), rtol=0, atol=1e-12)
     assert ramp_excitation(0.7, 0.1, 1e9, 0.25) == pytest.approx(0.7)
-    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
-    _, grad = gradient.rows(theta, x0[:2], c[:2], _w(loop))
-    grad = grad.ravel()
-
-    def f(th: np.ndarray) -> float:
-        return float(forward.rows(th, x0[:2], c[:2], _w(loop))[0].ravel()[0])
-
-    v = np.random.default_rng(3).standard_normal(theta.size)
-    v /= np.linalg.norm(v)
-    eps = 1e-6
-    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
-        float(grad @ v), rel=1e-5)
+    forward = _gradient_matches_central_differences(loop, theta)
     options = loop.sample(np.random.default_rng(5), 2)
     x0, c = loop.instances(options)
     _, _, s_end = forward.rows(theta, x0, c, _w(loop))
@@ -746,20 +735,10 @@ def test_a_learnt_ramp_pace_is_tau_at_zero_and_has_the_gradient(tmp_path):
     a = later[:, list(rp.start)]
     np.testing.assert_allclose((forward_numpy(arch, theta, later) + 1) / 2,
                                a + (1 - np.exp(-0.5 / tau_i)) * (pi - a), rtol=0, atol=1e-12)
-    forward, gradient = loop.compiled("forward", 2), loop.compiled("gradient", 2)
-    _, grad = gradient.rows(theta, x0[:2], c[:2], _w(loop))
-    grad = grad.ravel()
-    v = np.zeros(theta.size)
-    v[fixed.arch.n_params:] = rng.standard_normal(theta.size - fixed.arch.n_params)
-    v /= np.linalg.norm(v)
-    assert abs(float(grad @ v)) > 1e-8  # the pace moves the loss
-
-    def f(th: np.ndarray) -> float:
-        return float(forward.rows(th, x0[:2], c[:2], _w(loop))[0].ravel()[0])
-
-    eps = 1e-6
-    assert (f(theta + eps * v) - f(theta - eps * v)) / (2 * eps) == pytest.approx(
-        float(grad @ v), rel=1e-5)
+    # the last coordinate checked is the pace's (c of the last muscle)
+    forward = _gradient_matches_central_differences(loop, theta)
+    _, grad = loop.compiled("gradient", 2).rows(theta, x0[:2], c[:2], _w(loop))
+    assert np.abs(grad.ravel()[fixed.arch.n_params:]).max() > 1e-8  # the pace moves the loss
     # the graph's episodes are the environments' under the learnt pace
     options = loop.sample(np.random.default_rng(5), 2)
     x0, c = loop.instances(options)
