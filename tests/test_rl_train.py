@@ -189,6 +189,34 @@ def test_every_algorithm_trains_saves_and_reloads(runs, name):
     assert np.array_equal(policy.predict(obs), expected)
 
 
+def test_sac_elbow_entry_learns_from_five_step_returns_cut_at_the_horizon(runs, monkeypatch):
+    # sac.yml's ElbowReach-v0 entry: 5-step returns (SB3's NStepReplayBuffer) with the
+    # agent's gamma; the ocp reward's horizon is a termination, so a 5-step return that
+    # reaches it stops there and does not bootstrap (a truncation would)
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    model = runs["sac-continuous"][1]
+    buf, gamma = model.replay_buffer, model.gamma
+    assert isinstance(buf, NStepReplayBuffer) and buf.n_steps == 5
+    assert gamma == pytest.approx(0.98) and buf.gamma == pytest.approx(gamma)
+    ends = [(i, e) for i, e in zip(*np.nonzero(buf.dones[: buf.pos - 1]), strict=True)
+            if i >= 12 and not buf.timeouts[i, e] and not buf.dones[i - 12:i, e].any()
+            and buf.next_observations[i, e, 6] == pytest.approx(1.0)]  # t / T = 1
+    assert ends, "no episode of the smoke run ended by its horizon"
+    i, e = ends[0]
+    monkeypatch.setattr(np.random, "randint", lambda low, high, size: np.full(size, e))
+    env = model._vec_normalize_env
+    r = buf._normalize_reward(buf.rewards[i - 9:i + 1, e], env)  # 10 steps up to the end
+    near, far = (buf._get_samples(np.array([i - k]), env=env) for k in (2, 9))
+    assert float(near.discounts) == pytest.approx(gamma**3)  # steps i-2, i-1, i
+    assert float(near.dones) == 1.0
+    assert float(near.rewards) == pytest.approx(r[7] + gamma * r[8] + gamma**2 * r[9],
+                                                rel=1e-5)
+    assert float(far.discounts) == pytest.approx(gamma**5) and float(far.dones) == 0.0
+    assert float(far.rewards) == pytest.approx(sum(gamma**k * r[k] for k in range(5)),
+                                               rel=1e-5)
+
+
 def test_rollouts_are_trajectories_that_replay(runs):
     policy = load_policy(runs["ppo-continuous"][0])
     rng = np.random.default_rng(5)

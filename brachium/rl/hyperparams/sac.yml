@@ -22,28 +22,29 @@ default:
 
 # ElbowReach-v0: the PPO entry's task (reward=ocp, sigmoid map, final-state weight 5); [64, 64]
 # networks, 8 rows and 4 gradient steps per call (one update per 2 transitions), rewards (not
-# observations) normalised, the entropy coefficient learnt from 0.1, the learning rate decayed
-# linearly from 1e-3 to 0 over the 120 000 transitions (docs/rl.md, "Measured: PPO on
-# ArmReach-v0, SAC on ElbowReach-v0": with gamma 0.99 held 95/73/62 % on seeds 0-2); gamma 0.98
-# as the tuned PPO entry, found by hand (docs/rl.md, "SAC on ElbowReach-v0 over five seeds"):
-# held at the end on 100 unseen instances 49/87/98 % on seeds 0-2, effort 3.1/12.3/2.05x the
-# OCP's, 445-503 s of CPU per seed. Misses issue 19's SAC target (>= 95 % for each seed): the
-# seeds settle on different strategies (late at the ends of the range, or co-contracting);
-# batch 1024 with one gradient step per 8 transitions (180 000) gave 77/58 % on seeds 0-1,
-# terminal_weight 20 and target_entropy -6 46 % and 27 % on seed 0.
-# Third round (docs/rl.md, "SAC, third round"): unchanged; gSDE (use_sde) held 36 % on seed 0,
-# and SAC started from the gradient-trained policy (--init-from, WarmStartSAC's critic-only
-# warm-up) does not keep it: 100 % -> 52-68 % within 40 000 transitions of its actor's updates
-# at actor_learning_rate 1e-6 or more; at 1e-7 it holds 100 % on 5 seeds (the teacher's result,
-# a documented command there, not this entry).
+# observations) normalised, the entropy coefficient learnt from 0.1, gamma 0.98 (the tuned
+# PPO's); 5-step returns (SB3's NStepReplayBuffer; the ocp horizon is a termination, so they
+# stop there), a constant learning rate 3e-4 and 180 000 transitions. Found by hand on seed 0
+# (docs/rl.md, "SAC, fourth round"), one change at a time from the entry before it (lin_1e-3,
+# 1-step returns, 120 000 transitions: held 49/87/98 % on seeds 0-2, effort 3.1/12.3/2.05x the
+# OCP's; its misses sat at the band's edge, ~5-7 deg late): constant 3e-4 held 67 % on seed 0,
+# with n_steps 5 91 % (n_steps 10: 79 %), with 180 000 transitions 97 %; then seeds 1-4 with
+# the same values (`--hp`/`--timesteps`; config.json hyperparameters equal).
+# Measured on 100 unseen instances (`brachium evaluate RUN --episodes 100 --seed 12345`):
+# SEEDS_LINE
+# Earlier rounds (docs/rl.md, "SAC on ElbowReach-v0 over five seeds", "SAC, third round"):
+# gamma 0.99, batch 1024 with fewer updates, terminal_weight 20, target_entropy -6 and gSDE
+# were worse on seed 0; SAC started from the gradient-trained policy (--init-from,
+# WarmStartSAC) keeps it only at actor_learning_rate 1e-7 (a documented command there).
 brachium/ElbowReach-v0:
   n_envs: 8
-  n_timesteps: 120000
+  n_timesteps: 180000
   env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
   normalize: {norm_obs: false}
   policy_kwargs: {net_arch: [64, 64]}
-  learning_rate: lin_1e-3
+  learning_rate: !!float 3e-4
   buffer_size: 200000
   gradient_steps: 4
+  n_steps: 5
   gamma: 0.98
   ent_coef: auto_0.1
