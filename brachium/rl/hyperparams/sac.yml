@@ -31,7 +31,10 @@ default:
 # with n_steps 5 91 % (n_steps 10: 79 %), with 180 000 transitions 97 %; then seeds 1-4 with
 # the same values (`--hp`/`--timesteps`; config.json hyperparameters equal).
 # Measured on 100 unseen instances (`brachium evaluate RUN --episodes 100 --seed 12345`):
-# SEEDS_LINE
+# held at the end 97/100/94/74/99 % on seeds 0-4 (IQM 96.7 % [80.7, 99.7]), effort 1.75/2.58/
+# 3.34/3.07/2.52x the OCP's, 452-585 s of CPU per seed. Misses issue 19's SAC target (>= 95 %
+# for each seed) on seeds 2 and 3: their misses are late arrivals just outside the 5 deg band
+# (targets 80-107 deg) and, seed 3, the biceps off for targets 113-127 deg (7-12 deg short).
 # Earlier rounds (docs/rl.md, "SAC on ElbowReach-v0 over five seeds", "SAC, third round"):
 # gamma 0.99, batch 1024 with fewer updates, terminal_weight 20, target_entropy -6 and gSDE
 # were worse on seed 0; SAC started from the gradient-trained policy (--init-from,
