@@ -78,13 +78,15 @@ default:
 #
 # Then (docs/rl.md, "A learnt ramp pace", 2026-12-25): the ramp's pace learnt per muscle and
 # observation (start_ramp_spread 1.5: tau_i within e^1.5 of 0.1 s), batch 8 and w_T 0.05.
-# On 100 fresh unseen instances (seed 2026, drawn after these settings were chosen on the
-# 50 of docs/compare.md), 5 seeds pooled: median gap 0.179 [0.165, 0.201] (per seed 0.18,
-# 0.13, 0.17, 0.19, 0.29), every seed holding 100 %, 152-169 s of CPU per run; the entry
-# before 0.226 [0.208, 0.242] on the same instances. Found on the 50 (5 seeds pooled): the
-# learnt pace alone 0.296 -> 0.224, with batch 8 0.214, and w_T 0.05 0.185; spread 1, 2, 3 on
-# seed 0: 0.24, 0.30, 0.60 (1.5: 0.23); tau 0.15 s with the pace 0.22; 4 000 iterations at
-# batch 4 on seed 3: 0.31; [64, 64] at batch 8 x 1 800 on seed 2: 0.25.
+# 5 seeds pooled, median gap on the 50 of docs/compare.md (which chose the settings) 0.185
+# [0.166, 0.214], on three fresh sets 0.179, 0.312 and 0.132 (100, 100 and 300 instances; the
+# entry before 0.296, 0.226, 0.360, 0.188: the level moves with the set's J_floor, the order
+# does not); every seed holds 100 % of every set; 152-169 s of CPU per run. Found on the 50:
+# the learnt pace alone 0.296 -> 0.224, with batch 8 0.214, and w_T 0.05 0.185; spread 1, 2,
+# 3 on seed 0: 0.24, 0.30, 0.60 (1.5: 0.23); tau 0.15 s with the pace 0.22; 4 000 iterations
+# at batch 4 on seed 3: 0.31; [64, 64] at batch 8 x 1 800 on seed 2: 0.25. w_T 0.03 is lower
+# on every set (0.165, 0.153, 0.266, 0.112) but holds 98.3 % on one seed of the 300, ending
+# in the band rather than on the target: not shipped.
 brachium/ElbowReach-v0:
   n_iterations: 2400
   batch_size: 8
