@@ -82,6 +82,21 @@ class RateOutput:
                                  f"{self.start}")
 
 
+#: the largest spread s of a learnt ramp pace (ln τ_i within ±s of ln τ)
+MAX_RAMP_SPREAD = 5.0
+
+
+def check_ramp_spread(spread: float) -> float:
+    """``spread`` as a float if it lies in [0, :data:`MAX_RAMP_SPREAD`]; ParameterError
+    naming ``start_ramp_spread`` otherwise."""
+    spread = float(spread)
+    if not 0 <= spread <= MAX_RAMP_SPREAD:
+        raise ParameterError(f"start_ramp_spread (the largest change of the ramp-in's ln tau "
+                             f"a learnt pace makes) must lie in [0, {MAX_RAMP_SPREAD:g}], got "
+                             f"{spread}")
+    return spread
+
+
 @dataclass(frozen=True)
 class RampIn:
     """Where a ramp-in finds the activations and the time, and its time constant
@@ -104,9 +119,12 @@ class RampIn:
         if not 0 < self.tau <= 10:
             raise ParameterError(f"the ramp-in's time constant must lie in (0, 10] episode "
                                  f"durations, got {self.tau}")
-        if not 0 <= self.spread <= 5:
-            raise ParameterError(f"the ramp-in's spread (start_ramp_spread, the largest "
-                                 f"change of ln tau) must lie in [0, 5], got {self.spread}")
+        check_ramp_spread(self.spread)
+
+    @property
+    def learnt(self) -> bool:
+        """Whether the pace is learnt (spread > 0: parameters of its own in θ)."""
+        return self.spread > 0
 
 
 @dataclass(frozen=True)
@@ -159,13 +177,13 @@ class Architecture:
     @property
     def n_params(self) -> int:
         """Length of θ: the MLP's parameters, then a learnt ramp pace's."""
-        learnt = self.ramp is not None and self.ramp.spread > 0
+        learnt = self.ramp is not None and self.ramp.learnt
         return self.n_mlp + (self.n_act * (self.n_obs + 1) if learnt else 0)
 
     def ramp_slices(self) -> tuple[slice, slice] | None:
         """The slices of a learnt ramp pace's V (n_act × n_obs, column-major) and c (n_act)
         in θ; None without one."""
-        if self.ramp is None or self.ramp.spread == 0:
+        if self.ramp is None or not self.ramp.learnt:
             return None
         k, n = self.n_mlp, self.n_act * self.n_obs
         return slice(k, k + n), slice(k + n, k + n + self.n_act)
@@ -392,6 +410,7 @@ class MLPPolicy:
         return (a[0] if single else a), None
 
 
-__all__ = ["Architecture", "MLPPolicy", "RampIn", "RateOutput", "fit_parameters",
-           "forward_casadi", "forward_numpy", "initial_parameters", "ramp_excitation",
-           "ramp_time_constants", "rate_excitation", "residual_excitation", "zero_residual"]
+__all__ = ["MAX_RAMP_SPREAD", "Architecture", "MLPPolicy", "RampIn", "RateOutput",
+           "check_ramp_spread", "fit_parameters", "forward_casadi", "forward_numpy",
+           "initial_parameters", "ramp_excitation", "ramp_time_constants", "rate_excitation",
+           "residual_excitation", "zero_residual"]

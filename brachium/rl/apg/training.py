@@ -52,7 +52,12 @@ from brachium.errors import (
     unknown_option,
 )
 from brachium.rl.apg.graph import ClosedLoop, LossWeights, check_differentiable
-from brachium.rl.apg.policy import fit_parameters, initial_parameters, zero_residual
+from brachium.rl.apg.policy import (
+    check_ramp_spread,
+    fit_parameters,
+    initial_parameters,
+    zero_residual,
+)
 
 ALGO = "apg"
 #: the hyperparameters (defaults and meaning: brachium/rl/hyperparams/apg.yml)
@@ -139,11 +144,7 @@ def hyperparameters(env_id: str, overrides: Mapping[str, Any] | None = None
     if "hold_pairs" in hp:
         hp["hold_pairs"] = check_int("hyperparameter hold_pairs", hp["hold_pairs"], low=1)
     if hp.get("start_ramp_spread") is not None:
-        hp["start_ramp_spread"] = float(hp["start_ramp_spread"])
-        if not 0 <= hp["start_ramp_spread"] <= 5:
-            raise ParameterError(f"hyperparameter start_ramp_spread (the largest change of "
-                                 f"the ramp-in's ln tau a learnt pace makes) must lie in "
-                                 f"[0, 5], got {hp['start_ramp_spread']}")
+        hp["start_ramp_spread"] = check_ramp_spread(hp["start_ramp_spread"])
         if hp.get("start_ramp_s") is None:
             # a learnt pace needs the ramp-in: given without one it is refused, the file's
             # is dropped with the file's ramp-in (--hp start_ramp_s=null)
