@@ -163,10 +163,12 @@ def run(args: argparse.Namespace) -> int:
         excitation = "hop"
     args.case = args.case or ("hop" if args.model == "hopper" and not args.excitation else None)
     with run_directory(out, command="simulate", argv=args.argv) as run:
-        run.summary(model=model.name, case=args.case, duration_s=args.duration, dt_s=args.dt,
-                    method=args.method)
-        start = time.perf_counter()
-        with interrupts.deferred():  # one CasADi call: let it finish, keep its result
+        # one CasADi call: a first signal lets it finish (and its result is kept), also when
+        # the signal comes while the run's first summary is being written
+        with interrupts.deferred():
+            run.summary(model=model.name, case=args.case, duration_s=args.duration,
+                        dt_s=args.dt, method=args.method)
+            start = time.perf_counter()
             traj = simulate(model, x0, excitation, args.duration, dt=args.dt,
                             method=args.method)
         wall = time.perf_counter() - start
