@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import json
 import signal
+import warnings
 
 import gymnasium as gym
 import numpy as np
@@ -215,6 +216,21 @@ def test_sac_elbow_entry_learns_from_five_step_returns_cut_at_the_horizon(runs, 
     assert float(far.discounts) == pytest.approx(gamma**5) and float(far.dones) == 0.0
     assert float(far.rewards) == pytest.approx(sum(gamma**k * r[k] for k in range(5)),
                                                rel=1e-5)
+
+
+def test_an_n_step_model_reloads_as_n_step_without_the_spurious_warning(runs):
+    # SB3 warns "n_steps=5 is ignored" when it rebuilds a saved n-step model; the rebuilt
+    # model keeps its 5-step buffer, so brachium's load silences that warning (and no other)
+    from stable_baselines3.common.buffers import NStepReplayBuffer
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        policy = load_policy(runs["sac-continuous"][0])
+    assert not [w for w in caught if "is ignored" in str(w.message)]
+    model = policy.model
+    assert model.replay_buffer_class is NStepReplayBuffer and model.n_steps == 5
+    assert model.replay_buffer_kwargs["n_steps"] == 5
+    assert model.replay_buffer_kwargs["gamma"] == pytest.approx(model.gamma)
 
 
 def test_rollouts_are_trajectories_that_replay(runs):

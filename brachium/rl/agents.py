@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import warnings
 from collections.abc import Iterator, Mapping
 from importlib import resources
 from typing import Any
@@ -169,6 +170,23 @@ _MODE_OF = {spaces.Box: "continuous", spaces.Discrete: "increment",
 def algorithm(name: str) -> type[BaseAlgorithm]:
     """The SB3 class of algorithm ``name`` (UnknownOptionError with a suggestion otherwise)."""
     return ALGOS[check_choice("algorithm", name, ALGOS)]
+
+
+#: SB3's warning when a saved n-step model is rebuilt: spurious there (see :func:`load_model`)
+_N_STEP_REBUILD = (r"`n_steps=\d+` is ignored because a custom `replay_buffer_class` "
+                   r"\(`NStepReplayBuffer`\) was passed")
+
+
+def load_model(name: str, path: Any, **kwargs: Any) -> BaseAlgorithm:
+    """SB3's ``load`` of a saved model of algorithm ``name`` (``kwargs``: SB3's, e.g. ``env``).
+
+    A saved n-step SAC or DQN model names SB3's ``NStepReplayBuffer`` as its buffer class, with
+    its ``n_steps`` and ``gamma`` in ``replay_buffer_kwargs``; rebuilding it, SB3 warns that
+    ``n_steps`` "is ignored", although the buffer it rebuilds is that same n-step one. That one
+    warning is silenced here; every other warning of the load is kept."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=_N_STEP_REBUILD, category=UserWarning)
+        return algorithm(name).load(path, **kwargs)
 
 
 def _check_kind(algo: str, kind: type[spaces.Space], action_mode: str) -> None:

@@ -151,7 +151,7 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     from brachium import manifest
     from brachium.errors import RunFileError
     from brachium.rl import ENVIRONMENTS, environment_config
-    from brachium.rl.agents import algorithm
+    from brachium.rl.agents import load_model
     from brachium.tasks import family
 
     run_dir = Path(run_dir)
@@ -180,7 +180,7 @@ def load_policy(run_dir: str | Path) -> TrainedPolicy:
     fam_name = env_config.family
     task = family(fam_name).build(**dict(env_config.task_options), **dict(env_config.fixed))
     try:
-        model = algorithm(config["algo"]).load(model_path, device="cpu")
+        model = load_model(config["algo"], model_path, device="cpu")
     except Exception as exc:  # a truncated zip, a foreign file: whatever SB3 raises
         raise RunFileError(f"{model_path}: cannot be loaded ({type(exc).__name__}: "
                            f"{' '.join(str(exc).split())[:200]})") from None

@@ -409,7 +409,7 @@ def _load_checkpoint(run: Mapping[str, Any], venv: Any, out: Path, steps: int,
     does not load."""
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from brachium.rl.agents import algorithm
+    from brachium.rl.agents import load_model
 
     hparams = run["hyperparameters"]
     files = checkpoint_files(out, steps)
@@ -417,7 +417,7 @@ def _load_checkpoint(run: Mapping[str, Any], venv: Any, out: Path, steps: int,
     if hparams.get("normalize", False):
         wrapped = VecNormalize.load(str(files["vecnormalize"]), wrapped)
         wrapped.training = True
-    model = algorithm(run["algo"]).load(path, env=wrapped, device="cpu")
+    model = load_model(run["algo"], path, env=wrapped, device="cpu")
     if _off_policy(run["algo"]):
         model.load_replay_buffer(files["replay_buffer"])
     return model
