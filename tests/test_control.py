@@ -167,6 +167,20 @@ def test_mpc_options_are_checked(optimum):
         MPCOptions(solver="snopt")
 
 
+def test_the_command_and_the_library_share_the_mpcs_defaults():
+    # `brachium robustness` and MPCOptions() run the same MPC when nothing is chosen
+    import argparse
+
+    from brachium.cli import robustness
+
+    args = robustness.add_parser(argparse.ArgumentParser().add_subparsers()).parse_args(
+        ["--controller", "mpc", "--out", "x"])
+    default = MPCOptions()
+    assert (args.mpc_solver, args.qp_solver, args.mpc_substeps, args.horizon, args.mpc_nodes) \
+        == (default.solver, default.qp_solver, default.substeps, default.horizon_s,
+            default.nodes) == ("ipopt", "osqp", 2, None, None)
+
+
 def test_an_unmodelled_exoskeleton_pulls_with_its_delay(replay):
     """The exo perturbation adds τ = K (θ_target − θ(t − δ)) to the plant: at every sample
     after the delay the output torque is that of the angle δ earlier, and the replay, which

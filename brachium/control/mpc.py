@@ -82,7 +82,8 @@ class MPCOptions:
             shrinks to the task's end); at most the task's duration.
         nodes: the intervals of the horizon (None: one per control interval); the interval
             ``horizon_s / nodes`` must be a whole number of control intervals.
-        solver: ``ipopt`` or ``rti`` (:data:`SOLVERS`).
+        solver: ``ipopt`` (the default: warm-started Ipopt to convergence at every step, the
+            more robust) or ``rti`` (one QP per step, the faster; :data:`SOLVERS`).
         qp_solver: the QP solver of ``rti`` (:data:`QP_SOLVERS`).
         max_iter: Ipopt's iteration limit per step (``ipopt``) and of the first solve.
         tol: Ipopt's tolerance.
@@ -90,20 +91,21 @@ class MPCOptions:
             the horizon ends before the task does [-].
         compiled: evaluate the NLP's functions as compiled C (cached on disk by the content
             of the problem, :func:`brachium.ocp.nlp.compiled_nlp_library`).
-        substeps: RK4 substeps of the prediction per control interval (None: the plant's,
+        substeps: RK4 substeps of the prediction per control interval (2, the default of
+            ``brachium robustness`` too; None: the plant's,
             :func:`brachium.control.optimum.grid_substeps`, an exact prediction on the
             nominal plant; fewer make every derivative proportionally cheaper).
     """
 
     horizon_s: float | None = None
     nodes: int | None = None
-    solver: str = "rti"
+    solver: str = "ipopt"
     qp_solver: str = "osqp"
     max_iter: int = 100
     tol: float = 1e-6
     terminal_weight: float = 1000.0
     compiled: bool = False
-    substeps: int | None = None
+    substeps: int | None = 2
 
     def __post_init__(self) -> None:
         check_choice("--mpc-solver", self.solver, SOLVERS)
