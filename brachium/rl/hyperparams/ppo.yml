@@ -30,13 +30,15 @@ default:
 # (best: trial 0, mean evaluation reward 1.52) and measured over 5 seeds on 100 unseen
 # instances (docs/rl.md, "A tuned PPO on ElbowReach-v0", 2026-12-18): held at the end 97-99 %
 # per seed, median effort 1.7-4.5x the OCP's (IQM 2.0 [1.73, 3.72]; the hand-found settings
-# with the defaults' PPO settings: 98-100 %, IQM 2.75). action_map applies to continuous
-# actions only.
+# with the defaults' PPO settings: 98-100 %, IQM 2.75). Then, for seed 3's effort (4.46x),
+# 450 000 transitions with the tuned rate decaying linearly to 0 (docs/rl.md, "PPO: a
+# decaying learning rate", 2026-12-25): held 97-100 %, effort 1.6-2.9x on every seed.
+# action_map applies to continuous actions only.
 brachium/ElbowReach-v0:
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 4.5e5
   env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
   policy_kwargs: {net_arch: [64, 64], log_std_init: -1.5}
-  learning_rate: 0.00022373901095679743
+  learning_rate: lin_0.00022373901095679743
   batch_size: 128
   gamma: 0.98
   gae_lambda: 0.98
