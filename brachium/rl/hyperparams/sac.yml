@@ -20,7 +20,7 @@ default:
   bc_lr: !!float 1e-3
   bc_batch_size: 256
 
-# ElbowReach-v0: the PPO entry's task (reward=ocp, sigmoid map, final-state weight 5); [64, 64]
+# ElbowReach-v0: the PPO entry's task (reward=ocp, sigmoid map, final-state weight 5); [128, 128]
 # networks, 8 rows and 4 gradient steps per call (one update per 2 transitions), rewards (not
 # observations) normalised, the entropy coefficient learnt from 0.1, gamma 0.98 (the tuned
 # PPO's); 5-step returns (SB3's NStepReplayBuffer; the ocp horizon is a termination, so they
@@ -30,11 +30,15 @@ default:
 # OCP's; its misses sat at the band's edge, ~5-7 deg late): constant 3e-4 held 67 % on seed 0,
 # with n_steps 5 91 % (n_steps 10: 79 %), with 180 000 transitions 97 %; then seeds 1-4 with
 # the same values (`--hp`/`--timesteps`; config.json hyperparameters equal).
-# Measured on 100 unseen instances (`brachium evaluate RUN --episodes 100 --seed 12345`):
-# held at the end 97/100/94/74/99 % on seeds 0-4 (IQM 96.7 % [80.7, 99.7]), effort 1.75/2.58/
-# 3.34/3.07/2.52x the OCP's, 452-585 s of CPU per seed. Misses issue 19's SAC target (>= 95 %
-# for each seed) on seeds 2 and 3: their misses are late arrivals just outside the 5 deg band
-# (targets 80-107 deg) and, seed 3, the biceps off for targets 113-127 deg (7-12 deg short).
+# With [64, 64] networks, on 100 unseen instances (`brachium evaluate RUN --episodes 100
+# --seed 12345`): held at the end 97/100/94/74/99 % on seeds 0-4 (IQM 96.7 % [80.7, 99.7]),
+# effort 1.75/2.58/3.34/3.07/2.52x the OCP's, 452-585 s of CPU per seed: missed issue 19's SAC
+# target (>= 95 % for each seed) on seeds 2 and 3, by late arrivals just outside the 5 deg
+# band and, seed 3, the biceps off for targets 113-127 deg. Then [128, 128] networks (docs/
+# rl.md, "SAC, fifth round", 2026-12-25): held 99/99/100/100/98 % on seeds 0-4 (a second
+# unseen set, seed 2026: 100/98/100/100/99 %), 783-958 s of CPU per seed, but by co-contraction
+# on four seeds: effort 13.3/2.41/9.63/17.1/8.79x the OCP's (IQM 10.6x). Shipped for the hold,
+# the optimiser's constraint; the [64, 64] entry is `--hp 'policy_kwargs={net_arch: [64, 64]}'`.
 # Earlier rounds (docs/rl.md, "SAC on ElbowReach-v0 over five seeds", "SAC, third round"):
 # gamma 0.99, batch 1024 with fewer updates, terminal_weight 20, target_entropy -6 and gSDE
 # were worse on seed 0; SAC started from the gradient-trained policy (--init-from,
@@ -44,7 +48,7 @@ brachium/ElbowReach-v0:
   n_timesteps: 180000
   env_kwargs: {reward: ocp, action_map: sigmoid, terminal_weight: 5.0}
   normalize: {norm_obs: false}
-  policy_kwargs: {net_arch: [64, 64]}
+  policy_kwargs: {net_arch: [128, 128]}
   learning_rate: !!float 3e-4
   buffer_size: 200000
   gradient_steps: 4
