@@ -32,7 +32,8 @@ default:
 # per seed, median effort 1.7-4.5x the OCP's (IQM 2.0 [1.73, 3.72]; the hand-found settings
 # with the defaults' PPO settings: 98-100 %, IQM 2.75). Then, for seed 3's effort (4.46x),
 # 450 000 transitions with the tuned rate decaying linearly to 0 (docs/rl.md, "PPO: a
-# decaying learning rate", 2026-12-25): held 97-100 %, effort 1.6-2.9x on every seed.
+# decaying learning rate", 2026-12-25): held 97-100 %, effort 1.6-2.9x on every seed on the
+# same 100 instances (on a second unseen set, seed 2026: held 98-100 %, seed 3 at 3.84x).
 # action_map applies to continuous actions only.
 brachium/ElbowReach-v0:
   n_timesteps: !!float 4.5e5

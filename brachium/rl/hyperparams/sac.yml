@@ -25,10 +25,10 @@ default:
 # observations) normalised, the entropy coefficient learnt from 0.1 (towards an entropy of
 # -6), gamma 0.98 (the tuned PPO's); 5-step returns (SB3's NStepReplayBuffer; the ocp
 # horizon is a termination, so they stop there), a constant learning rate 3e-4 and 180 000
-# transitions. Found by hand on seed 0
-# (docs/rl.md, "SAC, fourth round"), one change at a time from the entry before it (lin_1e-3,
-# 1-step returns, 120 000 transitions: held 49/87/98 % on seeds 0-2, effort 3.1/12.3/2.05x the
-# OCP's; its misses sat at the band's edge, ~5-7 deg late): constant 3e-4 held 67 % on seed 0,
+# transitions. Found by hand on seed 0 (docs/rl.md, "SAC, fourth round"), one change at a
+# time from the entry before it (lin_1e-3, 1-step returns, 120 000 transitions: held 49/87/98
+# % on seeds 0-2, effort 3.1/12.3/2.05x the OCP's; its misses sat at the band's edge, ~5-7 deg
+# late): constant 3e-4 held 67 % on seed 0,
 # with n_steps 5 91 % (n_steps 10: 79 %), with 180 000 transitions 97 %; then seeds 1-4 with
 # the same values (`--hp`/`--timesteps`; config.json hyperparameters equal).
 # With [64, 64] networks, on 100 unseen instances (`brachium evaluate RUN --episodes 100
